@@ -28,13 +28,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-std::string FileSafe(std::string name) {
-  for (char& ch : name) {
-    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_') ch = '_';
-  }
-  return name;
-}
-
 class ExperimentRunner {
  public:
   ExperimentRunner(const ExperimentConfig& c, const ExperimentOptions& o) : c_(c), o_(o) {
@@ -80,25 +73,24 @@ class ExperimentRunner {
           rows.push_back(Row(e, "random", random, sets_.size()));
         }
       }
+      CalibrationCountSweep(e, rows);
     }
-    CalibrationCountSweep(rows);
     return rows;
   }
 
  private:
-  // The calibration-count sweep reuses the per-set selections of the first early-layer filter:
-  // the search on each set is independent of the others, only the vote changes.
-  void CalibrationCountSweep(std::vector<ExperimentRow>& rows) {
+  // The calibration-count sweep for E reuses the per-set selections of E's first early-layer
+  // filter (E itself when none comes before it): the search on each set is independent of the
+  // others, only the vote over the first n sets changes.
+  void CalibrationCountSweep(const std::string& e, std::vector<ExperimentRow>& rows) {
     if (c_.calibration_counts.empty()) return;
-    const std::string& e = c_.extraction_layers.front();
-    std::string f;
+    std::string f = e;
     for (const std::string& candidate : c_.filter_layers) {
       if (model_.network->ComesBefore(candidate, e)) {
         f = candidate;
         break;
       }
     }
-    if (f.empty()) f = e;
     const std::string path = Calibrate(f, e);
     const std::vector<SetResult> all = SetResultsFromJson(ReadJsonObject(path, "filter"));
     const int64_t channels = model_.network->OutputShape(f).at(1);
@@ -250,13 +242,13 @@ class ExperimentRunner {
 
 }  // namespace
 
-std::vector<ExperimentRow> RunExperiment(const ExperimentConfig& config,
-                                         const ExperimentOptions& options) {
+ExperimentResult RunExperiment(const ExperimentConfig& config, const ExperimentOptions& options) {
   if (options.out_dir.empty()) throw Error("--out is required");
   ExperimentRunner runner(config, options);
-  const std::vector<ExperimentRow> rows = runner.Run();
-  WriteExperimentOutputs(config, rows, options.out_dir);
-  return rows;
+  ExperimentResult result;
+  result.rows = runner.Run();
+  result.files = WriteExperimentOutputs(config, result.rows, options.out_dir);
+  return result;
 }
 
 }  // namespace vprfilter

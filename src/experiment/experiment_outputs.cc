@@ -3,11 +3,10 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cctype>
 #include <filesystem>
 
-#include <opencv2/imgproc.hpp>
-
-#include "core/plot_canvas.h"
+#include "experiment_charts.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/paths.h"
 
@@ -37,42 +36,18 @@ std::string Configuration(const ExperimentRow& r) {
   return fmt::format("{} {}", r.kind, r.filter_layer);
 }
 
-void WriteBarChart(const std::vector<ExperimentRow>& rows, const std::string& png) {
-  const int bar = 34, gap = 10, left = 80, top = 60, height = 360, label_room = 300;
-  const int width = std::max(600, left + 40 + static_cast<int>(rows.size()) * (bar + gap));
-  cv::Mat image(top + height + label_room, width, CV_8UC3, plot::kWhite);
-  const int right = width - 20, bottom = top + height;
-  auto y_of = [&](double f1) { return bottom - static_cast<int>(f1 * height + 0.5); };
-  for (int t = 0; t <= 5; ++t) {  // y axis: 0, 0.2, ..., 1 with grid lines
-    const int y = y_of(t / 5.0);
-    cv::line(image, {left, y}, {right, y}, plot::kGrid, 1);
-    plot::Text(image, fmt::format("{:.1f}", t / 5.0), {left - 40, y + 6});
-  }
-  cv::rectangle(image, cv::Point(left, top), cv::Point(right, bottom), plot::kBlack, 1);
-  plot::VerticalText(image, "max F1 (paper)", 12, top + height / 2);
-  plot::Text(image, "max F1 (paper definition) per configuration", {left, 30});
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const json& v = rows[i].metrics.value("max_f1_paper", json());
-    const double f1 = v.is_number() ? v.get<double>() : 0.0;
-    const int x = left + gap + static_cast<int>(i) * (bar + gap);
-    const cv::Scalar colour = rows[i].kind == "none"     ? plot::kGrey
-                              : rows[i].kind == "random" ? plot::kOrange
-                                                         : plot::kBlue;
-    cv::rectangle(image, cv::Point(x, y_of(f1)), cv::Point(x + bar, bottom), colour, cv::FILLED);
-    plot::Text(image, fmt::format("{:.3f}", f1), {x - 4, y_of(f1) - 6}, 0.45);
-    // The label reads bottom to top below the axis (VerticalText centres it on y).
-    const std::string label =
-        fmt::format("{}: {}", rows[i].extraction_layer, Configuration(rows[i]));
-    const int length = std::min(plot::TextSize(label).width, label_room - 20);
-    plot::VerticalText(image, label, x + bar / 2 - 8, bottom + 12 + length / 2);
-  }
-  plot::WritePng(image, png);
-}
-
 }  // namespace
 
-void WriteExperimentOutputs(const ExperimentConfig& config, const std::vector<ExperimentRow>& rows,
-                            const std::string& out_dir) {
+std::string FileSafe(std::string name) {
+  for (char& ch : name) {
+    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_') ch = '_';
+  }
+  return name;
+}
+
+std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
+                                                const std::vector<ExperimentRow>& rows,
+                                                const std::string& out_dir) {
   const std::filesystem::path dir(out_dir);
   std::string md = fmt::format(
       "# {}\n\nreference {}, query {}, frame tolerance {}, window {}, test queries: all but the "
@@ -116,7 +91,10 @@ void WriteExperimentOutputs(const ExperimentConfig& config, const std::vector<Ex
                                                             {"tool_version", ToolkitVersion()},
                                                             {"rows", all}}
                                                            .dump(2));
-  WriteBarChart(rows, (dir / "max_f1.png").string());
+  std::vector<std::string> written = {"results.md", "results.csv", "results.json"};
+  for (std::string& chart : WriteExperimentCharts(rows, out_dir))
+    written.push_back(std::move(chart));
+  return written;
 }
 
 }  // namespace vprfilter

@@ -1,6 +1,6 @@
 #pragma once
 
-// Internal: the experiment's tables (markdown, CSV, JSON) and bar chart.
+// Internal: the experiment's tables (markdown, CSV, JSON) and charts.
 
 #include <string>
 #include <vector>
@@ -9,7 +9,12 @@
 
 namespace vprfilter {
 
-void WriteExperimentOutputs(const ExperimentConfig& config, const std::vector<ExperimentRow>& rows,
-                            const std::string& out_dir);
+// `name` with every character other than [A-Za-z0-9_-] replaced by '_' (layer names in file names).
+std::string FileSafe(std::string name);
+
+// Writes the tables and charts into out_dir; returns the file names written (relative to out_dir).
+std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
+                                                const std::vector<ExperimentRow>& rows,
+                                                const std::string& out_dir);
 
 }  // namespace vprfilter

@@ -13,8 +13,6 @@
 
 #include "test_support.h"
 #include "vprfilter/core/json_file.h"
-#include "vprfilter/importers/caffe_importer.h"
-#include "vprfilter/network/random_weights.h"
 
 namespace vprfilter {
 namespace {
@@ -43,13 +41,8 @@ layer { name: "relu2" type: "ReLU" bottom: "conv2" top: "conv2" }
 class CalibrateCommand : public ::testing::Test {
  protected:
   void SetUp() override {
-    const std::string prototxt = (tmp_ / "tiny.prototxt").string();
-    std::ofstream(prototxt) << kPrototxt;
-    NetworkDef def = ImportCaffePrototxt(prototxt);
-    FillRandomWeights(def, 5);
-    const std::string weights = (tmp_ / "tiny.caffemodel").string();
-    WriteCaffeModel(def, weights);
-    model_ = "--model " + prototxt + " --weights " + weights;
+    const testing::TinyModelFiles files = testing::WriteRandomCaffeModel(tmp_.path(), kPrototxt, 5);
+    model_ = "--model " + files.prototxt + " --weights " + files.weights;
     for (const char* folder : {"query", "reference"}) {
       fs::create_directory(tmp_ / folder);
       for (int i = 0; i < 14; ++i) {

@@ -11,9 +11,7 @@
 
 #include "test_support.h"
 #include "vprfilter/filtering/feature_map_filter.h"
-#include "vprfilter/importers/caffe_importer.h"
 #include "vprfilter/model/model_identity.h"
-#include "vprfilter/network/random_weights.h"
 
 namespace vprfilter {
 namespace {
@@ -111,14 +109,13 @@ layer { name: "relu1" type: "ReLU" bottom: "conv1" top: "conv1" }
 
 TEST(CalibrationCliTest, DescribeRefusesAFilterForOtherWeightsUnlessForced) {
   testing::TempDir dir;
-  const std::string prototxt = (dir / "tiny.prototxt").string();
-  std::ofstream(prototxt) << kPrototxt;
-  std::string weights[2];
-  for (int i = 0; i < 2; ++i) {
-    NetworkDef def = ImportCaffePrototxt(prototxt);
-    FillRandomWeights(def, 10 + i);
-    weights[i] = (dir / ("w" + std::to_string(i) + ".caffemodel")).string();
-    WriteCaffeModel(def, weights[i]);
+  std::string prototxt, weights[2];
+  for (int i = 0; i < 2; ++i) {  // the same network with two different random weights
+    fs::create_directory(dir / ("w" + std::to_string(i)));
+    const testing::TinyModelFiles files =
+        testing::WriteRandomCaffeModel(dir / ("w" + std::to_string(i)), kPrototxt, 10 + i);
+    prototxt = files.prototxt;
+    weights[i] = files.weights;
   }
   const fs::path images = dir / "images";
   fs::create_directory(images);
@@ -143,7 +140,7 @@ TEST(CalibrationCliTest, DescribeRefusesAFilterForOtherWeightsUnlessForced) {
   r = describe(1, "");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_THAT(r.output, HasSubstr(filter_path));
-  EXPECT_THAT(r.output, HasSubstr("w1.caffemodel"));
+  EXPECT_THAT(r.output, HasSubstr(Sha256OfFile(weights[1])));
   EXPECT_THAT(r.output, HasSubstr("--force"));
   r = describe(1, " --force");
   EXPECT_EQ(r.exit_code, 0) << r.output;

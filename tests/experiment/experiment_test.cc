@@ -2,19 +2,20 @@
 
 #include "vprfilter/experiment/experiment.h"
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "experiment/experiment_charts.h"
 #include "test_support.h"
 #include "vprfilter/core/error.h"
-#include "vprfilter/importers/caffe_importer.h"
-#include "vprfilter/network/random_weights.h"
 
 namespace vprfilter {
 namespace {
@@ -41,11 +42,7 @@ layer { name: "relu2" type: "ReLU" bottom: "conv2" top: "conv2" }
 class ExperimentTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    const std::string prototxt = (tmp_ / "tiny.prototxt").string();
-    std::ofstream(prototxt) << kPrototxt;
-    NetworkDef def = ImportCaffePrototxt(prototxt);
-    FillRandomWeights(def, 2);
-    WriteCaffeModel(def, (tmp_ / "tiny.caffemodel").string());
+    testing::WriteRandomCaffeModel(tmp_.path(), kPrototxt, 2);
     // A traverse of 16 places; the query sees each place with noise.
     fs::create_directory(tmp_ / "reference");
     fs::create_directory(tmp_ / "query");
@@ -86,7 +83,8 @@ class ExperimentTest : public ::testing::Test {
 
 TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
   const ExperimentConfig config = ReadExperimentConfig(config_);
-  const std::vector<ExperimentRow> rows = RunExperiment(config, Options());
+  const ExperimentResult result = RunExperiment(config, Options());
+  const std::vector<ExperimentRow>& rows = result.rows;
   std::vector<std::string> kinds;
   for (const auto& r : rows) kinds.push_back(r.kind);
   EXPECT_THAT(kinds, ::testing::ElementsAre("none", "same-layer", "early", "random",
@@ -101,12 +99,15 @@ TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
     EXPECT_EQ(r.metrics.value("num_queries", 0), 13);  // 16 queries minus 3 calibration ones
   }
   for (const char* file :
-       {"results.md", "results.csv", "results.json", "max_f1.png", "filters/relu2__relu1.json",
-        "filters/relu2__relu2.json", "reports/relu2__early_relu1/report.html",
-        "reports/relu2__early_relu1/filter_heatmap.png",
+       {"results.md", "results.csv", "results.json", "max_f1.png", "max_f1_relu2.png",
+        "calibration_count.png", "filters/relu2__relu1.json", "filters/relu2__relu2.json",
+        "reports/relu2__early_relu1/report.html", "reports/relu2__early_relu1/filter_heatmap.png",
         "reports/relu2__random_relu1/matches.png"}) {
     EXPECT_TRUE(fs::exists(tmp_ / "out" / file)) << file;
   }
+  EXPECT_THAT(result.files,
+              ::testing::ElementsAre("results.md", "results.csv", "results.json", "max_f1.png",
+                                     "max_f1_relu2.png", "calibration_count.png"));
   std::ifstream csv(tmp_ / "out" / "results.csv");
   std::string header;
   std::getline(csv, header);
@@ -114,10 +115,53 @@ TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
 
   // A second run reuses the calibrated filters (their files are not rewritten).
   const auto before = fs::last_write_time(tmp_ / "out" / "filters/relu2__relu1.json");
-  const std::vector<ExperimentRow> again = RunExperiment(config, Options());
+  const std::vector<ExperimentRow> again = RunExperiment(config, Options()).rows;
   EXPECT_EQ(fs::last_write_time(tmp_ / "out" / "filters/relu2__relu1.json"), before);
   ASSERT_EQ(again.size(), rows.size());
   for (size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(again[i].metrics, rows[i].metrics);
+}
+
+TEST_F(ExperimentTest, SweepsAndChartsEveryExtractionLayer) {
+  WriteConfig(R"(, "extraction_layers": ["relu1", "relu2"], "same_layer": false,
+                  "random_control": false)");
+  const ExperimentResult result = RunExperiment(ReadExperimentConfig(config_), Options());
+  std::vector<std::string> rows;
+  for (const auto& r : result.rows) {
+    rows.push_back(
+        fmt::format("{} {} {} {}", r.extraction_layer, r.kind, r.filter_layer, r.calibration_sets));
+  }
+  // relu1 has no earlier filter layer: its sweep uses the same-layer search.
+  EXPECT_THAT(rows, ::testing::ElementsAre("relu1 none  0", "relu1 calibration-count relu1 1",
+                                           "relu1 calibration-count relu1 3", "relu2 none  0",
+                                           "relu2 early relu1 3", "relu2 calibration-count relu1 1",
+                                           "relu2 calibration-count relu1 3"));
+  EXPECT_THAT(result.files, ::testing::IsSupersetOf(
+                                {"max_f1_relu1.png", "max_f1_relu2.png", "calibration_count.png"}));
+  EXPECT_TRUE(fs::exists(tmp_ / "out" / "filters/relu1__relu1.json"));
+}
+
+TEST(ExperimentChartTest, DrawsGroupsAndMissingValues) {
+  testing::TempDir tmp;
+  const BarChart chart{
+      "title",
+      "max F1",
+      {{"a", {{"x", 0.5, {0, 0, 0}}, {"y", std::nan(""), {}}}}, {"b", {{"z", 1.0, {0, 0, 0}}}}}};
+  WriteBarChart(chart, (tmp / "chart.png").string());
+  const cv::Mat image = cv::imread((tmp / "chart.png").string());
+  ASSERT_FALSE(image.empty());
+  EXPECT_GT(image.cols, 200);
+  EXPECT_THROW(WriteBarChart(chart, (tmp / "chart.jpg").string()), Error);
+  EXPECT_THROW(WriteBarChart(chart, (tmp / "missing" / "chart.png").string()), Error);
+}
+
+TEST(ExperimentChartTest, SweepColoursGoFromLightToDark) {
+  ExperimentRow first, last, none;
+  first.kind = last.kind = "calibration-count";
+  first.calibration_sets = 1;
+  last.calibration_sets = 5;
+  none.kind = "none";
+  EXPECT_GT(RowColour(first, 5)[0], RowColour(last, 5)[0]);
+  EXPECT_NE(RowColour(none, 5), RowColour(last, 5));
 }
 
 TEST_F(ExperimentTest, ConfigErrorsNameTheKey) {

@@ -8,8 +8,6 @@
 
 #include "test_support.h"
 #include "vprfilter/core/error.h"
-#include "vprfilter/importers/caffe_importer.h"
-#include "vprfilter/network/random_weights.h"
 
 namespace vprfilter {
 namespace {
@@ -35,12 +33,12 @@ std::string WriteFile(const std::filesystem::path& path, const std::string& cont
 class ModelIdentityTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    prototxt_ = WriteFile(dir_ / "tiny.prototxt", kPrototxt);
-    for (uint64_t seed : {1, 2}) {
-      NetworkDef def = ImportCaffePrototxt(prototxt_);
-      FillRandomWeights(def, seed);
-      weights_[seed - 1] = (dir_ / ("tiny" + std::to_string(seed) + ".caffemodel")).string();
-      WriteCaffeModel(def, weights_[seed - 1]);
+    for (uint64_t seed : {1, 2}) {  // the same network with two different random weights
+      const std::filesystem::path dir = dir_ / ("seed" + std::to_string(seed));
+      std::filesystem::create_directory(dir);
+      const testing::TinyModelFiles files = testing::WriteRandomCaffeModel(dir, kPrototxt, seed);
+      prototxt_ = files.prototxt;
+      weights_[seed - 1] = files.weights;
     }
   }
   Model Load(int which) {
@@ -87,7 +85,7 @@ TEST_F(ModelIdentityTest, CaffeModelHasModelAndWeightsFiles) {
   EXPECT_EQ(identity.files[0].file_name, "tiny.prototxt");
   EXPECT_EQ(identity.files[0].role, "model");
   EXPECT_EQ(identity.files[0].sha256, Sha256OfFile(prototxt_));
-  EXPECT_EQ(identity.files[1].file_name, "tiny1.caffemodel");
+  EXPECT_EQ(identity.files[1].file_name, "tiny.caffemodel");
   EXPECT_EQ(identity.files[1].role, "weights");
   EXPECT_EQ(WeightsSha256(identity), Sha256OfFile(weights_[0]));
 }
@@ -119,8 +117,9 @@ TEST_F(ModelIdentityTest, FilterForOtherWeightsIsRefusedUnlessForced) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_THAT(e.what(), HasSubstr("calibrated.json"));
-    EXPECT_THAT(e.what(), HasSubstr("tiny1.caffemodel"));
-    EXPECT_THAT(e.what(), HasSubstr("tiny2.caffemodel"));
+    // Both weights are named tiny.caffemodel: the message tells them apart by their hashes.
+    EXPECT_THAT(e.what(), HasSubstr(Sha256OfFile(weights_[0])));
+    EXPECT_THAT(e.what(), HasSubstr(Sha256OfFile(weights_[1])));
     EXPECT_THAT(e.what(), HasSubstr("--force"));
   }
   ::testing::internal::CaptureStderr();

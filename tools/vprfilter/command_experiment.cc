@@ -1,4 +1,5 @@
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "commands.h"
 #include "vprfilter/core/error.h"
@@ -21,13 +22,13 @@ void RunExperimentCommand(const ExperimentFlags& f) {
   options.cache.enabled = !f.no_cache;
   options.quiet = f.quiet;
   options.network.num_threads = f.threads;
-  const std::vector<ExperimentRow> rows = RunExperiment(config, options);
+  const ExperimentResult result = RunExperiment(config, options);
   fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
              "maps", "maxF1 pap", "floor", "R@1", "AUPRC");
   auto number = [](const nlohmann::json& v) {
     return v.is_number() ? fmt::format("{:.4f}", v.get<double>()) : std::string("n/a");
   };
-  for (const ExperimentRow& r : rows) {
+  for (const ExperimentRow& r : result.rows) {
     const std::string configuration =
         r.kind == "none" ? "no filter"
         : r.kind == "calibration-count"
@@ -39,7 +40,7 @@ void RunExperimentCommand(const ExperimentFlags& f) {
                number(r.metrics.value("recall_at_1", nlohmann::json())),
                number(r.metrics.value("auprc", nlohmann::json())));
   }
-  fmt::print("wrote {}/results.md, results.csv, results.json, max_f1.png\n", f.out);
+  fmt::print("wrote in {}: {}, reports/, filters/\n", f.out, fmt::join(result.files, ", "));
 }
 
 }  // namespace
@@ -50,7 +51,8 @@ void RegisterExperiment(CLI::App& app) {
       "The paper's experiment grid on one dataset from a JSON config (docs/experiment.md)");
   auto f = std::make_shared<ExperimentFlags>();
   c->add_option("CONFIG", f->config, "Experiment config (JSON)")->required();
-  c->add_option("--out", f->out, "Output folder (tables, chart, calibrated filters)")->required();
+  c->add_option("--out", f->out, "Output folder (tables, charts, reports, calibrated filters)")
+      ->required();
   c->add_option("--cache-dir", f->cache_dir,
                 "Descriptor cache (default ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter)");
   c->add_flag("--no-cache", f->no_cache, "Neither read nor write the descriptor cache");

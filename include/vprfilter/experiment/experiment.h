@@ -26,7 +26,7 @@ struct ExperimentConfig {
   std::vector<std::string> extraction_layers;  // "extraction_layers"
   std::vector<std::string> filter_layers;      // "filter_layers" (early layers; used before E)
   bool same_layer = true;                      // "same_layer": also F = E
-  std::vector<int64_t> calibration_counts;     // "calibration_counts": sweep for the first pair
+  std::vector<int64_t> calibration_counts;     // "calibration_counts": sweep per extraction layer
   bool random_control = true;                  // "random_control": a random filter per early one
   uint64_t random_seed = 1;                    // "random_seed"
   int64_t describe_batch = 16;                 // "describe_batch"
@@ -51,9 +51,14 @@ struct ExperimentOptions {
   NetworkOptions network;
 };
 
-// Runs the grid, writes out_dir/results.{md,csv,json}, out_dir/max_f1.png and the calibrated
-// filters in out_dir/filters/ (reused by a later run with the same options), and returns the rows.
-std::vector<ExperimentRow> RunExperiment(const ExperimentConfig& config,
-                                         const ExperimentOptions& options);
+struct ExperimentResult {
+  std::vector<ExperimentRow> rows;  // per extraction layer: grid rows, then its sweep
+  std::vector<std::string> files;   // tables and charts written, relative to out_dir
+};
+
+// Runs the grid, writes out_dir/results.{md,csv,json}, the bar charts (max_f1.png,
+// max_f1_<E>.png, calibration_count.png), per filter a report in out_dir/reports/, and the
+// calibrated filters in out_dir/filters/ (reused by a later run with the same options).
+ExperimentResult RunExperiment(const ExperimentConfig& config, const ExperimentOptions& options);
 
 }  // namespace vprfilter
