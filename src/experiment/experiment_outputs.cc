@@ -28,15 +28,16 @@ std::string Number(const json& value) {
   return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
 }
 
-std::string Configuration(const ExperimentRow& r) {
+}  // namespace
+
+std::string ConfigurationName(const ExperimentRow& r) {
   if (r.kind == "none") return "no filter";
   if (r.kind == "calibration-count") {
-    return fmt::format("{} filter, {} sets", r.filter_layer, r.calibration_sets);
+    return fmt::format("{} filter, {} set{}", r.filter_layer, r.calibration_sets,
+                       r.calibration_sets == 1 ? "" : "s");
   }
   return fmt::format("{} {}", r.kind, r.filter_layer);
 }
-
-}  // namespace
 
 std::string FileSafe(std::string name) {
   for (char& ch : name) {
@@ -66,7 +67,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   csv += "\n";
   json all = json::array();
   for (const ExperimentRow& r : rows) {
-    md += fmt::format("| {} | {} | {} |", r.extraction_layer, Configuration(r), r.maps_removed);
+    md += fmt::format("| {} | {} | {} |", r.extraction_layer, ConfigurationName(r), r.maps_removed);
     csv += fmt::format("{},{},{},{},{}", r.extraction_layer, r.kind, r.filter_layer, r.maps_removed,
                        r.calibration_sets);
     for (const auto& [key, header] : kColumns) {

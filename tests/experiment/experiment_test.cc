@@ -93,6 +93,10 @@ TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
   EXPECT_EQ(rows[2].filter_layer, "relu1");
   EXPECT_EQ(rows[3].maps_removed, rows[2].maps_removed);  // the random control's size
   EXPECT_EQ(rows[4].calibration_sets, 1);
+  EXPECT_EQ(ConfigurationName(rows[0]), "no filter");
+  EXPECT_EQ(ConfigurationName(rows[2]), "early relu1");
+  EXPECT_EQ(ConfigurationName(rows[4]), "relu1 filter, 1 set");
+  EXPECT_EQ(ConfigurationName(rows[5]), "relu1 filter, 3 sets");
   EXPECT_EQ(rows[5].maps_removed, rows[2].maps_removed);  // all 3 sets = the early filter
   for (const auto& r : rows) {
     EXPECT_TRUE(r.metrics.contains("max_f1_paper"));

@@ -29,13 +29,9 @@ void RunExperimentCommand(const ExperimentFlags& f) {
     return v.is_number() ? fmt::format("{:.4f}", v.get<double>()) : std::string("n/a");
   };
   for (const ExperimentRow& r : result.rows) {
-    const std::string configuration =
-        r.kind == "none" ? "no filter"
-        : r.kind == "calibration-count"
-            ? fmt::format("{} filter, {} sets", r.filter_layer, r.calibration_sets)
-            : r.kind + " " + r.filter_layer;
-    fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", r.extraction_layer, configuration,
-               r.maps_removed, number(r.metrics.value("max_f1_paper", nlohmann::json())),
+    fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", r.extraction_layer,
+               ConfigurationName(r), r.maps_removed,
+               number(r.metrics.value("max_f1_paper", nlohmann::json())),
                number(r.metrics.value("f1_floor", nlohmann::json())),
                number(r.metrics.value("recall_at_1", nlohmann::json())),
                number(r.metrics.value("auprc", nlohmann::json())));

@@ -44,6 +44,10 @@ struct ExperimentRow {
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
 };
 
+// The row's configuration as the tables name it: "no filter", "early fire3/concat",
+// "fire2/concat filter, 1 set", ...
+std::string ConfigurationName(const ExperimentRow& row);
+
 struct ExperimentOptions {
   std::string out_dir;
   DescriptorCacheOptions cache;
