@@ -4,8 +4,8 @@
 # paper's experiment (configs/gardens_point_short.json): reference day_left, query night_right,
 # a filter calibrated at fire3/concat on queries 20, 60, 100, 140, 180, descriptors at fire9/concat,
 # tested on the other 195 queries with a +-3 frame tolerance; no filter vs calibrated vs random.
-# About 8 minutes on 2 cores the first time (the calibration); a second run reuses the filter and
-# the cached descriptors.
+# On 2 cores the first run builds (about 7 minutes) and calibrates (4 to 8 minutes); a second run
+# reuses the filter and the cached descriptors.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 shared=${VPRFILTER_SHARED:-$root/../shared}
