@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <map>
 
 #include <opencv2/imgproc.hpp>
 
@@ -24,25 +23,21 @@ double MaxF1(const ExperimentRow& row) {
   return v.is_number() ? v.get<double>() : std::nan("");
 }
 
-std::string RowLabel(const ExperimentRow& r) {
-  if (r.kind == "none") return "no filter";
-  if (r.kind == "same-layer") return "same layer";
-  if (r.kind == "calibration-count") {
-    return fmt::format("{} set{}", r.calibration_sets, r.calibration_sets == 1 ? "" : "s");
+// In a chart of one extraction layer or one sweep the layer names that every bar shares are left
+// out of the labels; the overview chart labels bars as the tables do.
+Bar RowBar(const ExperimentRow& r, int64_t max_sets, bool short_label) {
+  std::string label = ConfigurationName(r);
+  if (short_label && r.kind == "same-layer") label = "same layer";
+  if (short_label && r.kind == "calibration-count") {
+    label = fmt::format("{} set{}", r.calibration_sets, r.calibration_sets == 1 ? "" : "s");
   }
-  return fmt::format("{} {}", r.kind, r.filter_layer);
-}
-
-Bar RowBar(const ExperimentRow& r, int64_t max_sets, bool with_layer) {
-  std::string label = RowLabel(r);
-  if (with_layer && r.kind == "calibration-count") label = r.filter_layer + ", " + label;
   return {label, MaxF1(r), RowColour(r, max_sets)};
 }
 
 // Groups in the order their extraction layer first appears in `rows`.
 std::vector<BarGroup> ByExtractionLayer(const std::vector<ExperimentRow>& rows,
                                         const std::vector<std::string>& kinds, int64_t max_sets,
-                                        bool with_layer) {
+                                        bool short_labels) {
   std::vector<BarGroup> groups;
   for (const ExperimentRow& r : rows) {
     if (std::find(kinds.begin(), kinds.end(), r.kind) == kinds.end()) continue;
@@ -52,7 +47,7 @@ std::vector<BarGroup> ByExtractionLayer(const std::vector<ExperimentRow>& rows,
       groups.push_back({r.extraction_layer, {}});
       group = groups.end() - 1;
     }
-    group->bars.push_back(RowBar(r, max_sets, with_layer));
+    group->bars.push_back(RowBar(r, max_sets, short_labels));
   }
   return groups;
 }
@@ -140,23 +135,24 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
 
   write({"max F1 (paper) of every configuration", axis,
          ByExtractionLayer(rows, {"none", "same-layer", "early", "random", "calibration-count"},
-                           max_sets, true)},
+                           max_sets, false)},
         "max_f1.png");
   for (const BarGroup& g :
-       ByExtractionLayer(rows, {"none", "same-layer", "early", "random"}, max_sets, false)) {
+       ByExtractionLayer(rows, {"none", "same-layer", "early", "random"}, max_sets, true)) {
     write({fmt::format("max F1 (paper), descriptors from {}", g.label), axis, {g}},
           fmt::format("max_f1_{}.png", FileSafe(g.label)));
   }
   // The sweep's groups, each led by its extraction layer's unfiltered baseline.
-  std::vector<BarGroup> sweep = ByExtractionLayer(rows, {"calibration-count"}, max_sets, false);
+  std::vector<BarGroup> sweep = ByExtractionLayer(rows, {"calibration-count"}, max_sets, true);
   for (BarGroup& g : sweep) {
     const auto baseline = std::find_if(rows.begin(), rows.end(), [&](const ExperimentRow& r) {
       return r.kind == "none" && r.extraction_layer == g.label;
     });
+    // Exists: the group was made from such rows.
     const auto filter = std::find_if(rows.begin(), rows.end(), [&](const ExperimentRow& r) {
       return r.kind == "calibration-count" && r.extraction_layer == g.label;
     });
-    if (baseline != rows.end()) g.bars.insert(g.bars.begin(), RowBar(*baseline, max_sets, false));
+    if (baseline != rows.end()) g.bars.insert(g.bars.begin(), RowBar(*baseline, max_sets, true));
     g.label = fmt::format("{} (filter {})", g.label, filter->filter_layer);
   }
   write({"max F1 (paper) against calibration sets", axis, sweep}, "calibration_count.png");
