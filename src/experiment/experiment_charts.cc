@@ -28,9 +28,7 @@ double MaxF1(const ExperimentRow& row) {
 Bar RowBar(const ExperimentRow& r, int64_t max_sets, bool short_label) {
   std::string label = ConfigurationName(r);
   if (short_label && r.kind == "same-layer") label = "same layer";
-  if (short_label && r.kind == "calibration-count") {
-    label = fmt::format("{} set{}", r.calibration_sets, r.calibration_sets == 1 ? "" : "s");
-  }
+  if (short_label && r.kind == "calibration-count") label = SetCount(r.calibration_sets);
   return {label, MaxF1(r), RowColour(r, max_sets)};
 }
 

@@ -30,11 +30,12 @@ std::string Number(const json& value) {
 
 }  // namespace
 
+std::string SetCount(int64_t sets) { return fmt::format("{} set{}", sets, sets == 1 ? "" : "s"); }
+
 std::string ConfigurationName(const ExperimentRow& r) {
   if (r.kind == "none") return "no filter";
   if (r.kind == "calibration-count") {
-    return fmt::format("{} filter, {} set{}", r.filter_layer, r.calibration_sets,
-                       r.calibration_sets == 1 ? "" : "s");
+    return fmt::format("{} filter, {}", r.filter_layer, SetCount(r.calibration_sets));
   }
   return fmt::format("{} {}", r.kind, r.filter_layer);
 }

@@ -9,6 +9,9 @@
 
 namespace vprfilter {
 
+// "1 set", "3 sets".
+std::string SetCount(int64_t sets);
+
 // `name` with every character other than [A-Za-z0-9_-] replaced by '_' (layer names in file names).
 std::string FileSafe(std::string name);
 
