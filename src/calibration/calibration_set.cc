@@ -81,7 +81,7 @@ void CheckReferenceInRange(int64_t reference, int64_t num_references, const std:
   }
 }
 
-// The hard negative of SPEC 4: d + offset, or d - offset when that is past the end.
+// The hard negative of method.md §4: d + offset, or d - offset when that is past the end.
 int64_t HardNegative(int64_t query, int64_t reference, int64_t offset, int64_t num_references) {
   if (offset < num_references - reference) return reference + offset;
   if (reference >= offset) return reference - offset;

@@ -1,6 +1,6 @@
 #pragma once
 
-// Internal: the greedy loop of SPEC section 4, independent of how candidates are evaluated.
+// Internal: the greedy loop of method.md section 4, independent of how candidates are evaluated.
 
 #include <cstdint>
 #include <vector>

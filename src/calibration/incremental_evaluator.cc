@@ -1,5 +1,5 @@
-// The incremental candidate evaluation (SPEC section 10): F -> per-channel layers [-> LRN] -> C1.
-// Zeroing channel j of F changes only channel j of the chain's output (or the LRN window around
+// The incremental candidate evaluation (method.md section 10): F -> per-channel layers [-> LRN] ->
+// C1. Zeroing channel j of F changes only channel j of the chain's output (or the LRN window around
 // j), and C1 is linear in its input channels, so
 //   C1(R + {j}) = C1(R) + conv(delta_j, W1[:, window(j)])      (no bias)
 // with delta_j the change of those few input channels. C1(R) is computed once per iteration; per

@@ -1,4 +1,4 @@
-// Readers of explicit ground-truth matrices and lists: .mat, .npy and CSV (SPEC section 8).
+// Readers of explicit ground-truth matrices and lists: .mat, .npy and CSV (method.md section 8).
 #include <matio.h>
 
 #include <cmath>

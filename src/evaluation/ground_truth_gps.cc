@@ -1,4 +1,4 @@
-// Ground truth from positions within a radius (SPEC section 8).
+// Ground truth from positions within a radius (method.md section 8).
 #include <algorithm>
 #include <cmath>
 #include <numeric>

@@ -60,7 +60,7 @@ std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int
       const float* row = distances.data() + q * refs;
       QueryMatch& m = matches[q];
       m.query = q;
-      // min_element returns the first minimum: ties go to the lowest index, as the SPEC says.
+      // min_element returns the first minimum: ties go to the lowest index, as docs/method.md says.
       m.best = std::min_element(row, row + refs) - row;
       m.distance = row[m.best];
       m.quality = Quality(row, refs, m.best, window);

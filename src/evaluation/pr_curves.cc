@@ -1,5 +1,5 @@
-// Precision-recall curves of SPEC section 7: the paper's (quality threshold) and the standard one
-// (similarity threshold).
+// Precision-recall curves of method.md section 7: the paper's (quality threshold) and the standard
+// one (similarity threshold).
 #include <algorithm>
 #include <cmath>
 #include <numeric>

@@ -89,7 +89,7 @@ void WriteReport(const std::string& dir, const ReportInputs& inputs) {
   if (inputs.heatmap_before.has_value()) {
     add("filter_heatmap.png",
         "extraction-layer arg-max positions of the maps whose peak exceeds the mean peak, before "
-        "and after filtering (SPEC 9)",
+        "and after filtering (method.md §9)",
         report::DrawHeatmaps(*inputs.heatmap_before, *inputs.heatmap_after));
   }
   const nlohmann::json summary =

@@ -1,4 +1,5 @@
-// The image pictures of a report: the distance matrix, match examples and the SPEC 9 heat maps.
+// The image pictures of a report: the distance matrix, match examples and the method.md §9 heat
+// maps.
 
 #include <algorithm>
 #include <cmath>

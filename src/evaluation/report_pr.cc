@@ -1,5 +1,5 @@
-// The PR pictures of a report (SPEC 7): the paper's curve with the authors' fixed thresholds, and
-// the standard curve with its AUPRC.
+// The PR pictures of a report (method.md §7): the paper's curve with the authors' fixed thresholds,
+// and the standard curve with its AUPRC.
 
 #include <cmath>
 

@@ -172,8 +172,8 @@ class ExperimentRunner {
     return row;
   }
 
-  // DIR/reports/<E>__<kind>_<F>/: the evaluation pictures, report.html, and the SPEC 9 heat maps
-  // of E's arg-max positions over the test queries without and with the filter.
+  // DIR/reports/<E>__<kind>_<F>/: the evaluation pictures, report.html, and the method.md §9 heat
+  // maps of E's arg-max positions over the test queries without and with the filter.
   void WriteRowReport(const ExperimentRow& row, const FeatureMapFilter& filter,
                       const EvaluationReport& report, const Tensor& distances,
                       const std::vector<QueryMatch>& matches) {

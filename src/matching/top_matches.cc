@@ -13,8 +13,8 @@
 namespace vprfilter {
 namespace {
 
-// (distance, reference): ordering pairs lexicographically gives the SPEC's tie rule (lower index
-// first), so a max-heap of them has the worst kept candidate on top.
+// (distance, reference): ordering pairs lexicographically gives the method.md's tie rule (lower
+// index first), so a max-heap of them has the worst kept candidate on top.
 using Candidate = std::pair<float, int64_t>;
 
 struct QueryState {

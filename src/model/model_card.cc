@@ -113,7 +113,7 @@ PreprocessOptions ReadPreprocessing(const json& object, ModelFormat format,
   o.width = f.PositiveInt(f.Require("width", "network input width in pixels"), "width");
   o.height = f.PositiveInt(f.Require("height", "network input height in pixels"), "height");
 
-  // Defaults as for a bare model file (SPEC section 1): BGR for Caffe, RGB for ONNX.
+  // Defaults as for a bare model file (method.md section 1): BGR for Caffe, RGB for ONNX.
   o.channel_order = format == ModelFormat::kCaffe ? ChannelOrder::kBGR : ChannelOrder::kRGB;
   if (const json* v = f.Find("channel_order")) {
     const std::string s = f.String(*v, "channel_order");

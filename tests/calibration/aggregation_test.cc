@@ -35,8 +35,8 @@ TEST(AggregationTest, RejectsBrokenSelections) {
   }
 }
 
-// SPEC 5: strictly greater than 0.66 N. With N = 50, 33 votes (exactly 0.66 x 50) stay, 34 go: the
-// authors' shipped Nordland file gives 64 maps this way, 68 with ">=".
+// method.md §5: strictly greater than 0.66 N. With N = 50, 33 votes (exactly 0.66 x 50) stay, 34
+// go: the authors' shipped Nordland file gives 64 maps this way, 68 with ">=".
 TEST(AggregationTest, ThresholdIsStrict) {
   std::vector<int64_t> votes = {33, 34, 0, 50, 32};
   EXPECT_THAT(ChannelsAboveVote(votes, 50), ElementsAre(1, 3));

@@ -1,5 +1,5 @@
 // The fast search selects what the naive one (the whole network for every candidate) selects, with
-// the same objective values (SPEC section 4, "Exactness"), for every evaluation strategy.
+// the same objective values (method.md section 4, "Exactness"), for every evaluation strategy.
 
 #include "vprfilter/calibration/filter_search.h"
 

@@ -99,7 +99,7 @@ TEST(MatFilterImportTest, AuthorsNordlandFilterGivesTheir64Maps) {
 TEST(MatFilterImportTest, ThresholdAndLayerNamesAreOptions) {
   VPRFILTER_REQUIRE_SHARED(kNordlandMat);
   MatFilterImportOptions options;
-  // vote > 32, i.e. the paper text's "at least 66 %" (>= 33): 68 maps (SPEC 5).
+  // vote > 32, i.e. the paper text's "at least 66 %" (>= 33): 68 maps (method.md §5).
   options.vote_threshold = 0.64;
   options.filter_layer = "conv2";
   options.extract_layer = "conv5";

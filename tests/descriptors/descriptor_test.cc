@@ -14,7 +14,7 @@ namespace {
 
 using ::testing::ElementsAre;
 
-// Straightforward reference: the SPEC's regions written out with explicit bounds.
+// Straightforward reference: the method.md's regions written out with explicit bounds.
 std::vector<float> ReferenceDescriptor(const float* maps, int64_t c, int64_t h, int64_t w) {
   const int64_t h2 = (h + 1) / 2, w2 = (w + 1) / 2;
   const int64_t bounds[5][4] = {

@@ -13,7 +13,7 @@ namespace {
 
 using ::testing::ElementsAre;
 
-// SPEC section 6 written out literally (the O vector, then its maximum outside the window), to
+// method.md section 6 written out literally (the O vector, then its maximum outside the window), to
 // check the implementation's shortcut through the raw distances.
 double LiteralQuality(const std::vector<float>& d, int64_t window) {
   const double max_d = *std::max_element(d.begin(), d.end());

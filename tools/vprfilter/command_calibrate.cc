@@ -118,7 +118,7 @@ void RunCalibrate(const CalibrateFlags& f) {
 void RegisterCalibrate(CLI::App& app) {
   auto* c = app.add_subcommand("calibrate",
                                "Learn which feature maps of an early layer to remove (greedy "
-                               "triplet-loss search, SPEC 4-5)");
+                               "triplet-loss search, method.md §4-5)");
   auto f = std::make_shared<CalibrateFlags>();
   AddModelFlags(*c, f->model);
   c->add_option("--filter-layer", f->filter_layer, "Layer whose maps are removed (F)")->required();

@@ -54,7 +54,7 @@ void RunDescribe(const DescribeFlags& f) {
 
 void RegisterDescribe(CLI::App& app) {
   auto* command = app.add_subcommand(
-      "describe", "Describe the images of a folder at one layer (SPEC section 2) into a .npy");
+      "describe", "Describe the images of a folder at one layer (method.md section 2) into a .npy");
   auto f = std::make_shared<DescribeFlags>();
   AddModelFlags(*command, f->model);
   command->add_option("--layer", f->layer, "Extraction layer name (see `vprfilter info`)")

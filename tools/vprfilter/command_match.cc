@@ -1,5 +1,5 @@
-// vprfilter match: describe a reference and a query folder, match every query (SPEC 6) and, with a
-// ground truth, evaluate (SPEC 7). Outputs in --out DIR, see docs/cli.md.
+// vprfilter match: describe a reference and a query folder, match every query (method.md §6) and,
+// with a ground truth, evaluate (method.md §7). Outputs in --out DIR, see docs/cli.md.
 
 #include <filesystem>
 
@@ -136,10 +136,10 @@ void RunMatch(const MatchFlags& f) {
 }  // namespace
 
 void RegisterMatch(CLI::App& app) {
-  auto* command = app.add_subcommand(
-      "match",
-      "Describe a reference and a query folder, match each query (SPEC 6) and evaluate with a "
-      "ground truth (SPEC 7)");
+  auto* command = app.add_subcommand("match",
+                                     "Describe a reference and a query folder, match each query "
+                                     "(method.md §6) and evaluate with a "
+                                     "ground truth (method.md §7)");
   auto f = std::make_shared<MatchFlags>();
   AddModelFlags(*command, f->model);
   command->add_option("--layer", f->layer, "Extraction layer name (see `vprfilter info`)")

@@ -1,7 +1,7 @@
 #pragma once
 
-// The ground-truth flags shared by `match` and `evaluate` (SPEC 8), plus --window and --queries,
-// which only make sense together with them.
+// The ground-truth flags shared by `match` and `evaluate` (method.md §8), plus --window and
+// --queries, which only make sense together with them.
 
 #include <cstdint>
 #include <optional>
@@ -26,7 +26,7 @@ struct GroundTruthFlags {
   CLI::Option *tolerance_option = nullptr, *radius_option = nullptr, *window_option = nullptr;
 
   bool HasGroundTruth() const;
-  // --window, else the frame tolerance, else 10 (the authors' value; SPEC 8).
+  // --window, else the frame tolerance, else 10 (the authors' value; method.md §8).
   int64_t Window() const;
   // The original query indices evaluated, in order: --queries, else 0..num_queries-1. Error naming
   // --queries when an index is >= num_queries.
@@ -34,7 +34,7 @@ struct GroundTruthFlags {
   // The ground truth over all num_references x num_queries (shape checked, Error naming the file or
   // flag), restricted to `query_indices`; nullopt when no source was given. Also Error for more
   // than one source or --radius without --gt-gps. Always warns on stderr naming the queries
-  // (original indices) without any true match: they change what the metrics mean (SPEC 7).
+  // (original indices) without any true match: they change what the metrics mean (method.md §7).
   std::optional<GroundTruth> Load(int64_t num_references, int64_t num_queries,
                                   const std::vector<int64_t>& query_indices) const;
   // {"ground_truth": {...source...}, "window": w, "queries": "S:T:E" or "all",

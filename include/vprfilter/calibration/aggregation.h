@@ -1,7 +1,8 @@
 #pragma once
 
-// Aggregation over calibration sets (SPEC section 5): a channel's vote is the number of sets whose
-// selection removed it; the final filter removes the channels with more than threshold x N votes.
+// Aggregation over calibration sets (method.md section 5): a channel's vote is the number of sets
+// whose selection removed it; the final filter removes the channels with more than threshold x N
+// votes.
 
 #include <cstdint>
 #include <vector>

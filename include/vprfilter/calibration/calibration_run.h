@@ -11,7 +11,7 @@
 
 namespace vprfilter {
 
-// A whole calibration: the search on every set, votes, the final filter (SPEC sections 4-5).
+// A whole calibration: the search on every set, votes, the final filter (method.md sections 4-5).
 struct CalibrationRunOptions {
   SearchOptions search;
   std::vector<CalibrationSet> sets;

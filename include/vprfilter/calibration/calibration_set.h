@@ -1,8 +1,8 @@
 #pragma once
 
-// Construction of calibration sets (SPEC section 4): which query, reference and negative images
-// each greedy search uses. The exact procedure, including the random draws, is written down in
-// docs/calibration_sets.md so that another implementation can reproduce the sets bit for bit.
+// Construction of calibration sets (method.md section 4): which query, reference and negative
+// images each greedy search uses. The exact procedure, including the random draws, is written down
+// in docs/calibration_sets.md so that another implementation can reproduce the sets bit for bit.
 
 #include <cstdint>
 #include <map>

@@ -5,8 +5,8 @@
 
 namespace vprfilter {
 
-// One calibration set (SPEC section 4): a query image, its matching reference and the negatives,
-// as 0-based indices into the natural-sorted query and reference folders.
+// One calibration set (method.md section 4): a query image, its matching reference and the
+// negatives, as 0-based indices into the natural-sorted query and reference folders.
 struct CalibrationSet {
   int64_t query = 0;
   int64_t reference = 0;

@@ -15,7 +15,7 @@ enum class ScoreMode {
 };
 ScoreMode ParseScoreMode(const std::string& text);  // "true" | "reference"
 
-// The greedy search of SPEC section 4 for one calibration set.
+// The greedy search of method.md section 4 for one calibration set.
 struct SearchOptions {
   std::string filter_layer;   // F (required)
   std::string extract_layer;  // E (required): F itself or a later layer

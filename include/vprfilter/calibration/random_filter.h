@@ -1,6 +1,6 @@
 #pragma once
 
-// The random control filter (issue #3, SPEC section 9): as many maps as a calibrated filter
+// The random control filter (issue #3, method.md section 9): as many maps as a calibrated filter
 // removes, from the same layer, chosen uniformly at random. It should do worse than the calibrated
 // filter; if it does not, the calibration found nothing the count alone does not explain.
 

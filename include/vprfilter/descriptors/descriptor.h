@@ -6,7 +6,7 @@
 
 namespace vprfilter {
 
-// The place descriptor of SPEC section 2, computed from one extraction layer's output.
+// The place descriptor of method.md section 2, computed from one extraction layer's output.
 //
 // For a conv output N x C x H x W (H x W > 1): per channel, the maxima of five regions, the whole
 // map and four overlapping quadrants with h2 = ceil(H/2), w2 = ceil(W/2):

@@ -7,7 +7,7 @@
 
 namespace vprfilter {
 
-// The reference x query "same place" relation (SPEC section 8). Stored per query as the sorted
+// The reference x query "same place" relation (method.md section 8). Stored per query as the sorted
 // list of true reference indices (compressed sparse columns), because real ground truths are bands
 // or small neighbourhoods: 2000 references x 100000 queries costs only the true entries.
 class GroundTruth {

@@ -9,9 +9,10 @@
 
 namespace vprfilter {
 
-// Metrics of SPEC section 7; the formulas are in docs/metrics.md. `matches[i]` must be query i of
-// `truth` (matches.size() == truth.num_queries(), matches[i].query == i); Error otherwise, or when
-// a best match lies outside the ground truth's references. A value that is 0/0 is NaN (JSON null).
+// Metrics of method.md section 7; the formulas are in docs/metrics.md. `matches[i]` must be query i
+// of `truth` (matches.size() == truth.num_queries(), matches[i].query == i); Error otherwise, or
+// when a best match lies outside the ground truth's references. A value that is 0/0 is NaN (JSON
+// null).
 
 // One point of a precision-recall curve. precision is NaN when nothing is accepted (0/0), recall is
 // NaN when its denominator is 0; such points stay in the curve but never count for max F1.
@@ -28,7 +29,7 @@ struct PrCurve {
   double max_f1_threshold = 0;  // first threshold (in curve order) reaching max_f1
 };
 
-// The authors' fixed quality thresholds (SPEC section 7, copied verbatim).
+// The authors' fixed quality thresholds (method.md section 7, copied verbatim).
 const std::vector<double>& AuthorsQualityThresholds();
 
 // Paper PR: accept a query when quality <= t; TP = accepted and (best, query) true, FP = accepted

@@ -7,7 +7,7 @@
 
 namespace vprfilter {
 
-// The single-frame place recognition result of one query (SPEC section 6).
+// The single-frame place recognition result of one query (method.md section 6).
 struct QueryMatch {
   int64_t query = 0;         // row of the distance matrix
   int64_t best = 0;          // reference with the lowest distance (ties: lowest index)
@@ -16,7 +16,7 @@ struct QueryMatch {
   double quality = 0;        // log(O_m) / log(O2) in [0, 1]; lower = more confident
 };
 
-// The paper's normalisation constants (SPEC section 6).
+// The paper's normalisation constants (method.md section 6).
 inline constexpr double kQualityEps = 0.001;
 inline constexpr double kQualityFloor = 0.1;  // normalised scores below it become eps
 inline constexpr double kQualityBest = 0.999;

@@ -13,7 +13,7 @@
 
 namespace vprfilter {
 
-// What a report shows (SPEC 7, 9): everything is optional but the metrics.
+// What a report shows (method.md §7, 9): everything is optional but the metrics.
 struct ReportInputs {
   std::string title;
   nlohmann::json summary;  // the summary.json object (metrics and protocol)
@@ -23,13 +23,14 @@ struct ReportInputs {
   const GroundTruth* truth = nullptr;
   std::vector<std::string> query_images;  // per evaluated query (same order as matches)
   std::vector<std::string> reference_images;
-  // SPEC 9 filter visualisation, 13x13-style heat maps of the extraction layer's arg-max
+  // method.md §9 filter visualisation, 13x13-style heat maps of the extraction layer's arg-max
   // positions (maps whose peak exceeds the mean peak) before and after filtering, one image each.
   std::optional<Tensor> heatmap_before, heatmap_after;  // H x W counts
 };
 
-// SPEC 9: for one image's extraction-layer output (C x H x W), the H x W counts of the arg-max
-// positions of the maps whose peak exceeds the mean peak over all maps (ties: first position).
+// method.md §9: for one image's extraction-layer output (C x H x W), the H x W counts of the
+// arg-max positions of the maps whose peak exceeds the mean peak over all maps (ties: first
+// position).
 Tensor ArgmaxHeatmap(const Tensor& layer_output);
 
 // Writes into `dir`: pr_paper.png, pr_standard.png, distances.png, matches.png (query beside its

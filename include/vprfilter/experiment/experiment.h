@@ -10,7 +10,7 @@
 
 namespace vprfilter {
 
-// The paper's experiment grid on one dataset (SPEC section 9), read from a JSON config
+// The paper's experiment grid on one dataset (method.md section 9), read from a JSON config
 // (docs/experiment.md documents every key and default).
 struct ExperimentConfig {
   std::string name;

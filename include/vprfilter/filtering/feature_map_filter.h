@@ -10,8 +10,8 @@
 
 namespace vprfilter {
 
-// A feature map filter (SPEC section 3): the channels `removed_channels` of layer `filter_layer`'s
-// output are set to zero before the network continues. The JSON format is in
+// A feature map filter (method.md section 3): the channels `removed_channels` of layer
+// `filter_layer`'s output are set to zero before the network continues. The JSON format is in
 // docs/filter_format.md.
 struct FeatureMapFilter {
   std::string filter_layer;

@@ -8,7 +8,7 @@
 namespace vprfilter {
 
 // Cosine distances d = 1 - cos(q, r) between every query (rows of `queries`, Q x D) and every
-// reference (R x D): a Q x R matrix (SPEC section 6; no prior normalisation). Computed as one
+// reference (R x D): a Q x R matrix (method.md section 6; no prior normalisation). Computed as one
 // matrix product with oneDNN's sgemm. A zero-norm descriptor has distance 1 to everything;
 // `zero_norm_count`, if given, receives how many such descriptors there were.
 // 1 / ||row|| for every row of `rows` (N x D), 0 for a zero-norm row (counted in `zero_norms`).

@@ -1,9 +1,9 @@
 #pragma once
 
-// Matching that scales to large reference sets (SPEC 6, issue item 8): the cosine distances are
-// computed for one block of references at a time (one oneDNN sgemm per block) and each query keeps
-// only the candidates it needs, so only one Q x block distance block is ever held unless the full
-// matrix is asked for. We use blocked sgemm rather than FAISS: it is exact, needs no extra
+// Matching that scales to large reference sets (method.md §6, issue item 8): the cosine distances
+// are computed for one block of references at a time (one oneDNN sgemm per block) and each query
+// keeps only the candidates it needs, so only one Q x block distance block is ever held unless the
+// full matrix is asked for. We use blocked sgemm rather than FAISS: it is exact, needs no extra
 // dependency, and for a few hundred queries the product is compute-bound either way.
 
 #include <cstdint>
@@ -21,7 +21,7 @@ inline constexpr int64_t kDefaultReferenceBlock = 4096;
 
 struct TopMatchOptions {
   int64_t top_n = 20;  // nearest references kept per query (QueryMatch::top)
-  int64_t window = 0;  // quality exclusion window, reference frames (SPEC 6)
+  int64_t window = 0;  // quality exclusion window, reference frames (method.md §6)
   int64_t block_size = kDefaultReferenceBlock;
   bool keep_distances = false;  // also return the full Q x R matrix (costs Q x R floats)
 };

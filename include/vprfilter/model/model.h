@@ -12,8 +12,8 @@ namespace vprfilter {
 
 // What the user named: a model card (.json), an ONNX file, or a Caffe prototxt with its weights,
 // plus optional preprocessing settings. For a card the settings override the card's values; for a
-// bare model file they complete the defaults of SPEC section 1 (input size from the model, mean 0,
-// scale 1, std 1, BGR for Caffe, RGB for ONNX, lanczos resize, no crop).
+// bare model file they complete the defaults of method.md section 1 (input size from the model,
+// mean 0, scale 1, std 1, BGR for Caffe, RGB for ONNX, lanczos resize, no crop).
 struct ModelSource {
   std::string model;    // .json card, .onnx, or .prototxt
   std::string weights;  // .caffemodel (required for a bare .prototxt; overrides a card's)
