@@ -69,6 +69,8 @@ std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int
           order.begin(), order.begin() + top, order.end(),
           [row](int64_t a, int64_t b) { return row[a] < row[b] || (row[a] == row[b] && a < b); });
       m.top.assign(order.begin(), order.begin() + top);
+      m.top_distances.resize(top);
+      for (int64_t i = 0; i < top; ++i) m.top_distances[i] = row[m.top[i]];
     }
   }
   return matches;

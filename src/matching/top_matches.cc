@@ -118,7 +118,11 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
     m.distance = sorted.front().first;
     m.quality = Quality(states[q], sorted, options.window);
     m.top.reserve(top);
-    for (size_t i = 0; i < top; ++i) m.top.push_back(sorted[i].second);
+    m.top_distances.reserve(top);
+    for (size_t i = 0; i < top; ++i) {
+      m.top.push_back(sorted[i].second);
+      m.top_distances.push_back(sorted[i].first);
+    }
   }
   return result;
 }

@@ -1,0 +1,72 @@
+#pragma once
+
+// The batch matching pipeline behind `vprfilter match`: describe a reference and a query folder,
+// match every query (method.md §6), evaluate against a ground truth (method.md §7-8) and write
+// the output files (docs/cli.md, "match"). The CLI, the experiment and Python use this one path.
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "vprfilter/calibration/calibration_set.h"
+#include "vprfilter/core/callbacks.h"
+#include "vprfilter/evaluation/ground_truth_source.h"
+#include "vprfilter/evaluation/metrics.h"
+#include "vprfilter/facade/describer.h"
+#include "vprfilter/facade/place_database.h"
+#include "vprfilter/matching/top_matches.h"
+
+namespace vprfilter {
+
+// Progress of one stage ("describe references", "describe queries"): `done` of `total` items.
+using StageProgressCallback =
+    std::function<void(const std::string& stage, size_t done, size_t total)>;
+
+struct MatchPipelineOptions {
+  DescriberOptions describer;  // model, layer, filter, batch size, threads, cache
+  std::string reference_dir;   // reference image folder (natural sort order; required)
+  std::string query_dir;       // query image folder (natural sort order; required)
+  std::string out_dir;         // output folder (required; created after every check passed)
+  GroundTruthSource ground_truth;  // kNone: match only, no evaluation
+  // Quality window in reference frames; default DefaultQualityWindow(ground_truth).
+  std::optional<int64_t> window;
+  // Evaluate only these query indices (0-based, outputs keep this order); default all.
+  std::optional<IndexRange> queries;
+  int64_t top = 20;        // nearest references listed per query in matches.csv
+  bool top_only = false;   // blocked, constant memory; no distances.npy
+  bool report = false;     // also out_dir/report/ (needs a ground truth)
+  StageProgressCallback progress;
+  WarningCallback warning;  // e.g. queries without a true match, zero-norm descriptors
+
+  // Error naming the field for missing folders, top < 1, a negative window, or report without a
+  // ground truth.
+  void Check() const;
+};
+
+struct MatchPipelineResult {
+  std::vector<std::string> reference_images, query_images;  // query_images: the evaluated ones
+  std::vector<int64_t> query_indices;                        // original index of each query
+  TopMatchResult matches;
+  std::optional<EvaluationReport> evaluation;  // with a ground truth
+  nlohmann::json summary;                      // what summary.json holds
+};
+
+MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& options);
+
+// The matching and evaluation step shared by the pipeline and the experiment grid: matches the
+// queries against the database (keeping the full matrix when `keep_distances`) and, with a
+// ground truth over exactly these queries, evaluates. Warns (through `warning`) about zero-norm
+// descriptors.
+struct EvaluatedMatches {
+  TopMatchResult matches;
+  std::optional<EvaluationReport> evaluation;
+};
+EvaluatedMatches MatchAndEvaluate(const PlaceDatabase& database, const Tensor& queries,
+                                  const TopMatchOptions& options, const GroundTruth* truth,
+                                  const WarningCallback& warning = {});
+
+}  // namespace vprfilter

@@ -1,0 +1,89 @@
+#pragma once
+
+// PlaceDatabase: the reference descriptors of a map, one name per reference, and the identity
+// (model, preprocessing, layer, filter) they were computed with. Exact cosine search by blocked
+// matrix products; the results are exactly those of `vprfilter match` (method.md §6), ties
+// included. Saved to a versioned, checksummed file (docs/formats.md, "Place database").
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "vprfilter/core/tensor.h"
+#include "vprfilter/facade/describer.h"
+#include "vprfilter/matching/top_matches.h"
+
+namespace vprfilter {
+
+struct PlaceSearchOptions {
+  // Nearest references returned per query (fewer when the database is smaller).
+  int64_t k = 5;
+  // Quality exclusion window in reference frames (method.md §6); the authors' value.
+  int64_t window = 10;
+  // References per matrix-product block (memory: queries x block_size floats).
+  int64_t block_size = kDefaultReferenceBlock;
+
+  // Error naming the field for k < 1, window < 0 or block_size < 1.
+  void Check() const;
+};
+
+// Row-major results of a search of `num_queries` queries.
+struct PlaceSearchResult {
+  int64_t num_queries = 0;
+  int64_t k = 0;                  // min(PlaceSearchOptions::k, database size)
+  std::vector<float> distances;   // num_queries x k cosine distances, nearest first
+  std::vector<int64_t> indices;   // num_queries x k reference indices (ties: lower index first)
+  std::vector<double> quality;    // num_queries: the paper's quality of the best match
+  int64_t zero_norm_count = 0;    // zero-norm query or reference descriptors met
+};
+
+class PlaceDatabase {
+ public:
+  // An empty database of `dim`-long descriptors. The identity's dim, when set, must equal `dim`.
+  explicit PlaceDatabase(int64_t dim, DescriptorIdentity identity = {});
+  PlaceDatabase() = default;
+
+  // Appends `count` row-major descriptors (count x dim floats) with one name each; empty `names`
+  // names them by their index ("0", "1", ...). Error for a wrong name count or non-finite values.
+  void Add(const float* descriptors, int64_t count, const std::vector<std::string>& names = {});
+  void Add(const Tensor& descriptors, const std::vector<std::string>& names = {});
+
+  int64_t size() const { return static_cast<int64_t>(names_.size()); }
+  int64_t dim() const { return dim_; }
+  const std::vector<std::string>& names() const { return names_; }
+  const DescriptorIdentity& identity() const { return identity_; }
+  // size() x dim() descriptors, row-major.
+  const Tensor& descriptors() const { return descriptors_; }
+  // Free-form provenance saved with the database (image folder, tool version, ...).
+  nlohmann::json& metadata() { return metadata_; }
+  const nlohmann::json& metadata() const { return metadata_; }
+
+  // The k nearest references of each of `num_queries` row-major queries (num_queries x dim).
+  // Thread-safe (read-only). Error for an empty database or bad options.
+  PlaceSearchResult Search(const float* queries, int64_t num_queries,
+                           const PlaceSearchOptions& options = {}) const;
+  // The full per-query matches (best, quality, top list, optionally the whole distance matrix),
+  // exactly what `vprfilter match` computes.
+  TopMatchResult Match(const Tensor& queries, const TopMatchOptions& options) const;
+
+  // Error unless `describer` (a Describer's identity) equals this database's identity, naming the
+  // differing field; `what` names the database in the message (e.g. its file).
+  void CheckCompatible(const DescriptorIdentity& describer, const std::string& what) const;
+
+  // Writes the file atomically (temporary name, then rename). Error naming the file.
+  void Save(const std::string& path) const;
+  // Reads and verifies a file (magic, version, sizes before allocating, SHA-256 checksum). Error
+  // naming the file and what is wrong (truncated, tampered, unsupported version, ...).
+  static PlaceDatabase Load(const std::string& path);
+
+ private:
+  int64_t dim_ = 0;
+  DescriptorIdentity identity_;
+  Tensor descriptors_;
+  std::vector<std::string> names_;
+  nlohmann::json metadata_ = nlohmann::json::object();
+};
+
+}  // namespace vprfilter
