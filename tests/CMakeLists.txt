@@ -35,3 +35,8 @@ add_subdirectory(matching)
 add_subdirectory(evaluation)
 add_subdirectory(experiment)
 add_subdirectory(tools)
+
+# scripts/fetch_data.sh, tested offline (checksums and layout, with a file:// mirror built from the
+# shared data); the test exits 77, shown as skipped, when the shared data is missing.
+add_test(NAME fetch_data_script COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/fetch_data_test.sh)
+set_tests_properties(fetch_data_script PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
