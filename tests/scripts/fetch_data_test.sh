@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# shellcheck disable=SC2015  # "A && pass || fail": pass and fail always succeed
 # Offline test of scripts/fetch_data.sh: its checksum and layout logic, not the real download.
 # Builds a file:// mirror in a temporary folder, arranged like the publishers' URLs
 # (BASE/<owner>/<repo>/<commit>/<path>), from the shared data ($VPRFILTER_SHARED, default ../shared
@@ -125,7 +126,7 @@ tampered_sum=$(sha256sum "$image_src" | cut -d' ' -f1)
 cp "$model_src" "$tmp/model.net.orig"
 offset=$((26 * 4 + 4 * 7 + 3))  # the sign/exponent byte of codebook entry 7 of conv1
 byte=$(od -An -tu1 -j "$offset" -N1 "$model_src" | tr -d ' ')
-printf "\\x$(printf %02x $((byte ^ 0x40)))" | dd of="$model_src" bs=1 seek="$offset" conv=notrunc status=none
+printf '%b' "\\x$(printf %02x $((byte ^ 0x40)))" | dd of="$model_src" bs=1 seek="$offset" conv=notrunc status=none
 cmp -s "$model_src" "$tmp/model.net.orig" && fail "the compressed model was not changed"
 dest3="$tmp/dest3"
 run "$dest3"
