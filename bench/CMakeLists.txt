@@ -18,3 +18,8 @@ target_compile_options(evaluation_bench PRIVATE ${VPRFILTER_WARNINGS})
 add_executable(matching_bench matching_bench.cc)
 target_link_libraries(matching_bench PRIVATE vprfilter)
 target_compile_options(matching_bench PRIVATE ${VPRFILTER_WARNINGS})
+
+add_executable(localize_bench localize_bench.cc)
+target_link_libraries(localize_bench PRIVATE vprfilter_bench_support)
+target_compile_definitions(localize_bench PRIVATE VPRFILTER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_options(localize_bench PRIVATE ${VPRFILTER_WARNINGS})

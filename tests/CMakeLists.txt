@@ -35,6 +35,7 @@ add_subdirectory(matching)
 add_subdirectory(evaluation)
 add_subdirectory(experiment)
 add_subdirectory(tools)
+add_subdirectory(facade)
 
 # scripts/fetch_data.sh, tested offline (checksums and layout, with a file:// mirror built from the
 # shared data); the test exits 77, shown as skipped, when the shared data is missing.

@@ -13,5 +13,10 @@ target_compile_options(vprfilter_cli PRIVATE ${VPRFILTER_WARNINGS})
 target_sources(vprfilter_cli PRIVATE vprfilter/command_random_filter.cc
                                      vprfilter/command_import_filter.cc)
 # Matching and evaluation: shared ground-truth flags and output files.
-target_sources(vprfilter_cli PRIVATE vprfilter/command_match.cc vprfilter/ground_truth_options.cc
-                                     vprfilter/evaluation_outputs.cc)
+target_sources(vprfilter_cli PRIVATE vprfilter/command_match.cc vprfilter/ground_truth_options.cc)
+# Online use of a calibrated filter: place databases and localisation of frames or a video. Only
+# the CLI reads video, so only it links OpenCV's videoio.
+find_package(OpenCVModules REQUIRED COMPONENTS videoio)
+target_sources(vprfilter_cli PRIVATE vprfilter/command_build_database.cc
+                                     vprfilter/command_localize.cc)
+target_link_libraries(vprfilter_cli PRIVATE OpenCV::videoio)

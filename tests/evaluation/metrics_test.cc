@@ -13,7 +13,7 @@ namespace {
 QueryMatch Match(int64_t query, int64_t best, double quality, float distance,
                  std::vector<int64_t> top = {}) {
   if (top.empty()) top = {best};
-  return {query, best, std::move(top), distance, quality};
+  return {query, best, std::move(top), distance, quality, {}};
 }
 
 // 5 references x 5 queries; query q matches reference q, except query 4, which has no match.

@@ -169,7 +169,7 @@ TEST(WriteReport, WritesEveryPictureAndASelfContainedPage) {
 TEST(WriteReport, MetricsOnlyAndNullAsNa) {
   const fs::path dir = FreshDir("minimal");
   const GroundTruth truth(3, {{}, {}});  // no query has a match: standard metrics are 0/0
-  const std::vector<QueryMatch> matches = {{0, 1, {1}, 0.5f, 0.5}, {1, 2, {2}, 0.4f, 0.3}};
+  const std::vector<QueryMatch> matches = {{0, 1, {1}, 0.5f, 0.5, {}}, {1, 2, {2}, 0.4f, 0.3, {}}};
   const EvaluationReport metrics = Evaluate(matches, truth);
   ReportInputs in;
   in.metrics = &metrics;

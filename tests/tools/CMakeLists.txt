@@ -5,3 +5,6 @@ vprfilter_add_test(tools/match_evaluate_test)
 target_compile_definitions(match_evaluate_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>"
                                                    VPRFILTER_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(match_evaluate_test vprfilter_cli)
+vprfilter_add_test(tools/localize_cli_test)
+target_compile_definitions(localize_cli_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
+add_dependencies(localize_cli_test vprfilter_cli)

@@ -3,10 +3,10 @@
 #include <fmt/format.h>
 
 #include "commands.h"
-#include "evaluation_outputs.h"
 #include "ground_truth_options.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
+#include "vprfilter/evaluation/evaluation_outputs.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/place_matching.h"
 #include "vprfilter/matching/top_matches.h"
@@ -87,9 +87,9 @@ void RunEvaluate(const EvaluateFlags& f) {
   nlohmann::json protocol = f.truth.ProtocolJson(indices);
   protocol["sources"] = sources;
   protocol["filter"] = nullptr;  // descriptors are evaluated as given
-  PrintMetrics(report);
+  fmt::print("{}", FormatMetrics(report));
   if (!f.out.empty()) {
-    PrepareOutputDir(f.out);
+    PrepareOutputDir(f.out, "--out");
     WriteEvaluationFiles(f.out, SummaryJson(report, protocol, indices), report);
   }
 }

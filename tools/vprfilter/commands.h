@@ -15,5 +15,7 @@ void RegisterCalibrate(CLI::App& app);
 void RegisterExperiment(CLI::App& app);
 void RegisterRandomFilter(CLI::App& app);
 void RegisterImportFilter(CLI::App& app);
+void RegisterBuildDatabase(CLI::App& app);
+void RegisterLocalize(CLI::App& app);
 
 }  // namespace vprfilter::cli

@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <tuple>
+
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
 
@@ -61,29 +63,35 @@ std::vector<int64_t> GroundTruthFlags::QueryIndices(int64_t num_queries) const {
   return indices;
 }
 
+GroundTruthSource GroundTruthFlags::ToSource() const {
+  Validate();
+  GroundTruthSource source;
+  if (tolerance_option->count() > 0) {
+    source.kind = GroundTruthKind::kFrameTolerance;
+    source.tolerance = tolerance;
+  } else if (!matrix.empty()) {
+    source.kind = GroundTruthKind::kMat;
+    std::tie(source.file, source.mat_variable) = SplitMatSpec(matrix);
+  } else if (!npy.empty()) {
+    source.kind = GroundTruthKind::kNpy;
+    source.file = npy;
+  } else if (!csv.empty()) {
+    source.kind = GroundTruthKind::kCsv;
+    source.file = csv;
+  } else if (!gps.empty()) {
+    source.kind = GroundTruthKind::kGps;
+    source.reference_csv = gps.at(0);
+    source.query_csv = gps.at(1);
+    source.radius_m = radius;
+  }
+  return source;
+}
+
 std::optional<GroundTruth> GroundTruthFlags::Load(int64_t num_references, int64_t num_queries,
                                                   const std::vector<int64_t>& query_indices) const {
-  Validate();
-  GroundTruth truth;
-  if (tolerance_option->count() > 0) {
-    truth = GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance);
-  } else if (!matrix.empty()) {
-    const auto [path, variable] = SplitMatSpec(matrix);
-    truth = ReadMatGroundTruth(path, variable);
-    truth.CheckShape(num_references, num_queries, "--gt-matrix " + matrix);
-  } else if (!npy.empty()) {
-    truth = ReadNpyGroundTruth(npy);
-    truth.CheckShape(num_references, num_queries, "--gt-npy " + npy);
-  } else if (!csv.empty()) {
-    truth = ReadCsvGroundTruth(csv, num_references, num_queries);
-  } else if (!gps.empty()) {
-    truth = GroundTruth::FromGps(gps.at(0), gps.at(1), radius);
-    truth.CheckShape(num_references, num_queries,
-                     "--gt-gps " + gps.at(0) + " " + gps.at(1) + " (rows of the CSV files)");
-  } else {
-    return std::nullopt;
-  }
-  GroundTruth selected = truth.Select(query_indices);
+  const GroundTruthSource source = ToSource();
+  if (source.kind == GroundTruthKind::kNone) return std::nullopt;
+  GroundTruth selected = source.Load(num_references, num_queries).Select(query_indices);
   const std::vector<int64_t> without = selected.QueriesWithoutMatch();
   if (!without.empty()) {
     std::vector<int64_t> original;
@@ -97,23 +105,7 @@ std::optional<GroundTruth> GroundTruthFlags::Load(int64_t num_references, int64_
 }
 
 nlohmann::json GroundTruthFlags::ProtocolJson(const std::vector<int64_t>& query_indices) const {
-  nlohmann::json gt = nullptr;
-  if (tolerance_option->count() > 0) {
-    gt = {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}};
-  } else if (!matrix.empty()) {
-    const auto [path, variable] = SplitMatSpec(matrix);
-    gt = {{"source", "mat"}, {"file", path}, {"variable", variable}};
-  } else if (!npy.empty()) {
-    gt = {{"source", "npy"}, {"file", npy}};
-  } else if (!csv.empty()) {
-    gt = {{"source", "csv"}, {"file", csv}};
-  } else if (!gps.empty()) {
-    gt = {{"source", "gps"},
-          {"reference_csv", gps.at(0)},
-          {"query_csv", gps.at(1)},
-          {"radius_m", radius}};
-  }
-  return {{"ground_truth", gt},
+  return {{"ground_truth", ToSource().ToJson()},
           {"window", Window()},
           {"queries", queries.empty() ? "all" : queries},
           {"query_indices", query_indices}};

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vprfilter/evaluation/ground_truth.h"
+#include "vprfilter/evaluation/ground_truth_source.h"
 
 namespace vprfilter::cli {
 
@@ -26,6 +27,8 @@ struct GroundTruthFlags {
   CLI::Option *tolerance_option = nullptr, *radius_option = nullptr, *window_option = nullptr;
 
   bool HasGroundTruth() const;
+  // The library's form of the chosen source (kind kNone when none was given); Validate()s first.
+  GroundTruthSource ToSource() const;
   // --window, else the frame tolerance, else 10 (the authors' value; method.md §8).
   int64_t Window() const;
   // The original query indices evaluated, in order: --queries, else 0..num_queries-1. Error naming

@@ -24,6 +24,8 @@ int main(int argc, char** argv) {
   vprfilter::cli::RegisterMatch(app);
   vprfilter::cli::RegisterRandomFilter(app);
   vprfilter::cli::RegisterImportFilter(app);
+  vprfilter::cli::RegisterBuildDatabase(app);
+  vprfilter::cli::RegisterLocalize(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,5 +1,6 @@
 #include "model_options.h"
 
+#include <cstdio>
 #include <filesystem>
 #include <sstream>
 
@@ -56,17 +57,37 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags) {
                      "Threads for the forward pass (default: all cores)");
 }
 
-ChannelZeroing LoadFilterFlag(const std::string& path, bool force, const Model& model,
-                              const std::string& extract_layer) {
-  const FeatureMapFilter filter = ReadFeatureMapFilter(path);
-  CheckFilterMatchesModel(filter, model, force, path);
-  ValidateFilter(filter, model.network->OutputShape(filter.filter_layer).at(1));
-  if (filter.filter_layer != extract_layer &&
-      !model.network->ComesBefore(filter.filter_layer, extract_layer)) {
-    throw Error("--filter " + path + ": filter layer '" + filter.filter_layer +
-                "' comes after the extraction layer '" + extract_layer + "'");
+void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required) {
+  AddModelFlags(command, flags.model);
+  auto* layer = command.add_option("--layer", flags.options.layer,
+                                   "Extraction layer name (see `vprfilter info`)");
+  if (layer_required) layer->required();
+  command.add_option("--filter", flags.options.filter_path,
+                     "Feature-map filter JSON applied while describing");
+  command.add_flag("--force", flags.options.force,
+                   "Use --filter even if it was calibrated for other model weights");
+  command.add_option("--batch", flags.options.batch_size, "Images per forward pass")
+      ->capture_default_str();
+  command.add_option("--cache-dir", flags.cache_dir,
+                     "Descriptor cache folder (default ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter)");
+  command.add_flag("--no-cache", flags.no_cache, "Neither read nor write the descriptor cache");
+}
+
+DescriberOptions DescriberFlags::ToOptions() const {
+  DescriberOptions o = options;
+  o.model = model.ToSource();
+  o.num_threads = model.threads;
+  o.cache.dir = cache_dir;
+  o.cache.enabled = !no_cache;
+  o.warning = StderrWarning();
+  if (o.batch_size < 1) {
+    throw Error("--batch must be >= 1, got " + std::to_string(o.batch_size));
   }
-  return ToChannelZeroing(filter);
+  return o;
+}
+
+WarningCallback StderrWarning() {
+  return [](const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); };
 }
 
 ModelSource ModelFlags::ToSource() const {

@@ -6,6 +6,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "vprfilter/core/callbacks.h"
+#include "vprfilter/facade/describer.h"
 #include "vprfilter/model/model.h"
 
 namespace vprfilter::cli {
@@ -23,10 +25,22 @@ struct ModelFlags {
 
 void AddModelFlags(CLI::App& command, ModelFlags& flags);
 
-// The --filter FILE of a command that describes at `extract_layer`: read, checked against the
-// model (identity unless `force`, channel range, filter layer not after the extraction layer) and
-// turned into the zeroing the forward pass applies. Error naming the file otherwise.
-ChannelZeroing LoadFilterFlag(const std::string& path, bool force, const Model& model,
-                              const std::string& extract_layer);
+// The flags of every command that describes images: model, --layer, --filter, --force, --batch,
+// the cache, --threads; bound to a DescriberOptions whose defaults they show.
+struct DescriberFlags {
+  ModelFlags model;
+  DescriberOptions options;  // layer, filter_path, force, batch_size, cache bound directly
+  std::string cache_dir;
+  bool no_cache = false;
+
+  // The options with the model flags and the cache folded in; Error naming the flag.
+  DescriberOptions ToOptions() const;
+};
+
+// `layer_required`: false where the layer can come from elsewhere (a database).
+void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required = true);
+
+// The warning callback of every command: "warning: <message>" on stderr.
+WarningCallback StderrWarning();
 
 }  // namespace vprfilter::cli

@@ -15,8 +15,9 @@
 
 namespace vprfilter {
 
-// Creates `dir` (and parents) if needed; Error naming it when it is a file or cannot be made.
-void PrepareOutputDir(const std::string& dir);
+// Creates `dir` (and parents) if needed; Error naming `what` and `dir` when it is a file or
+// cannot be made.
+void PrepareOutputDir(const std::string& dir, const std::string& what = "output folder");
 
 // summary.json: MetricsToJson plus "queries_without_match" as original query indices
 // (`query_indices[i]` is the original index of evaluated query i) and "protocol".

@@ -93,6 +93,7 @@ class Describer {
   const std::optional<FeatureMapFilter>& filter() const;
   const PreprocessOptions& preprocessing() const;
   const std::string& model_name() const;
+  const std::vector<std::string>& model_files() const;  // model and weights files as loaded
   // Model files by name and SHA-256 (hashed on first use, then kept).
   const ModelIdentity& model_identity() const;
   const DescriptorIdentity& identity() const;

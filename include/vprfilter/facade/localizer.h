@@ -53,8 +53,7 @@ class Localizer {
   std::vector<Localization> LocalizeBatch(const std::vector<cv::Mat>& frames,
                                           PixelFormat format = PixelFormat::kBGR) const;
   // Frames already described (num_frames x dim descriptors, row-major).
-  std::vector<Localization> LocalizeDescriptors(const float* descriptors,
-                                                int64_t num_frames) const;
+  std::vector<Localization> LocalizeDescriptors(const float* descriptors, int64_t num_frames) const;
 
   const Describer& describer() const { return *describer_; }
   const PlaceDatabase& database() const { return *database_; }

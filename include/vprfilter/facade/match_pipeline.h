@@ -27,18 +27,19 @@ using StageProgressCallback =
     std::function<void(const std::string& stage, size_t done, size_t total)>;
 
 struct MatchPipelineOptions {
-  DescriberOptions describer;  // model, layer, filter, batch size, threads, cache
-  std::string reference_dir;   // reference image folder (natural sort order; required)
-  std::string query_dir;       // query image folder (natural sort order; required)
-  std::string out_dir;         // output folder (required; created after every check passed)
+  DescriberOptions describer;      // model, layer, filter, batch size, threads, cache
+  std::string reference_dir;       // reference image folder (natural sort order; required)
+  std::string query_dir;           // query image folder (natural sort order; required)
+  std::string out_dir;             // output folder (required; created after every check passed)
   GroundTruthSource ground_truth;  // kNone: match only, no evaluation
   // Quality window in reference frames; default DefaultQualityWindow(ground_truth).
   std::optional<int64_t> window;
-  // Evaluate only these query indices (0-based, outputs keep this order); default all.
-  std::optional<IndexRange> queries;
-  int64_t top = 20;        // nearest references listed per query in matches.csv
-  bool top_only = false;   // blocked, constant memory; no distances.npy
-  bool report = false;     // also out_dir/report/ (needs a ground truth)
+  // Evaluate only the queries "S:T:E" (0-based, END included; see ParseIndexRange); outputs
+  // keep this order and name the original index. Empty: all.
+  std::string queries;
+  int64_t top = 20;       // nearest references listed per query in matches.csv
+  bool top_only = false;  // blocked, constant memory; no distances.npy
+  bool report = false;    // also out_dir/report/ (needs a ground truth)
   StageProgressCallback progress;
   WarningCallback warning;  // e.g. queries without a true match, zero-norm descriptors
 
@@ -49,7 +50,7 @@ struct MatchPipelineOptions {
 
 struct MatchPipelineResult {
   std::vector<std::string> reference_images, query_images;  // query_images: the evaluated ones
-  std::vector<int64_t> query_indices;                        // original index of each query
+  std::vector<int64_t> query_indices;                       // original index of each query
   TopMatchResult matches;
   std::optional<EvaluationReport> evaluation;  // with a ground truth
   nlohmann::json summary;                      // what summary.json holds

@@ -32,11 +32,11 @@ struct PlaceSearchOptions {
 // Row-major results of a search of `num_queries` queries.
 struct PlaceSearchResult {
   int64_t num_queries = 0;
-  int64_t k = 0;                  // min(PlaceSearchOptions::k, database size)
-  std::vector<float> distances;   // num_queries x k cosine distances, nearest first
-  std::vector<int64_t> indices;   // num_queries x k reference indices (ties: lower index first)
-  std::vector<double> quality;    // num_queries: the paper's quality of the best match
-  int64_t zero_norm_count = 0;    // zero-norm query or reference descriptors met
+  int64_t k = 0;                 // min(PlaceSearchOptions::k, database size)
+  std::vector<float> distances;  // num_queries x k cosine distances, nearest first
+  std::vector<int64_t> indices;  // num_queries x k reference indices (ties: lower index first)
+  std::vector<double> quality;   // num_queries: the paper's quality of the best match
+  int64_t zero_norm_count = 0;   // zero-norm query or reference descriptors met
 };
 
 class PlaceDatabase {

@@ -1,4 +1,4 @@
-#include "evaluation_outputs.h"
+#include "vprfilter/evaluation/evaluation_outputs.h"
 
 #include <cmath>
 #include <filesystem>
@@ -8,7 +8,7 @@
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 
-namespace vprfilter::cli {
+namespace vprfilter {
 namespace {
 
 std::string Number(double value) {
@@ -22,14 +22,14 @@ std::string Metric(double value) {
 
 }  // namespace
 
-void PrepareOutputDir(const std::string& dir) {
+void PrepareOutputDir(const std::string& dir, const std::string& what) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (fs::exists(dir, ec) && !fs::is_directory(dir, ec)) {
-    throw Error("--out " + dir + ": exists and is not a directory");
+    throw Error(what + " " + dir + ": exists and is not a directory");
   }
   fs::create_directories(dir, ec);
-  if (ec) throw Error("--out " + dir + ": cannot create the directory: " + ec.message());
+  if (ec) throw Error(what + " " + dir + ": cannot create the directory: " + ec.message());
 }
 
 nlohmann::json SummaryJson(const EvaluationReport& report, const nlohmann::json& protocol,
@@ -79,17 +79,19 @@ void WriteEvaluationFiles(const std::string& dir, const nlohmann::json& summary,
   WriteFileAtomically((d / "summary.json").string(), summary.dump(2) + "\n");
 }
 
-void PrintMetrics(const EvaluationReport& r) {
-  fmt::print("queries {}  references {}  with a true match {}\n", r.num_queries, r.num_references,
-             r.queries_with_match);
-  fmt::print("paper PR (quality):   max F1 {} (fixed thresholds {}), floor 2a/(1+a) {}\n",
-             Metric(r.paper.max_f1), Metric(r.paper_fixed.max_f1), Metric(r.f1_floor));
+std::string FormatMetrics(const EvaluationReport& r) {
+  std::string text = fmt::format("queries {}  references {}  with a true match {}\n", r.num_queries,
+                                 r.num_references, r.queries_with_match);
+  text += fmt::format("paper PR (quality):   max F1 {} (fixed thresholds {}), floor 2a/(1+a) {}\n",
+                      Metric(r.paper.max_f1), Metric(r.paper_fixed.max_f1), Metric(r.f1_floor));
   for (const RecallAtN& n : r.recall_at_n) {
-    fmt::print("recall_at_{:<2} {} ({}/{} queries with a true match)\n", n.n, Metric(n.recall),
-               n.hits, n.denominator);
+    text += fmt::format("recall_at_{:<2} {} ({}/{} queries with a true match)\n", n.n,
+                        Metric(n.recall), n.hits, n.denominator);
   }
-  fmt::print("standard PR (1 - d):  AUPRC {}, R@100P {}, max F1 {}\n", Metric(r.standard.auprc),
-             Metric(r.standard.recall_at_100_precision), Metric(r.standard.curve.max_f1));
+  text += fmt::format("standard PR (1 - d):  AUPRC {}, R@100P {}, max F1 {}\n",
+                      Metric(r.standard.auprc), Metric(r.standard.recall_at_100_precision),
+                      Metric(r.standard.curve.max_f1));
+  return text;
 }
 
-}  // namespace vprfilter::cli
+}  // namespace vprfilter

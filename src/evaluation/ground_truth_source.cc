@@ -1,0 +1,114 @@
+#include "vprfilter/evaluation/ground_truth_source.h"
+
+#include "vprfilter/core/error.h"
+
+namespace vprfilter {
+namespace {
+
+struct KindName {
+  GroundTruthKind kind;
+  const char* name;
+};
+constexpr KindName kKindNames[] = {
+    {GroundTruthKind::kNone, "none"}, {GroundTruthKind::kFrameTolerance, "frame_tolerance"},
+    {GroundTruthKind::kMat, "mat"},   {GroundTruthKind::kNpy, "npy"},
+    {GroundTruthKind::kCsv, "csv"},   {GroundTruthKind::kGps, "gps"}};
+
+}  // namespace
+
+const char* GroundTruthKindName(GroundTruthKind kind) {
+  for (const KindName& k : kKindNames) {
+    if (k.kind == kind) return k.name;
+  }
+  return "none";
+}
+
+GroundTruthKind GroundTruthKindFromString(const std::string& name) {
+  for (const KindName& k : kKindNames) {
+    if (name == k.name) return k.kind;
+  }
+  throw Error("ground-truth kind '" + name +
+              "': expected none, frame_tolerance, mat, npy, csv or gps");
+}
+
+void GroundTruthSource::Check() const {
+  switch (kind) {
+    case GroundTruthKind::kNone:
+      return;
+    case GroundTruthKind::kFrameTolerance:
+      if (tolerance < 0) {
+        throw Error("GroundTruthSource::tolerance must be >= 0, got " + std::to_string(tolerance));
+      }
+      return;
+    case GroundTruthKind::kMat:
+      if (mat_variable.empty()) throw Error("GroundTruthSource::mat_variable must not be empty");
+      [[fallthrough]];
+    case GroundTruthKind::kNpy:
+    case GroundTruthKind::kCsv:
+      if (file.empty()) {
+        throw Error(std::string("GroundTruthSource::file is required for a ") +
+                    GroundTruthKindName(kind) + " ground truth");
+      }
+      return;
+    case GroundTruthKind::kGps:
+      if (reference_csv.empty() || query_csv.empty()) {
+        throw Error("GroundTruthSource::reference_csv and query_csv are required for GPS");
+      }
+      if (!(radius_m >= 0)) throw Error("GroundTruthSource::radius_m must be >= 0 metres");
+      return;
+  }
+}
+
+GroundTruth GroundTruthSource::Load(int64_t num_references, int64_t num_queries) const {
+  Check();
+  GroundTruth truth;
+  switch (kind) {
+    case GroundTruthKind::kNone:
+      throw Error("GroundTruthSource::kind is none: there is no ground truth to load");
+    case GroundTruthKind::kFrameTolerance:
+      return GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance);
+    case GroundTruthKind::kMat:
+      truth = ReadMatGroundTruth(file, mat_variable);
+      truth.CheckShape(num_references, num_queries, "ground-truth matrix " + file);
+      return truth;
+    case GroundTruthKind::kNpy:
+      truth = ReadNpyGroundTruth(file);
+      truth.CheckShape(num_references, num_queries, "ground-truth array " + file);
+      return truth;
+    case GroundTruthKind::kCsv:
+      return ReadCsvGroundTruth(file, num_references, num_queries);
+    case GroundTruthKind::kGps:
+      truth = GroundTruth::FromGps(reference_csv, query_csv, radius_m);
+      truth.CheckShape(
+          num_references, num_queries,
+          "GPS ground truth " + reference_csv + " " + query_csv + " (rows of the CSV files)");
+      return truth;
+  }
+  return truth;
+}
+
+nlohmann::json GroundTruthSource::ToJson() const {
+  switch (kind) {
+    case GroundTruthKind::kNone:
+      return nullptr;
+    case GroundTruthKind::kFrameTolerance:
+      return {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}};
+    case GroundTruthKind::kMat:
+      return {{"source", "mat"}, {"file", file}, {"variable", mat_variable}};
+    case GroundTruthKind::kNpy:
+    case GroundTruthKind::kCsv:
+      return {{"source", GroundTruthKindName(kind)}, {"file", file}};
+    case GroundTruthKind::kGps:
+      return {{"source", "gps"},
+              {"reference_csv", reference_csv},
+              {"query_csv", query_csv},
+              {"radius_m", radius_m}};
+  }
+  return nullptr;
+}
+
+int64_t DefaultQualityWindow(const GroundTruthSource& source) {
+  return source.kind == GroundTruthKind::kFrameTolerance ? source.tolerance : 10;
+}
+
+}  // namespace vprfilter

@@ -1,0 +1,166 @@
+#include "vprfilter/facade/match_pipeline.h"
+
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "vprfilter/core/atomic_file.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/core/npy.h"
+#include "vprfilter/evaluation/evaluation_outputs.h"
+#include "vprfilter/evaluation/report.h"
+#include "vprfilter/preprocessing/image_folder.h"
+
+namespace vprfilter {
+namespace {
+
+// Without top_only the full matrix is an output (distances.npy) and must be held; above this
+// many distances (1 GiB of float32) we point out that top_only would not need it.
+constexpr int64_t kLargeMatrix = int64_t{1} << 28;
+
+std::vector<int64_t> QueryIndices(const std::string& queries, int64_t num_queries) {
+  if (queries.empty()) {
+    std::vector<int64_t> all(num_queries);
+    for (int64_t i = 0; i < num_queries; ++i) all[i] = i;
+    return all;
+  }
+  std::vector<int64_t> indices = Expand(ParseIndexRange(queries, "MatchPipelineOptions::queries"));
+  if (indices.back() >= num_queries) {
+    throw Error(
+        fmt::format("MatchPipelineOptions::queries {}: index {} is outside the {} queries "
+                    "(0..{})",
+                    queries, indices.back(), num_queries, num_queries - 1));
+  }
+  return indices;
+}
+
+}  // namespace
+
+void MatchPipelineOptions::Check() const {
+  if (reference_dir.empty()) throw Error("MatchPipelineOptions::reference_dir is required");
+  if (query_dir.empty()) throw Error("MatchPipelineOptions::query_dir is required");
+  if (out_dir.empty()) throw Error("MatchPipelineOptions::out_dir is required");
+  if (top < 1) throw Error("MatchPipelineOptions::top must be >= 1, got " + std::to_string(top));
+  if (window && *window < 0) {
+    throw Error("MatchPipelineOptions::window must be >= 0, got " + std::to_string(*window));
+  }
+  if (report && ground_truth.kind == GroundTruthKind::kNone) {
+    throw Error("MatchPipelineOptions::report needs a ground truth");
+  }
+  if (!queries.empty()) ParseIndexRange(queries, "MatchPipelineOptions::queries");
+  ground_truth.Check();
+  describer.Check();
+}
+
+EvaluatedMatches MatchAndEvaluate(const PlaceDatabase& database, const Tensor& queries,
+                                  const TopMatchOptions& options, const GroundTruth* truth,
+                                  const WarningCallback& warning) {
+  EvaluatedMatches result;
+  result.matches = database.Match(queries, options);
+  if (result.matches.zero_norm_count > 0) {
+    Warn(warning, fmt::format("{} zero-norm descriptors (distance 1 to everything)",
+                              result.matches.zero_norm_count));
+  }
+  if (truth != nullptr) result.evaluation = Evaluate(result.matches.matches, *truth);
+  return result;
+}
+
+MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
+  o.Check();
+  MatchPipelineResult result;
+  // Everything that can fail cheaply fails before the network runs: folders, ground truth shape,
+  // query subset, layer, filter.
+  result.reference_images = ListImages(o.reference_dir);
+  const std::vector<std::string> all_queries = ListImages(o.query_dir);
+  result.query_indices = QueryIndices(o.queries, static_cast<int64_t>(all_queries.size()));
+  for (const int64_t i : result.query_indices) result.query_images.push_back(all_queries[i]);
+  const int64_t num_references = static_cast<int64_t>(result.reference_images.size());
+  std::optional<GroundTruth> truth;
+  if (o.ground_truth.kind != GroundTruthKind::kNone) {
+    truth = o.ground_truth.Load(num_references, static_cast<int64_t>(all_queries.size()))
+                .Select(result.query_indices);
+    const std::vector<int64_t> without = truth->QueriesWithoutMatch();
+    if (!without.empty()) {
+      std::vector<int64_t> original;
+      for (const int64_t i : without) original.push_back(result.query_indices[i]);
+      Warn(o.warning,
+           fmt::format("{} of {} queries have no true match (query {}): they stay in "
+                       "the paper PR (as FP or FN) and are left out of the Recall@N "
+                       "denominator",
+                       original.size(), result.query_indices.size(), fmt::join(original, " ")));
+    }
+  }
+  const Describer describer(o.describer);
+  if (std::filesystem::exists(o.out_dir) && !std::filesystem::is_directory(o.out_dir)) {
+    throw Error("MatchPipelineOptions::out_dir " + o.out_dir + ": exists and is not a directory");
+  }
+
+  const auto describe = [&](const std::vector<std::string>& images, const std::string& stage) {
+    return describer.DescribeFiles(images, [&](size_t done) {
+      if (o.progress) o.progress(stage, done, images.size());
+    });
+  };
+  // Not saved, so it needs no identity (which would hash the model files).
+  PlaceDatabase database(describer.dim());
+  database.Add(describe(result.reference_images, "describe references"), result.reference_images);
+  const Tensor queries = describe(result.query_images, "describe queries");
+
+  TopMatchOptions match;
+  // Recall@20 needs 20 nearest references whatever `top` asks to list.
+  match.top_n = std::max<int64_t>(o.top, 20);
+  match.window = o.window ? *o.window : DefaultQualityWindow(o.ground_truth);
+  match.keep_distances = !o.top_only;
+  if (!o.top_only && queries.dim(0) * database.size() > kLargeMatrix) {
+    Warn(o.warning, fmt::format("keeping the {} x {} distance matrix for distances.npy; top-only "
+                                "matching would hold one block of {} references at a time",
+                                queries.dim(0), database.size(), match.block_size));
+  }
+  EvaluatedMatches evaluated =
+      MatchAndEvaluate(database, queries, match, truth ? &*truth : nullptr, o.warning);
+  result.matches = std::move(evaluated.matches);
+  result.evaluation = std::move(evaluated.evaluation);
+
+  // Created only now, so a run that fails earlier leaves no output folder behind.
+  PrepareOutputDir(o.out_dir, "MatchPipelineOptions::out_dir");
+  const std::filesystem::path dir(o.out_dir);
+  if (!o.top_only) WriteNpy((dir / "distances.npy").string(), result.matches.distances);
+  WriteMatchesCsv((dir / "matches.csv").string(), result.matches.matches, result.query_indices,
+                  truth ? &*truth : nullptr, o.top);
+  nlohmann::json protocol = {{"ground_truth", o.ground_truth.ToJson()},
+                             {"window", match.window},
+                             {"queries", o.queries.empty() ? "all" : o.queries},
+                             {"query_indices", result.query_indices}};
+  protocol["sources"] = {{"reference", o.reference_dir},
+                         {"query", o.query_dir},
+                         {"layer", o.describer.layer},
+                         {"model", describer.model_name()},
+                         {"model_files", describer.model_files()}};
+  protocol["filter"] = o.describer.filter_path.empty() ? nlohmann::json(nullptr)
+                                                       : nlohmann::json(o.describer.filter_path);
+  if (truth) {
+    result.summary = SummaryJson(*result.evaluation, protocol, result.query_indices);
+    WriteEvaluationFiles(o.out_dir, result.summary, *result.evaluation);
+    if (o.report) {
+      ReportInputs inputs;
+      inputs.title = "vprfilter match: " + o.query_dir + " against " + o.reference_dir + " at " +
+                     o.describer.layer;
+      inputs.summary = result.summary;
+      inputs.metrics = &*result.evaluation;
+      inputs.distances = o.top_only ? nullptr : &result.matches.distances;
+      inputs.matches = &result.matches.matches;
+      inputs.truth = &*truth;
+      inputs.query_images = result.query_images;
+      inputs.reference_images = result.reference_images;
+      WriteReport((dir / "report").string(), inputs);
+    }
+  } else {
+    result.summary = {{"num_references", database.size()},
+                      {"num_queries", queries.dim(0)},
+                      {"protocol", protocol}};
+    WriteFileAtomically((dir / "summary.json").string(), result.summary.dump(2) + "\n");
+  }
+  return result;
+}
+
+}  // namespace vprfilter

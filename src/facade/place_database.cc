@@ -1,0 +1,107 @@
+#include "vprfilter/facade/place_database.h"
+
+#include <cmath>
+
+#include "vprfilter/core/error.h"
+
+namespace vprfilter {
+
+void PlaceSearchOptions::Check() const {
+  if (k < 1) throw Error("PlaceSearchOptions::k must be >= 1, got " + std::to_string(k));
+  if (window < 0) {
+    throw Error("PlaceSearchOptions::window must be >= 0, got " + std::to_string(window));
+  }
+  if (block_size < 1) {
+    throw Error("PlaceSearchOptions::block_size must be >= 1, got " + std::to_string(block_size));
+  }
+}
+
+PlaceDatabase::PlaceDatabase(int64_t dim, DescriptorIdentity identity)
+    : dim_(dim), identity_(std::move(identity)), descriptors_(Shape{0, dim}) {
+  if (dim < 1) throw Error("PlaceDatabase: dim must be >= 1, got " + std::to_string(dim));
+  if (identity_.dim == 0) identity_.dim = dim;
+  if (identity_.dim != dim) {
+    throw Error("PlaceDatabase: identity.dim " + std::to_string(identity_.dim) +
+                " differs from dim " + std::to_string(dim));
+  }
+}
+
+void PlaceDatabase::Add(const float* descriptors, int64_t count,
+                        const std::vector<std::string>& names) {
+  if (dim_ < 1) throw Error("PlaceDatabase::Add: the database has no dimension (default-made)");
+  if (count < 0) throw Error("PlaceDatabase::Add: count must be >= 0");
+  if (!names.empty() && static_cast<int64_t>(names.size()) != count) {
+    throw Error("PlaceDatabase::Add: " + std::to_string(names.size()) + " names for " +
+                std::to_string(count) + " descriptors");
+  }
+  if (count == 0) return;
+  if (descriptors == nullptr) throw Error("PlaceDatabase::Add: null descriptors");
+  const int64_t n = count * dim_;
+  for (int64_t i = 0; i < n; ++i) {
+    if (!std::isfinite(descriptors[i])) {
+      throw Error("PlaceDatabase::Add: descriptor " + std::to_string(i / dim_) + " value " +
+                  std::to_string(i % dim_) + " is not finite");
+    }
+  }
+  std::vector<float>& values = descriptors_.values();
+  values.insert(values.end(), descriptors, descriptors + n);
+  const int64_t first = size();
+  for (int64_t i = 0; i < count; ++i) {
+    names_.push_back(names.empty() ? std::to_string(first + i) : names[i]);
+  }
+  descriptors_.Reshape({size(), dim_});
+}
+
+void PlaceDatabase::Add(const Tensor& descriptors, const std::vector<std::string>& names) {
+  if (descriptors.rank() != 2 || descriptors.dim(1) != dim_) {
+    throw Error("PlaceDatabase::Add: expected N x " + std::to_string(dim_) + " descriptors, got " +
+                ShapeToString(descriptors.shape()));
+  }
+  Add(descriptors.data(), descriptors.dim(0), names);
+}
+
+TopMatchResult PlaceDatabase::Match(const Tensor& queries, const TopMatchOptions& options) const {
+  if (size() == 0) throw Error("PlaceDatabase: the database is empty");
+  if (queries.rank() != 2 || queries.dim(1) != dim_) {
+    throw Error("PlaceDatabase: expected queries of shape Q x " + std::to_string(dim_) + ", got " +
+                ShapeToString(queries.shape()));
+  }
+  return BlockedTopMatches(queries, descriptors_, options);
+}
+
+PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_queries,
+                                        const PlaceSearchOptions& options) const {
+  options.Check();
+  if (num_queries < 0) throw Error("PlaceDatabase::Search: num_queries must be >= 0");
+  if (num_queries > 0 && queries == nullptr) throw Error("PlaceDatabase::Search: null queries");
+  Tensor q({num_queries, dim_});
+  std::copy(queries, queries + num_queries * dim_, q.data());
+  TopMatchOptions match;
+  match.top_n = options.k;
+  match.window = options.window;
+  match.block_size = options.block_size;
+  const TopMatchResult matches = Match(q, match);
+  PlaceSearchResult result;
+  result.num_queries = num_queries;
+  result.k = std::min(options.k, size());
+  result.zero_norm_count = matches.zero_norm_count;
+  result.distances.reserve(num_queries * result.k);
+  result.indices.reserve(num_queries * result.k);
+  for (const QueryMatch& m : matches.matches) {
+    result.indices.insert(result.indices.end(), m.top.begin(), m.top.end());
+    result.distances.insert(result.distances.end(), m.top_distances.begin(), m.top_distances.end());
+    result.quality.push_back(m.quality);
+  }
+  return result;
+}
+
+void PlaceDatabase::CheckCompatible(const DescriptorIdentity& describer,
+                                    const std::string& what) const {
+  const std::string difference = identity_.Difference(describer);
+  if (!difference.empty()) {
+    throw Error(what + " was built with other descriptors than this describer's (" + difference +
+                "): rebuild it with the same model, preprocessing, layer and filter");
+  }
+}
+
+}  // namespace vprfilter

@@ -1,0 +1,120 @@
+// Localizer: equals describing + searching, refuses a describer of another identity, and gives
+// the same answers when called from several threads at once.
+
+#include "vprfilter/facade/localizer.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <thread>
+
+#include "facade_fixture.h"
+#include "vprfilter/core/error.h"
+
+namespace vprfilter {
+namespace {
+
+using testing::FacadeFixture;
+
+struct World {
+  FacadeFixture fx{12};
+  std::shared_ptr<const Describer> describer;
+  std::shared_ptr<PlaceDatabase> database;
+
+  World() {
+    describer = std::make_shared<const Describer>(fx.Options());
+    database = std::make_shared<PlaceDatabase>(describer->dim(), describer->identity());
+    std::vector<std::string> names;
+    for (size_t i = 0; i < fx.images.size(); ++i) names.push_back("ref" + std::to_string(i));
+    database->Add(describer->DescribeFiles(fx.images), names);
+  }
+};
+
+TEST(LocalizerTest, EqualsDescribeThenSearch) {
+  World w;
+  LocalizerOptions options;
+  options.top_k = 4;
+  options.window = 1;
+  options.min_quality = 0.5;
+  const Localizer localizer(w.describer, w.database, options);
+  const Tensor queries = w.describer->DescribeImages(w.fx.decoded);
+  PlaceSearchOptions search;
+  search.k = 4;
+  search.window = 1;
+  const PlaceSearchResult expected = w.database->Search(queries.data(), queries.dim(0), search);
+  for (size_t i = 0; i < w.fx.decoded.size(); ++i) {
+    const Localization l = localizer.Localize(w.fx.decoded[i]);
+    EXPECT_EQ(l.best, expected.indices[i * 4]);
+    EXPECT_EQ(l.best, static_cast<int64_t>(i));  // each frame is its own reference
+    EXPECT_EQ(l.best_name, "ref" + std::to_string(i));
+    // One frame is one row of the matrix product, 12 frames are 12: the product's summation
+    // order depends on the number of rows, so values agree to float rounding, not bitwise.
+    EXPECT_NEAR(l.distance, 0.0f, 1e-6);
+    EXPECT_NEAR(l.quality, expected.quality[i], 1e-6);
+    EXPECT_EQ(l.accepted, l.quality <= 0.5);
+    ASSERT_EQ(l.top.size(), 4u);
+    ASSERT_EQ(l.top_distances.size(), 4u);
+    EXPECT_EQ(std::vector<int64_t>(expected.indices.begin() + i * 4,
+                                   expected.indices.begin() + (i + 1) * 4),
+              l.top);
+    const Localization from_file = localizer.LocalizeFile(w.fx.images[i]);
+    EXPECT_EQ(from_file.top, l.top);
+    EXPECT_EQ(from_file.top_distances, l.top_distances);  // same frame, same batch: bitwise
+  }
+  const std::vector<Localization> batch = localizer.LocalizeBatch(w.fx.decoded);
+  ASSERT_EQ(batch.size(), w.fx.decoded.size());
+  EXPECT_EQ(batch[3].top, localizer.Localize(w.fx.decoded[3]).top);
+  EXPECT_EQ(batch[3].top,
+            std::vector<int64_t>(expected.indices.begin() + 12, expected.indices.begin() + 16));
+}
+
+TEST(LocalizerTest, RefusesAnotherDescriberAndBadOptions) {
+  World w;
+  DescriberOptions other = w.fx.Options("relu1");
+  auto relu1 = std::make_shared<const Describer>(other);
+  try {
+    Localizer l(relu1, w.database);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("layer"), std::string::npos) << e.what();
+  }
+  other = w.fx.Options();
+  other.filter = FeatureMapFilter{"relu1", {0}, nlohmann::json::object()};
+  auto filtered = std::make_shared<const Describer>(other);
+  EXPECT_THROW(Localizer(filtered, w.database), Error);
+  LocalizerOptions bad;
+  bad.min_quality = 1.5;
+  try {
+    Localizer l(w.describer, w.database, bad);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("LocalizerOptions::min_quality"), std::string::npos);
+  }
+  bad = LocalizerOptions{};
+  bad.top_k = 0;
+  EXPECT_THROW(Localizer(w.describer, w.database, bad), Error);
+  EXPECT_THROW(Localizer(nullptr, w.database), Error);
+}
+
+TEST(LocalizerTest, ThreadSafe) {
+  World w;
+  const Localizer localizer(w.describer, w.database);
+  std::vector<Localization> expected;
+  for (const cv::Mat& frame : w.fx.decoded) expected.push_back(localizer.Localize(frame));
+  std::atomic<int> mismatches{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&, t] {
+      for (int k = 0; k < 10; ++k) {
+        const size_t i = (t + k) % w.fx.decoded.size();
+        const Localization l = localizer.Localize(w.fx.decoded[i]);
+        if (l.top != expected[i].top || l.quality != expected[i].quality) ++mismatches;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(mismatches.load(), 0);
+}
+
+}  // namespace
+}  // namespace vprfilter

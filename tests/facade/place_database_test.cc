@@ -1,0 +1,217 @@
+// PlaceDatabase: search equals the matching of `vprfilter match` (full matrix and blocked, ties
+// included), the file round trip, and errors for truncated, tampered or foreign files.
+
+#include "vprfilter/facade/place_database.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <random>
+
+#include "test_support.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/evaluation/place_matching.h"
+#include "vprfilter/matching/cosine_distance.h"
+
+namespace vprfilter {
+namespace {
+
+namespace fs = std::filesystem;
+
+Tensor RandomRows(int64_t n, int64_t d, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> normal;
+  Tensor t({n, d});
+  for (float& v : t.values()) v = normal(rng);
+  return t;
+}
+
+// References with exact duplicates, so that ties must be broken by the lower index.
+Tensor ReferencesWithTies(int64_t n, int64_t d, uint64_t seed) {
+  Tensor t = RandomRows(n, d, seed);
+  for (int64_t i = 5; i < n; i += 7) {
+    std::copy_n(t.data() + (i - 3) * d, d, t.data() + i * d);
+  }
+  return t;
+}
+
+DescriptorIdentity SomeIdentity(int64_t dim) {
+  DescriptorIdentity id;
+  id.model_name = "tiny";
+  id.model_key = "weights:" + std::string(64, 'b');
+  id.preprocessing = "32x32 crop=0,0,0,0 resize=lanczos";
+  id.layer = "relu2";
+  id.filter_layer = "relu1";
+  id.removed_channels = {1, 4};
+  id.dim = dim;
+  return id;
+}
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PlaceDatabaseTest, SearchEqualsFullMatrixAndBlockedMatching) {
+  const int64_t n = 300, d = 24, nq = 40, k = 7, window = 3;
+  const Tensor references = ReferencesWithTies(n, d, 1);
+  Tensor queries = RandomRows(nq, d, 2);
+  // Some queries equal a duplicated reference: exact ties at distance 0.
+  for (int64_t q = 0; q < nq; q += 5)
+    std::copy_n(references.data() + 12 * d, d, queries.data() + q * d);
+  PlaceDatabase db(d);
+  db.Add(references);
+  PlaceSearchOptions options;
+  options.k = k;
+  options.window = window;
+  options.block_size = 64;  // several blocks
+  const PlaceSearchResult found = db.Search(queries.data(), nq, options);
+  ASSERT_EQ(found.k, k);
+  const std::vector<QueryMatch> full = MatchPlaces(CosineDistances(queries, references), window, k);
+  TopMatchOptions blocked_options;
+  blocked_options.top_n = k;
+  blocked_options.window = window;
+  const TopMatchResult blocked = BlockedTopMatches(queries, references, blocked_options);
+  for (int64_t q = 0; q < nq; ++q) {
+    for (int64_t j = 0; j < k; ++j) {
+      EXPECT_EQ(found.indices[q * k + j], full[q].top[j]) << q << " " << j;
+      EXPECT_EQ(found.indices[q * k + j], blocked.matches[q].top[j]) << q << " " << j;
+      EXPECT_EQ(found.distances[q * k + j], blocked.matches[q].top_distances[j]);
+      EXPECT_FLOAT_EQ(found.distances[q * k + j], full[q].top_distances[j]);
+    }
+    EXPECT_EQ(found.indices[q * k], full[q].best);
+    EXPECT_DOUBLE_EQ(found.quality[q], blocked.matches[q].quality);
+    EXPECT_NEAR(found.quality[q], full[q].quality, 1e-6);
+  }
+  // The duplicated reference 12 is also 12 + 3 = 15? No: rows 5, 12, 19, ... copy rows 2, 9,
+  // 16, ...; the tie between 9 and 12 must go to 9, the lower index.
+  EXPECT_EQ(found.indices[0], 9);
+  EXPECT_EQ(found.indices[1], 12);
+}
+
+TEST(PlaceDatabaseTest, MatchKeepsTheFullMatrixWhenAsked) {
+  const Tensor references = RandomRows(50, 8, 3), queries = RandomRows(6, 8, 4);
+  PlaceDatabase db(8);
+  db.Add(references);
+  TopMatchOptions o;
+  o.keep_distances = true;
+  const TopMatchResult r = db.Match(queries, o);
+  const Tensor expected = CosineDistances(queries, references);
+  ASSERT_EQ(r.distances.shape(), expected.shape());
+  for (int64_t i = 0; i < expected.size(); ++i) {
+    EXPECT_NEAR(r.distances.data()[i], expected.data()[i], 1e-6);
+  }
+}
+
+TEST(PlaceDatabaseTest, SaveLoadRoundTrip) {
+  testing::TempDir tmp;
+  const int64_t d = 10;
+  PlaceDatabase db(d, SomeIdentity(d));
+  db.Add(RandomRows(13, d, 5), {});
+  db.Add(RandomRows(2, d, 6), {"a.jpg", "b é.jpg"});
+  db.metadata()["images"] = "/data/refs";
+  const std::string path = (tmp / "db.vpr").string();
+  db.Save(path);
+  const PlaceDatabase back = PlaceDatabase::Load(path);
+  EXPECT_EQ(back.size(), 15);
+  EXPECT_EQ(back.dim(), d);
+  EXPECT_EQ(back.names(), db.names());
+  EXPECT_EQ(back.names()[3], "3");
+  EXPECT_EQ(back.names()[14], "b é.jpg");
+  EXPECT_EQ(back.descriptors().values(), db.descriptors().values());
+  EXPECT_EQ(back.identity().Difference(db.identity()), "");
+  EXPECT_EQ(back.metadata()["images"], "/data/refs");
+  for (const auto& entry : fs::directory_iterator(tmp.path())) {
+    EXPECT_EQ(entry.path().filename(), "db.vpr");  // no temporary left behind
+  }
+}
+
+TEST(PlaceDatabaseTest, DamagedFilesAreRefused) {
+  testing::TempDir tmp;
+  PlaceDatabase db(4, SomeIdentity(4));
+  db.Add(RandomRows(9, 4, 7));
+  const std::string path = (tmp / "db.vpr").string();
+  db.Save(path);
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto write = [&](const std::string& name, const std::string& content) {
+    const std::string p = (tmp / name).string();
+    std::ofstream(p, std::ios::binary) << content;
+    return p;
+  };
+  const std::string truncated = write("truncated.vpr", bytes.substr(0, bytes.size() - 40));
+  EXPECT_NE(ErrorOf([&] { PlaceDatabase::Load(truncated); }).find("truncated"), std::string::npos);
+  std::string tampered_bytes = bytes;
+  tampered_bytes[bytes.size() - 50] ^= 0x01;  // one bit of one descriptor
+  const std::string tampered = write("tampered.vpr", tampered_bytes);
+  const std::string message = ErrorOf([&] { PlaceDatabase::Load(tampered); });
+  EXPECT_NE(message.find("corrupt"), std::string::npos) << message;
+  EXPECT_NE(message.find("tampered.vpr"), std::string::npos) << message;
+  std::string wrong_magic = bytes;
+  wrong_magic[0] = 'X';
+  EXPECT_NE(ErrorOf([&] {
+              PlaceDatabase::Load(write("magic.vpr", wrong_magic));
+            }).find("not a vprfilter place database"),
+            std::string::npos);
+  std::string version = bytes;
+  version[8] = 9;
+  EXPECT_NE(
+      ErrorOf([&] { PlaceDatabase::Load(write("version.vpr", version)); }).find("format version 9"),
+      std::string::npos);
+  std::string huge_header = bytes;
+  huge_header[23] = 0x7f;  // header length near 2^63: refused before allocating
+  EXPECT_NE(ErrorOf([&] {
+              PlaceDatabase::Load(write("huge.vpr", huge_header));
+            }).find("truncated or corrupt"),
+            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { PlaceDatabase::Load((tmp / "missing.vpr").string()); }).find("does not exist"),
+      std::string::npos);
+}
+
+TEST(PlaceDatabaseTest, ForeignIdentityIsAnError) {
+  PlaceDatabase db(4, SomeIdentity(4));
+  DescriptorIdentity other = SomeIdentity(4);
+  EXPECT_NO_THROW(db.CheckCompatible(other, "db.vpr"));
+  other.removed_channels = {1};
+  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("filter"),
+            std::string::npos);
+  other = SomeIdentity(4);
+  other.layer = "relu1";
+  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("layer"), std::string::npos);
+  other = SomeIdentity(4);
+  other.model_key = "weights:" + std::string(64, 'c');
+  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("model"), std::string::npos);
+}
+
+TEST(PlaceDatabaseTest, BadInputNamesTheProblem) {
+  PlaceDatabase db(3);
+  const std::vector<float> rows = {1, 2, 3, 4, 5, 6};
+  EXPECT_NE(ErrorOf([&] { db.Add(rows.data(), 2, {"only one"}); }).find("1 names for 2"),
+            std::string::npos);
+  const std::vector<float> nan = {1, NAN, 3};
+  EXPECT_NE(ErrorOf([&] { db.Add(nan.data(), 1); }).find("not finite"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1); }).find("empty"), std::string::npos);
+  db.Add(rows.data(), 2);
+  PlaceSearchOptions o;
+  o.k = 0;
+  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1, o); }).find("PlaceSearchOptions::k"),
+            std::string::npos);
+  o = PlaceSearchOptions{};
+  o.window = -1;
+  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1, o); }).find("PlaceSearchOptions::window"),
+            std::string::npos);
+  // k larger than the database: all references.
+  EXPECT_EQ(db.Search(rows.data(), 1).k, 2);
+  EXPECT_NE(ErrorOf([] { PlaceDatabase(0); }).find("dim"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace vprfilter

@@ -1,0 +1,132 @@
+// `vprfilter build-database` and `vprfilter localize` on a tiny random-weight model: the JSON
+// lines, streaming to stdout, frames that cannot be decoded, and bad input.
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "test_support.h"
+#include "vprfilter/facade/place_database.h"
+
+namespace vprfilter {
+namespace {
+
+namespace fs = std::filesystem;
+
+testing::CommandResult RunCli(const std::string& args) {
+  return testing::RunCommand(std::string(VPRFILTER_CLI) + " " + args);
+}
+
+class LocalizeCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    model_ = testing::WriteRandomCaffeModel(tmp_.path(), testing::kTinyPrototxt, 5);
+    fs::create_directories(tmp_ / "refs");
+    cv::RNG rng(9);
+    for (int i = 0; i < 6; ++i) {
+      cv::Mat image(36, 36, CV_8UC3);
+      rng.fill(image, cv::RNG::UNIFORM, 0, 256);
+      cv::imwrite((tmp_ / "refs" / ("r" + std::to_string(i) + ".png")).string(), image);
+    }
+    db_ = (tmp_ / "refs.vpr").string();
+  }
+
+  std::string ModelFlags() const {
+    return "--model " + model_.prototxt + " --weights " + model_.weights + " --layer relu2";
+  }
+
+  testing::TempDir tmp_;
+  testing::TinyModelFiles model_;
+  std::string db_;
+};
+
+TEST_F(LocalizeCliTest, BuildsADatabaseAndLocalizesItsOwnFrames) {
+  auto r = RunCli("build-database " + ModelFlags() + " --images " + (tmp_ / "refs").string() +
+                  " --no-cache --out " + db_);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const PlaceDatabase db = PlaceDatabase::Load(db_);
+  EXPECT_EQ(db.size(), 6);
+  EXPECT_EQ(db.names()[2], "r2.png");
+  EXPECT_EQ(db.identity().layer, "relu2");
+
+  // A broken frame is reported on its line and skipped.
+  fs::create_directories(tmp_ / "frames");
+  for (int i = 0; i < 6; ++i) {
+    fs::copy_file(tmp_ / "refs" / ("r" + std::to_string(i) + ".png"),
+                  tmp_ / "frames" / ("f" + std::to_string(i) + ".png"));
+  }
+  std::ofstream(tmp_ / "frames" / "f3.png") << "not a png";
+  r = RunCli("localize --database " + db_ + " --images " + (tmp_ / "frames").string() +
+             " --top 2 --min-quality 0.9 --quiet --out -");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::stringstream lines(r.output);
+  std::vector<nlohmann::json> json;
+  for (std::string line; std::getline(lines, line);) json.push_back(nlohmann::json::parse(line));
+  ASSERT_EQ(json.size(), 6u) << r.output;
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(json[i]["frame"], i);
+    EXPECT_EQ(json[i]["file"], "f" + std::to_string(i) + ".png");
+    if (i == 3) {
+      EXPECT_TRUE(json[i].contains("error")) << json[i];
+      continue;
+    }
+    EXPECT_EQ(json[i]["best"], i);
+    EXPECT_EQ(json[i]["best_name"], "r" + std::to_string(i) + ".png");
+    EXPECT_EQ(json[i]["top"].size(), 2u);
+    EXPECT_EQ(json[i]["accepted"], json[i]["quality"].get<double>() <= 0.9);
+  }
+  // To a file: the same lines, and no temporary left behind.
+  r = RunCli("localize --database " + db_ + " --images " + (tmp_ / "frames").string() +
+             " --top 2 --min-quality 0.9 --quiet --out " + (tmp_ / "out.jsonl").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(tmp_ / "out.jsonl");
+  std::string first;
+  std::getline(in, first);
+  EXPECT_EQ(nlohmann::json::parse(first), json[0]);
+  for (const auto& entry : fs::directory_iterator(tmp_.path())) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+TEST_F(LocalizeCliTest, BadInputFailsClearlyAndWritesNothing) {
+  const std::string out = (tmp_ / "out.jsonl").string();
+  auto r = RunCli("localize --database " + (tmp_ / "missing.vpr").string() + " --images " +
+                  (tmp_ / "refs").string() + " --out " + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("missing.vpr"), std::string::npos) << r.output;
+  std::ofstream(tmp_ / "junk.vpr") << "junk";
+  r = RunCli("localize --database " + (tmp_ / "junk.vpr").string() + " --images " +
+             (tmp_ / "refs").string() + " --out " + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("junk.vpr"), std::string::npos) << r.output;
+  ASSERT_EQ(RunCli("build-database " + ModelFlags() + " --images " + (tmp_ / "refs").string() +
+                   " --no-cache --quiet --out " + db_)
+                .exit_code,
+            0);
+  r = RunCli("localize --database " + db_ + " --out " + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--images"), std::string::npos) << r.output;
+  r = RunCli("localize --database " + db_ + " --video " + (tmp_ / "none.avi").string() + " --out " +
+             out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("none.avi"), std::string::npos) << r.output;
+  r = RunCli("localize --database " + db_ + " --images " + (tmp_ / "refs").string() +
+             " --min-quality 2 --out " + out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--min-quality"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  // A database from another layer would need its own model: build-database refuses a bad layer.
+  r = RunCli("build-database --model " + model_.prototxt + " --weights " + model_.weights +
+             " --layer nope --images " + (tmp_ / "refs").string() + " --out " +
+             (tmp_ / "x.vpr").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("nope"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp_ / "x.vpr"));
+}
+
+}  // namespace
+}  // namespace vprfilter

@@ -1,0 +1,189 @@
+// vprfilter localize: online place recognition of a folder of frames or a video against a place
+// database. One JSON line per frame (docs/cli.md, "localize"), flushed as soon as the frame is
+// done so that the output can be followed or piped (--out -).
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <optional>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "commands.h"
+#include "model_options.h"
+#include "vprfilter/core/atomic_file.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/core/progress.h"
+#include "vprfilter/facade/localizer.h"
+#include "vprfilter/preprocessing/image_folder.h"
+#include "vprfilter/preprocessing/preprocessing.h"
+
+namespace vprfilter::cli {
+namespace {
+
+struct LocalizeFlags {
+  std::string database, images, video, out;
+  std::string model, weights;  // where the database's model files are now, if they moved
+  int threads = 0;
+  LocalizerOptions options;
+  bool quiet = false;
+};
+
+nlohmann::ordered_json LocalizationJson(const Localization& l, const PlaceDatabase& database) {
+  nlohmann::ordered_json top = nlohmann::ordered_json::array();
+  for (size_t i = 0; i < l.top.size(); ++i) {
+    top.push_back({{"index", l.top[i]},
+                   {"name", database.names()[l.top[i]]},
+                   {"distance", l.top_distances[i]}});
+  }
+  return {{"best", l.best},       {"best_name", l.best_name}, {"distance", l.distance},
+          {"quality", l.quality}, {"accepted", l.accepted},   {"top", top}};
+}
+
+// Where the lines go: stdout, or a temporary file renamed into place when the run completes.
+class LineSink {
+ public:
+  explicit LineSink(const std::string& out) {
+    if (out != "-") file_ = std::make_unique<AtomicFileWriter>(out, false);
+  }
+  void Write(const nlohmann::ordered_json& line) {
+    std::ostream& out = file_ ? static_cast<std::ostream&>(file_->stream()) : std::cout;
+    out << line.dump() << '\n';
+    out.flush();
+  }
+  void Commit() {
+    if (file_) file_->Commit();
+  }
+
+ private:
+  std::unique_ptr<AtomicFileWriter> file_;
+};
+
+std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f) {
+  auto database = std::make_shared<const PlaceDatabase>(PlaceDatabase::Load(f.database));
+  const auto it = database->metadata().find("describer");
+  if (it == database->metadata().end()) {
+    throw Error("--database " + f.database +
+                ": records no describer (model, layer, filter); build it with "
+                "`vprfilter build-database`");
+  }
+  DescriberOptions options = Describer::OptionsFromJson(*it, "--database " + f.database);
+  if (!f.model.empty()) options.model.model = f.model;
+  if (!f.weights.empty()) options.model.weights = f.weights;
+  options.num_threads = f.threads;
+  options.warning = StderrWarning();
+  auto describer = std::make_shared<const Describer>(std::move(options));
+  return std::make_unique<Localizer>(describer, database, f.options);
+}
+
+void RunLocalize(const LocalizeFlags& f) {
+  if (f.images.empty() == f.video.empty()) throw Error("give one of --images DIR or --video FILE");
+  if (f.out != "-" && std::filesystem::is_directory(f.out)) {
+    throw Error("--out " + f.out + ": is a folder, expected a file (or - for stdout)");
+  }
+  if (f.options.top_k < 1)
+    throw Error("--top must be >= 1, got " + std::to_string(f.options.top_k));
+  if (!(f.options.min_quality >= 0 && f.options.min_quality <= 1)) {
+    throw Error("--min-quality must be in [0, 1], got " + std::to_string(f.options.min_quality));
+  }
+  // Everything that can fail is checked before the first line is written.
+  std::vector<std::string> images;
+  std::optional<cv::VideoCapture> video;
+  if (!f.images.empty()) {
+    images = ListImages(f.images);
+  } else {
+    if (!std::filesystem::is_regular_file(f.video)) {
+      throw Error("--video " + f.video + " does not exist or is not a file");
+    }
+    video.emplace(f.video);
+    if (!video->isOpened()) throw Error("--video " + f.video + ": OpenCV cannot open it");
+  }
+  const std::unique_ptr<Localizer> localizer = OpenLocalizer(f);
+  const PlaceDatabase& database = localizer->database();
+
+  LineSink sink(f.out);
+  int64_t frames = 0, failed = 0, accepted = 0;
+  const auto emit = [&](nlohmann::ordered_json line, const cv::Mat& frame) {
+    try {
+      if (frame.empty()) throw Error("the frame could not be decoded");
+      line.update(LocalizationJson(localizer->Localize(frame), database));
+      accepted += line["accepted"].get<bool>();
+    } catch (const std::exception& e) {
+      line["error"] = e.what();
+      ++failed;
+    }
+    sink.Write(line);
+    ++frames;
+  };
+  if (!images.empty()) {
+    ProgressReporter progress("localize", images.size(), f.quiet, "frame");
+    for (size_t i = 0; i < images.size(); ++i) {
+      nlohmann::ordered_json line = {{"frame", i},
+                             {"file", std::filesystem::path(images[i]).filename().string()}};
+      cv::Mat frame;
+      try {
+        frame = ReadImage(images[i]);
+      } catch (const std::exception& e) {
+        line["error"] = e.what();
+        sink.Write(line);
+        ++frames;
+        ++failed;
+        progress.Update(i + 1);
+        continue;
+      }
+      emit(line, frame);
+      progress.Update(i + 1);
+    }
+  } else {
+    const double count = video->get(cv::CAP_PROP_FRAME_COUNT);
+    ProgressReporter progress("localize", count > 0 ? static_cast<size_t>(count) : 0, f.quiet,
+                              "frame");
+    while (video->grab()) {
+      const double time_s = video->get(cv::CAP_PROP_POS_MSEC) / 1000.0;
+      cv::Mat frame;
+      video->retrieve(frame);
+      emit(nlohmann::ordered_json{{"frame", frames}, {"time_s", time_s}}, frame);
+      if (count > 0) progress.Update(std::min<size_t>(frames, static_cast<size_t>(count)));
+    }
+  }
+  sink.Commit();
+  if (!f.quiet) {
+    fmt::print(stderr, "localized {} frames ({} accepted, {} not decoded) against {} references\n",
+               frames, accepted, failed, database.size());
+  }
+}
+
+}  // namespace
+
+void RegisterLocalize(CLI::App& app) {
+  auto* command = app.add_subcommand(
+      "localize",
+      "Localize every frame of a folder or a video against a place database (one JSON line per "
+      "frame)");
+  auto f = std::make_shared<LocalizeFlags>();
+  command->add_option("--database", f->database, "Place database from `build-database`")
+      ->required();
+  command->add_option("--images", f->images, "Folder of frames (natural sort order)");
+  command->add_option("--video", f->video, "Video file (anything OpenCV's videoio reads)");
+  command->add_option("--out", f->out, "Output .jsonl, or - for stdout")->required();
+  command->add_option("--top", f->options.top_k, "Nearest references reported per frame")
+      ->capture_default_str();
+  command
+      ->add_option("--min-quality", f->options.min_quality,
+                   "Accept a match when its quality is <= Q (lower = more distinctive; 1 "
+                   "accepts all)")
+      ->capture_default_str();
+  command->add_option("--window", f->options.window, "Quality window in reference frames")
+      ->capture_default_str();
+  command->add_option("--model", f->model,
+                      "The database's model file or card, if it moved (its SHA-256 must match)");
+  command->add_option("--weights", f->weights, "The database's Caffe weights, if they moved");
+  command->add_option("--threads", f->threads, "Threads for the forward pass (default: all cores)");
+  command->add_flag("--quiet", f->quiet, "No progress output");
+  command->callback([f]() { RunLocalize(*f); });
+}
+
+}  // namespace vprfilter::cli
