@@ -121,8 +121,8 @@ void RunLocalize(const LocalizeFlags& f) {
   if (!images.empty()) {
     ProgressReporter progress("localize", images.size(), f.quiet, "frame");
     for (size_t i = 0; i < images.size(); ++i) {
-      nlohmann::ordered_json line = {{"frame", i},
-                             {"file", std::filesystem::path(images[i]).filename().string()}};
+      nlohmann::ordered_json line = {
+          {"frame", i}, {"file", std::filesystem::path(images[i]).filename().string()}};
       cv::Mat frame;
       try {
         frame = ReadImage(images[i]);

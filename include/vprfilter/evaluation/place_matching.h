@@ -12,8 +12,8 @@ struct QueryMatch {
   int64_t query = 0;         // row of the distance matrix
   int64_t best = 0;          // reference with the lowest distance (ties: lowest index)
   std::vector<int64_t> top;  // the top_n nearest references, nearest first (ties: lower index)
-  float distance = 0;                // cosine distance to `best`
-  double quality = 0;                // log(O_m) / log(O2) in [0, 1]; lower = more confident
+  float distance = 0;        // cosine distance to `best`
+  double quality = 0;        // log(O_m) / log(O2) in [0, 1]; lower = more confident
   std::vector<float> top_distances;  // the cosine distances of `top`
 };
 
