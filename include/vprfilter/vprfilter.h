@@ -5,7 +5,7 @@
 //   Describer      images -> descriptors (model, extraction layer, optional filter)
 //   PlaceDatabase  reference descriptors with names; exact search; save/load
 //   Localizer      Describer + PlaceDatabase: online localisation of single frames
-//   RunMatchPipeline, RunCalibration, Evaluate: the batch jobs of the CLI
+//   RunMatchPipeline, CalibrateFilter, Evaluate: the batch jobs of the CLI
 // The method is in docs/method.md, the file formats in docs/formats.md.
 
 #include "vprfilter/calibration/calibrated_filter.h"
@@ -16,6 +16,7 @@
 #include "vprfilter/evaluation/ground_truth.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
+#include "vprfilter/facade/calibrate.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/facade/localizer.h"
 #include "vprfilter/facade/match_pipeline.h"

@@ -1,1 +1,2 @@
-target_sources(vprfilter PRIVATE describer.cc place_database.cc place_database_file.cc localizer.cc match_pipeline.cc)
+target_sources(vprfilter PRIVATE describer.cc place_database.cc place_database_file.cc localizer.cc
+                                 match_pipeline.cc calibrate.cc)

@@ -1,0 +1,62 @@
+#pragma once
+
+// CalibrateFilter: the whole calibration job behind `vprfilter calibrate` (method.md §4-5): list
+// both folders, build the calibration sets, run the greedy search on every set with checkpoints,
+// vote, and write the filter file (docs/filter_format.md) and optional plots. The CLI and Python
+// call this one function, so the same options give the same file.
+
+#include <cstdint>
+#include <string>
+
+#include "vprfilter/calibration/aggregation.h"
+#include "vprfilter/calibration/calibration_run.h"
+#include "vprfilter/calibration/calibration_set.h"
+#include "vprfilter/calibration/filter_search.h"
+#include "vprfilter/model/model.h"
+
+namespace vprfilter {
+
+struct CalibrateOptions {
+  ModelSource model;          // the network and its preprocessing (required)
+  int num_threads = 0;        // forward-pass threads for this call; 0 = all cores
+  std::string query_dir;      // query image folder: the changed condition (required)
+  std::string reference_dir;  // reference image folder: the database (required)
+  // F, E, maps removed per iteration, cap, score mode, candidates per pass (F and E required).
+  SearchOptions search;
+  // The calibration sets: query indices "S:T:E" (END included, 0-based) with the set options
+  // below, or explicit sets from `sets_csv` (rows query,reference,neg1,...). Exactly one.
+  std::string calib;
+  std::string sets_csv;
+  // CSV query,reference giving each calibration query's matching reference; empty: the same
+  // index (frame-aligned traverses).
+  std::string pairs_csv;
+  // Reference frames "S:T:E" the random negatives are drawn from; empty: all.
+  std::string negative_range;
+  // hard_offset, random_negatives and seed are used from here (queries, references,
+  // negative_range and gt_tolerance come from the fields of this struct).
+  CalibrationSetOptions sets;
+  // Ground-truth tolerance in frames when known (the hard offset must then be larger); -1:
+  // unknown.
+  int64_t gt_tolerance = -1;
+  // Remove the maps selected by more than this fraction of the sets.
+  double vote_threshold = kDefaultVoteThreshold;
+  std::string out;          // the filter JSON (required); its checkpoint is written beside it
+  std::string plots_dir;    // optional: set_NNN.png per set and votes.png
+  bool resume = false;      // continue from the checkpoint beside `out`
+  int64_t stop_after = -1;  // stop after this many sets in this call (-1: never), for tests
+  bool quiet = true;        // no progress lines (the library prints nothing by default)
+
+  // Error naming the field for a missing folder, layer or output, both or neither of calib and
+  // sets_csv, a vote threshold outside [0, 1], or num_threads < 0.
+  void Check() const;
+};
+
+// The options recorded in the filter file under "options", keyed as the CLI's flags are.
+nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& options,
+                                        const std::string& preprocessing);
+
+// Runs the job. `complete` is false when stop_after stopped it (the checkpoint holds the sets);
+// otherwise the filter (and plots) are written and the checkpoint removed.
+CalibrationRunResult CalibrateFilter(const CalibrateOptions& options);
+
+}  // namespace vprfilter

@@ -1,0 +1,116 @@
+#include "vprfilter/facade/calibrate.h"
+
+#include <filesystem>
+
+#include <fmt/format.h>
+
+#include "vprfilter/calibration/calibration_plots.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/preprocessing/image_folder.h"
+
+namespace vprfilter {
+namespace {
+
+const char* ScoreModeText(ScoreMode mode) {
+  return mode == ScoreMode::kReference ? "reference" : "true";
+}
+
+std::vector<CalibrationSet> BuildSets(const CalibrateOptions& o, int64_t queries,
+                                      int64_t references) {
+  const std::optional<int64_t> tolerance =
+      o.gt_tolerance >= 0 ? std::optional<int64_t>(o.gt_tolerance) : std::nullopt;
+  if (!o.sets_csv.empty()) return ReadSetsCsv(o.sets_csv, queries, references, tolerance);
+  CalibrationSetOptions s = o.sets;
+  s.queries = Expand(ParseIndexRange(o.calib, "CalibrateOptions::calib"));
+  if (!o.pairs_csv.empty()) s.references = ReadPairsCsv(o.pairs_csv);
+  if (!o.negative_range.empty()) {
+    s.negative_range = ParseIndexRange(o.negative_range, "CalibrateOptions::negative_range");
+  }
+  s.gt_tolerance = tolerance;
+  return BuildCalibrationSets(s, queries, references);
+}
+
+}  // namespace
+
+void CalibrateOptions::Check() const {
+  if (model.model.empty())
+    throw Error("CalibrateOptions::model.model (the model file) is required");
+  if (query_dir.empty()) throw Error("CalibrateOptions::query_dir is required");
+  if (reference_dir.empty()) throw Error("CalibrateOptions::reference_dir is required");
+  if (search.filter_layer.empty()) throw Error("CalibrateOptions::search.filter_layer is required");
+  if (search.extract_layer.empty()) {
+    throw Error("CalibrateOptions::search.extract_layer is required");
+  }
+  if (out.empty()) throw Error("CalibrateOptions::out (the filter file) is required");
+  if (calib.empty() == sets_csv.empty()) {
+    throw Error(
+        "CalibrateOptions: give the calibration queries (calib) or explicit sets "
+        "(sets_csv), exactly one of them");
+  }
+  if (!(vote_threshold >= 0 && vote_threshold <= 1)) {
+    throw Error("CalibrateOptions::vote_threshold must be in [0, 1], got " +
+                std::to_string(vote_threshold));
+  }
+  if (num_threads < 0) {
+    throw Error("CalibrateOptions::num_threads must be >= 0, got " + std::to_string(num_threads));
+  }
+}
+
+nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& o,
+                                        const std::string& preprocessing) {
+  return {{"model", o.model.model},
+          {"query", o.query_dir},
+          {"reference", o.reference_dir},
+          {"calib", o.calib},
+          {"pairs", o.pairs_csv},
+          {"sets", o.sets_csv},
+          {"hard_offset", o.sets.hard_offset},
+          {"negatives", o.sets.random_negatives},
+          {"neg_range", o.negative_range},
+          {"gt_tolerance", o.gt_tolerance},
+          {"seed", o.sets.seed},
+          {"batch_size", o.search.batch_size},
+          {"cap", o.search.cap},
+          {"score", ScoreModeText(o.search.score)},
+          {"vote", o.vote_threshold},
+          {"filter_layer", o.search.filter_layer},
+          {"extract_layer", o.search.extract_layer},
+          {"preprocessing", preprocessing}};
+}
+
+CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
+  o.Check();
+  const std::vector<std::string> queries = ListImages(o.query_dir);
+  const std::vector<std::string> references = ListImages(o.reference_dir);
+  CalibrationRunOptions run;
+  run.sets =
+      BuildSets(o, static_cast<int64_t>(queries.size()), static_cast<int64_t>(references.size()));
+  Model model = LoadModel(o.model, NetworkOptions{o.num_threads});
+  run.search = o.search;
+  run.query_images = queries;
+  run.reference_images = references;
+  run.vote_threshold = o.vote_threshold;
+  run.seed = o.sets.seed;
+  run.options = RecordedCalibrateOptions(o, model.preprocessing.Describe());
+  run.checkpoint_path = CheckpointPathFor(o.out);
+  run.resume = o.resume;
+  run.stop_after = o.stop_after;
+  run.quiet = o.quiet;
+  CalibrationRunResult result = RunCalibration(model, run);
+  if (!result.complete) return result;
+  WriteCalibratedFilter(o.out, result.record);
+  if (!o.plots_dir.empty()) {
+    namespace fs = std::filesystem;
+    fs::create_directories(o.plots_dir);
+    for (size_t i = 0; i < result.record.sets.size(); ++i) {
+      PlotSetCurve(result.record.sets[i],
+                   (fs::path(o.plots_dir) / fmt::format("set_{:03d}.png", i)).string());
+    }
+    PlotVotes(result.record.votes, static_cast<int64_t>(result.record.sets.size()),
+              o.vote_threshold, (fs::path(o.plots_dir) / "votes.png").string());
+  }
+  std::filesystem::remove(run.checkpoint_path);
+  return result;
+}
+
+}  // namespace vprfilter
