@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "vprfilter/core/error.h"
+#include "vprfilter/matching/cosine_distance.h"
 
 namespace vprfilter {
 
@@ -50,6 +51,9 @@ void PlaceDatabase::Add(const float* descriptors, int64_t count,
     names_.push_back(names.empty() ? std::to_string(first + i) : names[i]);
   }
   descriptors_.Reshape({size(), dim_});
+  const std::vector<float> inverse =
+      InverseRowNorms(descriptors, count, dim_, norms_.zero_norm_count);
+  norms_.inverse.insert(norms_.inverse.end(), inverse.begin(), inverse.end());
 }
 
 void PlaceDatabase::Add(const Tensor& descriptors, const std::vector<std::string>& names) {
@@ -66,7 +70,7 @@ TopMatchResult PlaceDatabase::Match(const Tensor& queries, const TopMatchOptions
     throw Error("PlaceDatabase: expected queries of shape Q x " + std::to_string(dim_) + ", got " +
                 ShapeToString(queries.shape()));
   }
-  return BlockedTopMatches(queries, descriptors_, options);
+  return BlockedTopMatches(queries, descriptors_, norms_, options);
 }
 
 PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_queries,

@@ -216,6 +216,7 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
   in.read(reinterpret_cast<char*>(database.descriptors_.data()),
           static_cast<std::streamsize>(data_bytes));
   if (!in) throw Error(where + ": read error in the descriptors");
+  database.norms_ = ComputeReferenceNorms(database.descriptors_);
   return database;
 }
 

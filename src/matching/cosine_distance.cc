@@ -8,17 +8,20 @@
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
-std::vector<float> InverseRowNorms(const Tensor& rows, int64_t& zero_norms) {
-  const int64_t n = rows.dim(0), d = rows.dim(1);
+std::vector<float> InverseRowNorms(const float* rows, int64_t n, int64_t d, int64_t& zero_norms) {
   std::vector<float> inverse(n);
   for (int64_t i = 0; i < n; ++i) {
     double sum = 0;
-    const float* row = rows.data() + i * d;
+    const float* row = rows + i * d;
     for (int64_t k = 0; k < d; ++k) sum += static_cast<double>(row[k]) * row[k];
     inverse[i] = sum > 0 ? static_cast<float>(1.0 / std::sqrt(sum)) : 0.0f;
     if (sum <= 0) ++zero_norms;
   }
   return inverse;
+}
+
+std::vector<float> InverseRowNorms(const Tensor& rows, int64_t& zero_norms) {
+  return InverseRowNorms(rows.data(), rows.dim(0), rows.dim(1), zero_norms);
 }
 
 Tensor CosineDistances(const Tensor& queries, const Tensor& references, int64_t* zero_norm_count) {

@@ -42,8 +42,22 @@ double Quality(const QueryState& s, const std::vector<Candidate>& sorted, int64_
 
 }  // namespace
 
+ReferenceNorms ComputeReferenceNorms(const Tensor& references) {
+  if (references.rank() != 2) {
+    throw Error("references must be R x D, got " + ShapeToString(references.shape()));
+  }
+  ReferenceNorms norms;
+  norms.inverse = InverseRowNorms(references, norms.zero_norm_count);
+  return norms;
+}
+
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
                                  const TopMatchOptions& options) {
+  return BlockedTopMatches(queries, references, ComputeReferenceNorms(references), options);
+}
+
+TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
+                                 const ReferenceNorms& norms, const TopMatchOptions& options) {
   if (queries.rank() != 2 || references.rank() != 2 || queries.dim(1) != references.dim(1)) {
     throw Error("descriptor matrices must be Q x D and R x D with the same D, got " +
                 ShapeToString(queries.shape()) + " and " + ShapeToString(references.shape()));
@@ -57,7 +71,12 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
 
   TopMatchResult result;
   const std::vector<float> inv_q = InverseRowNorms(queries, result.zero_norm_count);
-  const std::vector<float> inv_r = InverseRowNorms(references, result.zero_norm_count);
+  if (static_cast<int64_t>(norms.inverse.size()) != nr) {
+    throw Error("matching: " + std::to_string(norms.inverse.size()) + " reference norms for " +
+                std::to_string(nr) + " references");
+  }
+  const std::vector<float>& inv_r = norms.inverse;
+  result.zero_norm_count += norms.zero_norm_count;
   const int64_t keep = std::min(nr, std::max(options.top_n, 2 * options.window + 2));
   const int64_t block = std::min(options.block_size, std::max<int64_t>(nr, 1));
   if (options.keep_distances) result.distances = Tensor({nq, nr});

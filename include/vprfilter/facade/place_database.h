@@ -82,6 +82,7 @@ class PlaceDatabase {
   int64_t dim_ = 0;
   DescriptorIdentity identity_;
   Tensor descriptors_;
+  ReferenceNorms norms_;  // kept up to date by Add: a search must not recompute them
   std::vector<std::string> names_;
   nlohmann::json metadata_ = nlohmann::json::object();
 };

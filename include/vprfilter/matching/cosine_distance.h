@@ -13,6 +13,8 @@ namespace vprfilter {
 // `zero_norm_count`, if given, receives how many such descriptors there were.
 // 1 / ||row|| for every row of `rows` (N x D), 0 for a zero-norm row (counted in `zero_norms`).
 std::vector<float> InverseRowNorms(const Tensor& rows, int64_t& zero_norms);
+// The same for n row-major rows of length d.
+std::vector<float> InverseRowNorms(const float* rows, int64_t n, int64_t d, int64_t& zero_norms);
 
 Tensor CosineDistances(const Tensor& queries, const Tensor& references,
                        int64_t* zero_norm_count = nullptr);

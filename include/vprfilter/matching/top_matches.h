@@ -41,4 +41,16 @@ struct TopMatchResult {
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
                                  const TopMatchOptions& options);
 
+// The references' inverse norms (InverseRowNorms) and zero-norm count, computed once for a
+// reference set that is searched many times (a place database).
+struct ReferenceNorms {
+  std::vector<float> inverse;
+  int64_t zero_norm_count = 0;
+};
+ReferenceNorms ComputeReferenceNorms(const Tensor& references);
+
+// The same with precomputed norms (which must belong to `references`): bit-identical results.
+TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
+                                 const ReferenceNorms& norms, const TopMatchOptions& options);
+
 }  // namespace vprfilter
