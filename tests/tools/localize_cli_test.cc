@@ -5,6 +5,7 @@
 
 #include <fstream>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +17,9 @@ namespace vprfilter {
 namespace {
 
 namespace fs = std::filesystem;
+
+// "r3.png"; fmt instead of string concatenation, where GCC 12 warns falsely (-Wrestrict).
+std::string Png(const char* stem, int i) { return fmt::format("{}{}.png", stem, i); }
 
 testing::CommandResult RunCli(const std::string& args) {
   return testing::RunCommand(std::string(VPRFILTER_CLI) + " " + args);
@@ -30,7 +34,7 @@ class LocalizeCliTest : public ::testing::Test {
     for (int i = 0; i < 6; ++i) {
       cv::Mat image(36, 36, CV_8UC3);
       rng.fill(image, cv::RNG::UNIFORM, 0, 256);
-      cv::imwrite((tmp_ / "refs" / ("r" + std::to_string(i) + ".png")).string(), image);
+      cv::imwrite((tmp_ / "refs" / (Png("r", i))).string(), image);
     }
     db_ = (tmp_ / "refs.vpr").string();
   }
@@ -56,8 +60,7 @@ TEST_F(LocalizeCliTest, BuildsADatabaseAndLocalizesItsOwnFrames) {
   // A broken frame is reported on its line and skipped.
   fs::create_directories(tmp_ / "frames");
   for (int i = 0; i < 6; ++i) {
-    fs::copy_file(tmp_ / "refs" / ("r" + std::to_string(i) + ".png"),
-                  tmp_ / "frames" / ("f" + std::to_string(i) + ".png"));
+    fs::copy_file(tmp_ / "refs" / (Png("r", i)), tmp_ / "frames" / (Png("f", i)));
   }
   std::ofstream(tmp_ / "frames" / "f3.png") << "not a png";
   r = RunCli("localize --database " + db_ + " --images " + (tmp_ / "frames").string() +
@@ -69,13 +72,13 @@ TEST_F(LocalizeCliTest, BuildsADatabaseAndLocalizesItsOwnFrames) {
   ASSERT_EQ(json.size(), 6u) << r.output;
   for (int i = 0; i < 6; ++i) {
     EXPECT_EQ(json[i]["frame"], i);
-    EXPECT_EQ(json[i]["file"], "f" + std::to_string(i) + ".png");
+    EXPECT_EQ(json[i]["file"], Png("f", i));
     if (i == 3) {
       EXPECT_TRUE(json[i].contains("error")) << json[i];
       continue;
     }
     EXPECT_EQ(json[i]["best"], i);
-    EXPECT_EQ(json[i]["best_name"], "r" + std::to_string(i) + ".png");
+    EXPECT_EQ(json[i]["best_name"], Png("r", i));
     EXPECT_EQ(json[i]["top"].size(), 2u);
     EXPECT_EQ(json[i]["accepted"], json[i]["quality"].get<double>() <= 0.9);
   }
