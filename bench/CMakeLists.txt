@@ -23,3 +23,8 @@ add_executable(localize_bench localize_bench.cc)
 target_link_libraries(localize_bench PRIVATE vprfilter_bench_support)
 target_compile_definitions(localize_bench PRIVATE VPRFILTER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(localize_bench PRIVATE ${VPRFILTER_WARNINGS})
+
+# C++ side of bench/python_overhead.py.
+add_executable(describer_call_bench describer_call_bench.cc)
+target_link_libraries(describer_call_bench PRIVATE vprfilter_bench_support)
+target_compile_options(describer_call_bench PRIVATE ${VPRFILTER_WARNINGS})
