@@ -94,7 +94,7 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
       "\n== {} {} -> {}: C = {}, {} iterations, {} candidate evaluations of 7 images, "
       "strategy {}, {} candidates per pass ==\n",
       hybrid ? "HybridNet (random weights)" : "SqueezeNet v1.0", filter, extract, channels,
-      iterations, evaluations, search.strategy(), per_pass);
+      iterations, evaluations, SearchStrategyName(search.strategy()), per_pass);
 
   const auto t = Clock::now();
   const SetResult result = search.Run(images, set);

@@ -36,7 +36,7 @@ std::vector<int64_t> ChannelsAboveVote(const std::vector<int64_t>& votes, int64_
                                        double threshold) {
   if (num_sets < 1) throw Error("vote aggregation needs at least one calibration set");
   if (!(threshold >= 0 && threshold <= 1)) {
-    throw Error("--vote " + std::to_string(threshold) +
+    throw Error("vote threshold " + std::to_string(threshold) +
                 ": expected a fraction of the calibration sets in [0, 1]");
   }
   const double bar = threshold * static_cast<double>(num_sets);

@@ -1,7 +1,5 @@
 #include "vprfilter/calibration/calibration_run.h"
 
-#include <fmt/format.h>
-
 #include <chrono>
 #include <filesystem>
 
@@ -54,7 +52,7 @@ std::vector<SetResult> ReadCheckpoint(const std::string& path, const json& ident
   if (doc.at("run") != identity) {
     throw Error("calibration checkpoint " + path +
                 " was written by a run with other options, "
-                "calibration sets or weights; delete it or repeat that run's flags");
+                "calibration sets or weights; delete it or repeat that run's options");
   }
   return SetResultsFromJson(doc.at("sets"), "calibration checkpoint " + path);
 }
@@ -72,7 +70,14 @@ Tensor SetImages(const CalibrationRunOptions& options, const CalibrationSet& set
 std::string CheckpointPathFor(const std::string& out) { return out + ".checkpoint.json"; }
 
 CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& options) {
-  if (options.sets.empty()) throw Error("no calibration sets");
+  if (options.sets.empty()) throw Error("CalibrationRunOptions::sets is empty");
+  // Checked before the search, which takes minutes, rather than at the vote after it.
+  if (!(options.vote_threshold >= 0 && options.vote_threshold <= 1)) {
+    throw Error(
+        "CalibrationRunOptions::vote_threshold must be a fraction of the sets in [0, 1], "
+        "got " +
+        std::to_string(options.vote_threshold));
+  }
   const auto start = Clock::now();
   const ModelIdentity identity = IdentifyModel(model);
   const json run_identity = RunIdentity(options, WeightsSha256(identity));
@@ -83,13 +88,17 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
       !options.checkpoint_path.empty() && std::filesystem::exists(options.checkpoint_path);
   if (options.resume && have_checkpoint) {
     done = ReadCheckpoint(options.checkpoint_path, run_identity);
-    if (!options.quiet) {
-      fmt::print(stderr, "resuming: {} of {} calibration sets done ({})\n", done.size(),
-                 options.sets.size(), options.checkpoint_path);
+    if (options.progress) {
+      CalibrationProgress p;
+      p.event = CalibrationProgress::Event::kResumed;
+      p.sets = options.sets.size();
+      p.sets_done = done.size();
+      p.checkpoint_path = options.checkpoint_path;
+      options.progress(p);
     }
   } else if (have_checkpoint) {
     throw Error("a checkpoint of an interrupted calibration exists: " + options.checkpoint_path +
-                "; continue it with --resume, or delete it");
+                "; continue it with CalibrationRunOptions::resume, or delete it");
   }
 
   const size_t total = options.sets.size();
@@ -100,26 +109,38 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
       return CalibrationRunResult{false, {}};
     }
     const CalibrationSet& set = options.sets[i];
-    const auto set_start = Clock::now();
     const Tensor images = SetImages(options, set, model.preprocessing);
-    const std::string label =
-        fmt::format("set {}/{} (query {}, reference {})", i + 1, total, set.query, set.reference);
+    CalibrationProgress p;
+    p.set = i + 1;
+    p.sets = total;
+    p.query = set.query;
+    p.reference = set.reference;
+    // The ETA extrapolates the mean iteration time of the search so far.
+    const auto search_start = Clock::now();
+    auto iteration_start = search_start;
     SetResult result = search.Run(images, set, [&](int64_t k, int64_t iterations) {
-      if (options.quiet) return;
-      const double elapsed = std::chrono::duration<double>(Clock::now() - set_start).count();
-      fmt::print(stderr, "[{}/{}] {}: iteration in {:.2f} s, ETA {:.0f} s\n", k, iterations, label,
-                 elapsed, elapsed / k * (iterations - k));
+      if (!options.progress) return;
+      const auto now = Clock::now();
+      p.event = CalibrationProgress::Event::kIteration;
+      p.iteration = k;
+      p.iterations = iterations;
+      p.seconds = std::chrono::duration<double>(now - iteration_start).count();
+      const double searched = std::chrono::duration<double>(now - search_start).count();
+      p.eta_seconds = searched / k * (iterations - k);
+      iteration_start = now;
+      options.progress(p);
     });
     done.push_back(std::move(result));
     ++run_here;
     if (!options.checkpoint_path.empty()) {
       WriteCheckpoint(options.checkpoint_path, run_identity, done);
     }
-    if (!options.quiet) {
-      const double elapsed = std::chrono::duration<double>(Clock::now() - sets_start).count();
-      fmt::print(stderr, "[{}/{}] calibration sets in {:.1f} s ({} maps selected, ETA {:.0f} s)\n",
-                 i + 1, total, elapsed, done.back().selected_channels.size(),
-                 elapsed / run_here * (total - i - 1));
+    if (options.progress) {
+      p.event = CalibrationProgress::Event::kSetDone;
+      p.seconds = std::chrono::duration<double>(Clock::now() - sets_start).count();
+      p.eta_seconds = p.seconds / run_here * (total - i - 1);
+      p.maps_selected = done.back().selected_channels.size();
+      options.progress(p);
     }
   }
 
@@ -135,7 +156,7 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
       ChannelsAboveVote(record.votes, static_cast<int64_t>(done.size()), options.vote_threshold);
   record.sets = std::move(done);
   record.options = options.options;
-  record.options["strategy"] = search.strategy();
+  record.options["strategy"] = SearchStrategyName(search.strategy());
   record.seed = options.seed;
   double search_seconds = 0;
   for (const auto& s : record.sets) search_seconds += s.seconds;

@@ -90,7 +90,7 @@ int64_t HardNegative(int64_t query, int64_t reference, int64_t offset, int64_t n
               " + " + std::to_string(offset) + " nor " + std::to_string(reference) + " - " +
               std::to_string(offset) + " exists as the hard negative of query " +
               std::to_string(query) + " (reference " + std::to_string(reference) +
-              "); choose a smaller --hard-offset");
+              "); choose a smaller CalibrationSetOptions::hard_offset");
 }
 
 // The sorted random-negative candidates for reference d: frames of `pool` (sorted) more than
@@ -109,23 +109,27 @@ void CheckOptions(const CalibrationSetOptions& options, int64_t num_queries,
                   int64_t num_references) {
   if (num_queries <= 0) throw Error("the query folder has no images");
   if (num_references <= 0) throw Error("the reference folder has no images");
-  if (options.queries.empty()) throw Error("--calib: no calibration query given");
+  if (options.queries.empty())
+    throw Error("CalibrationSetOptions::queries is empty: no calibration query given");
   if (options.hard_offset < 1) {
-    throw Error("--hard-offset must be a positive number of frames, got " +
+    throw Error("CalibrationSetOptions::hard_offset must be a positive number of frames, got " +
                 std::to_string(options.hard_offset));
   }
   if (options.gt_tolerance && options.hard_offset <= *options.gt_tolerance) {
-    throw Error("--hard-offset " + std::to_string(options.hard_offset) +
-                " must be larger than --gt-tolerance " + std::to_string(*options.gt_tolerance) +
+    throw Error("CalibrationSetOptions::hard_offset " + std::to_string(options.hard_offset) +
+                " must be larger than CalibrationSetOptions::gt_tolerance " +
+                std::to_string(*options.gt_tolerance) +
                 " (the hard negative must not be a true match)");
   }
   if (options.random_negatives < 0) {
-    throw Error("--negatives must be >= 0, got " + std::to_string(options.random_negatives));
+    throw Error("CalibrationSetOptions::random_negatives must be >= 0, got " +
+                std::to_string(options.random_negatives));
   }
   if (options.negative_range && options.negative_range->end >= num_references) {
-    throw Error("--neg-range reaches frame " + std::to_string(options.negative_range->end) +
-                " but the reference folder has " + std::to_string(num_references) +
-                " images (indices " + IndexRangeOf(num_references) + ")");
+    throw Error("CalibrationSetOptions::negative_range reaches frame " +
+                std::to_string(options.negative_range->end) + " but the reference folder has " +
+                std::to_string(num_references) + " images (indices " +
+                IndexRangeOf(num_references) + ")");
   }
 }
 
@@ -215,24 +219,26 @@ std::vector<CalibrationSet> BuildCalibrationSets(const CalibrationSetOptions& op
   std::mt19937_64 rng(options.seed);
   std::vector<CalibrationSet> sets;
   for (int64_t query : options.queries) {
-    CheckQueryInRange(query, num_queries, "--calib");
+    CheckQueryInRange(query, num_queries, "CalibrationSetOptions::queries");
     CalibrationSet set;
     set.query = query;
     if (options.references) {
       const auto it = options.references->find(query);
       if (it == options.references->end()) {
-        throw Error("--pairs: no reference given for calibration query " + std::to_string(query));
+        throw Error("CalibrationSetOptions::references: no reference given for calibration query " +
+                    std::to_string(query));
       }
       set.reference = it->second;
-      CheckReferenceInRange(set.reference, num_references,
-                            "--pairs (query " + std::to_string(query) + ")");
+      CheckReferenceInRange(
+          set.reference, num_references,
+          "CalibrationSetOptions::references (query " + std::to_string(query) + ")");
     } else {
       set.reference = query;
       if (query >= num_references) {
-        throw Error("--calib: query index " + std::to_string(query) +
+        throw Error("CalibrationSetOptions::queries: query index " + std::to_string(query) +
                     " has no frame-aligned reference (the reference folder has " +
                     std::to_string(num_references) +
-                    " images); give the matching references with --pairs");
+                    " images); give the matching references in CalibrationSetOptions::references");
       }
     }
     const int64_t hard = HardNegative(query, set.reference, options.hard_offset, num_references);
@@ -242,9 +248,11 @@ std::vector<CalibrationSet> BuildCalibrationSets(const CalibrationSetOptions& op
       throw Error("too few candidates for the random negatives of query " + std::to_string(query) +
                   " (reference " + std::to_string(set.reference) + "): " +
                   std::to_string(candidates.size()) + " frames of the negative range are more " +
-                  "than --hard-offset " + std::to_string(options.hard_offset) +
-                  " away, --negatives asks for " + std::to_string(options.random_negatives) +
-                  "; widen --neg-range or lower --negatives / --hard-offset");
+                  "than CalibrationSetOptions::hard_offset " + std::to_string(options.hard_offset) +
+                  " away, CalibrationSetOptions::random_negatives asks for " +
+                  std::to_string(options.random_negatives) +
+                  "; widen CalibrationSetOptions::negative_range or lower "
+                  "CalibrationSetOptions::random_negatives / CalibrationSetOptions::hard_offset");
     }
     set.negatives.push_back(hard);
     for (int64_t k : SampleWithoutReplacement(candidates, options.random_negatives, rng)) {
@@ -322,9 +330,10 @@ std::vector<CalibrationSet> ReadSetsCsv(const std::string& path, int64_t num_que
       const int64_t distance =
           negative > set.reference ? negative - set.reference : set.reference - negative;
       if (gt_tolerance && distance <= *gt_tolerance) {
-        throw Error(at + ": negative " + std::to_string(negative) + " is within --gt-tolerance " +
-                    std::to_string(*gt_tolerance) + " of the reference " +
-                    std::to_string(set.reference) + " (it would be a true match)");
+        throw Error(at + ": negative " + std::to_string(negative) +
+                    " is within ReadSetsCsv(gt_tolerance) " + std::to_string(*gt_tolerance) +
+                    " of the reference " + std::to_string(set.reference) +
+                    " (it would be a true match)");
       }
       set.negatives.push_back(negative);
     }

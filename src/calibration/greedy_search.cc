@@ -29,13 +29,19 @@ ObjectiveTerms Objective(const float* d, int64_t rows, int64_t length) {
 }
 
 int64_t GreedyIterations(int64_t channels, const SearchOptions& options) {
-  if (options.batch_size < 1) throw Error("--batch-size must be at least 1");
-  if (!(options.cap > 0 && options.cap <= 1)) throw Error("--cap must be in (0, 1]");
+  if (options.batch_size < 1) {
+    throw Error("SearchOptions::batch_size must be >= 1, got " +
+                std::to_string(options.batch_size));
+  }
+  if (!(options.cap > 0 && options.cap <= 1)) {
+    throw Error("SearchOptions::cap must be in (0, 1], got " + std::to_string(options.cap));
+  }
   const int64_t cap = static_cast<int64_t>(std::floor(options.cap * channels));
   if (cap < options.batch_size) {
-    throw Error("--cap " + std::to_string(options.cap) + " allows " + std::to_string(cap) +
-                " of the " + std::to_string(channels) + " maps of '" + options.filter_layer +
-                "', fewer than --batch-size " + std::to_string(options.batch_size));
+    throw Error("SearchOptions::cap " + std::to_string(options.cap) + " allows " +
+                std::to_string(cap) + " of the " + std::to_string(channels) + " maps of '" +
+                options.filter_layer + "', fewer than SearchOptions::batch_size " +
+                std::to_string(options.batch_size));
   }
   return cap / options.batch_size;
 }

@@ -32,10 +32,10 @@ class MatFile {
  public:
   explicit MatFile(const std::string& path) : path_(path) {
     if (!std::filesystem::is_regular_file(path)) {
-      throw Error("--mat " + path + " does not exist or is not a file");
+      throw Error("MATLAB file " + path + " does not exist or is not a file");
     }
     mat_ = Mat_Open(path.c_str(), MAT_ACC_RDONLY);
-    if (mat_ == nullptr) throw Error("--mat " + path + " is not a readable MATLAB .mat file");
+    if (mat_ == nullptr) throw Error("MATLAB file " + path + " is not a readable MATLAB .mat file");
   }
   ~MatFile() { Mat_Close(mat_); }
   MatFile(const MatFile&) = delete;
@@ -48,7 +48,7 @@ class MatFile {
   }
 
   Matrix Read(const char* name) {
-    const std::string where = "--mat " + path_ + ": variable '" + name + "'";
+    const std::string where = "MATLAB file " + path_ + ": variable '" + name + "'";
     std::unique_ptr<matvar_t, decltype(&Mat_VarFree)> var(Mat_VarRead(mat_, name), &Mat_VarFree);
     if (!var) throw Error(where + " is missing (or cannot be read)");
     if (var->rank != 2 || var->isComplex || var->data == nullptr) {
@@ -122,8 +122,14 @@ std::vector<double> Vector(const Matrix& m, const std::string& where) {
 
 FeatureMapFilter ImportMatFilter(const std::string& mat_path,
                                  const MatFilterImportOptions& options) {
+  if (!(options.vote_threshold >= 0 && options.vote_threshold <= 1)) {
+    throw Error(
+        "MatFilterImportOptions::vote_threshold must be a fraction of the sets in [0, 1], "
+        "got " +
+        std::to_string(options.vote_threshold));
+  }
   MatFile mat(mat_path);
-  const std::string where = "--mat " + mat_path + ": variable ";
+  const std::string where = "MATLAB file " + mat_path + ": variable ";
 
   const Matrix total = mat.Read("totalNumCalibImages");
   if (total.values.size() != 1) {

@@ -12,7 +12,7 @@ namespace vprfilter {
 
 FeatureMapFilter MakeRandomFilter(const FeatureMapFilter& like, const std::string& like_path,
                                   const RandomFilterOptions& options) {
-  const std::string where = "--like " + like_path;
+  const std::string where = "filter file " + like_path;
   std::optional<int64_t> channels;
   if (const auto it = like.extra.find("channels"); it != like.extra.end()) {
     if (!it->is_number_integer() || it->get<int64_t>() < 1) {
@@ -21,16 +21,20 @@ FeatureMapFilter MakeRandomFilter(const FeatureMapFilter& like, const std::strin
     channels = it->get<int64_t>();
   }
   if (options.channels) {
-    if (*options.channels < 1) throw Error("--channels must be positive");
+    if (*options.channels < 1) {
+      throw Error("RandomFilterOptions::channels must be >= 1, got " +
+                  std::to_string(*options.channels));
+    }
     if (channels && *channels != *options.channels) {
       throw Error(where + " says its layer has " + std::to_string(*channels) +
-                  " channels, --channels says " + std::to_string(*options.channels));
+                  " channels, RandomFilterOptions::channels says " +
+                  std::to_string(*options.channels));
     }
     channels = options.channels;
   }
   if (!channels) {
     throw Error(where + " has no \"channels\" field (the channel count of layer '" +
-                like.filter_layer + "'); give it with --channels N");
+                like.filter_layer + "'); pass it as RandomFilterOptions::channels N");
   }
   const auto count = static_cast<int64_t>(like.removed_channels.size());
   if (count > *channels) {

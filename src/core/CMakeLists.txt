@@ -1,3 +1,3 @@
-target_sources(vprfilter PRIVATE atomic_file.cc json_file.cc npy.cc paths.cc progress.cc tensor.cc)
+target_sources(vprfilter PRIVATE atomic_file.cc json_file.cc npy.cc paths.cc tensor.cc)
 # Internal drawing helpers of the PNG plots (calibration plots, evaluation reports).
 target_sources(vprfilter PRIVATE plot_canvas.cc)

@@ -94,28 +94,30 @@ void RefuseSharedDir(const fs::path& dir) {
   if (IsInside(Resolve(dir), shared)) {
     throw Error("descriptor cache directory " + dir.string() +
                 " is inside the shared data folder " + shared.string() +
-                ", which is never written to; choose another --cache-dir");
+                ", which is never written to; choose another DescriptorCacheOptions::dir");
   }
 }
 
 // The cached 1 x `length` row, or nothing (absent; corrupt: warning, recomputed and overwritten).
-std::optional<Tensor> ReadEntry(const fs::path& file, int64_t length) {
+std::optional<Tensor> ReadEntry(const fs::path& file, int64_t length,
+                                const WarningCallback& warning) {
   std::error_code ec;
   if (!fs::exists(file, ec)) return std::nullopt;
   try {
     Tensor row = ReadNpy(file.string());
     if (row.shape().size() == 2 && row.dim(0) == 1 && row.dim(1) == length) return row;
-    fmt::print(stderr, "warning: ignoring descriptor cache entry {} (wrong shape); recomputing\n",
-               file.string());
+    Warn(warning, fmt::format("ignoring descriptor cache entry {} (wrong shape); recomputing",
+                              file.string()));
   } catch (const Error& e) {
-    fmt::print(stderr, "warning: ignoring corrupt descriptor cache entry {} ({}); recomputing\n",
-               file.string(), e.what());
+    Warn(warning, fmt::format("ignoring corrupt descriptor cache entry {} ({}); recomputing",
+                              file.string(), e.what()));
   }
   return std::nullopt;
 }
 
 // Stores row `index` of `descriptors`; a failure to write is a warning, never an error.
-bool WriteEntry(const fs::path& file, const Tensor& descriptors, int64_t index) {
+bool WriteEntry(const fs::path& file, const Tensor& descriptors, int64_t index,
+                const WarningCallback& warning) {
   const int64_t length = descriptors.dim(1);
   Tensor row({1, length});
   std::memcpy(row.data(), descriptors.data() + index * length, sizeof(float) * length);
@@ -123,8 +125,8 @@ bool WriteEntry(const fs::path& file, const Tensor& descriptors, int64_t index) 
     WriteNpy(file.string(), row);
     return true;
   } catch (const std::exception& e) {
-    fmt::print(stderr, "warning: cannot write descriptor cache entry {} ({})\n", file.string(),
-               e.what());
+    Warn(warning,
+         fmt::format("cannot write descriptor cache entry {} ({})", file.string(), e.what()));
     return false;
   }
 }
@@ -157,12 +159,14 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   const fs::path dir =
       cache.dir.empty() ? fs::path(DefaultDescriptorCacheDir()) : fs::path(cache.dir);
   if (dir.empty() || model_key.empty()) {
-    fmt::print(stderr, "warning: descriptor cache not used ({})\n",
-               dir.empty() ? "no --cache-dir, XDG_CACHE_HOME or HOME" : "model weights unknown");
+    Warn(cache.warning,
+         fmt::format("descriptor cache not used ({})",
+                     dir.empty() ? "no DescriptorCacheOptions::dir, XDG_CACHE_HOME or HOME"
+                                 : "model weights unknown"));
     return DescribeImages(network, preprocessing, images, options, progress);
   }
   RefuseSharedDir(dir);
-  if (options.batch_size < 1) throw Error("--batch must be at least 1");
+  CheckDescribeOptions(options);
   if (images.empty()) throw Error("no images to describe");
   const int64_t length = DescriptorLength(network.OutputShape(options.layer));
   const std::string key = ExperimentKey(model_key, preprocessing, options, length);
@@ -174,7 +178,8 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   for (size_t i = 0; i < images.size(); ++i) {
     image_keys[i] = ImageKey(images[i]);
     std::optional<Tensor> row;
-    if (image_keys[i]) row = ReadEntry(folder / (Sha256OfString(*image_keys[i]) + ".npy"), length);
+    if (image_keys[i])
+      row = ReadEntry(folder / (Sha256OfString(*image_keys[i]) + ".npy"), length, cache.warning);
     if (row) {
       std::memcpy(descriptors.data() + i * length, row->data(), sizeof(float) * length);
     } else {
@@ -196,8 +201,8 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   std::error_code ec;
   fs::create_directories(folder, ec);
   if (ec) {
-    fmt::print(stderr, "warning: cannot create descriptor cache folder {} ({})\n", folder.string(),
-               ec.message());
+    Warn(cache.warning, fmt::format("cannot create descriptor cache folder {} ({})",
+                                    folder.string(), ec.message()));
   } else {
     WriteKeyFile(folder, key);
   }
@@ -206,7 +211,9 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
     std::memcpy(descriptors.data() + i * length, fresh.data() + m * length, sizeof(float) * length);
     // Stored only when the file did not change while it was being described.
     if (ec || !image_keys[i] || ImageKey(images[i]) != image_keys[i]) continue;
-    if (!WriteEntry(folder / (Sha256OfString(*image_keys[i]) + ".npy"), fresh, m)) break;
+    if (!WriteEntry(folder / (Sha256OfString(*image_keys[i]) + ".npy"), fresh, m, cache.warning)) {
+      break;
+    }
   }
   return descriptors;
 }

@@ -33,7 +33,10 @@ GroundTruth GroundTruth::FromFrameTolerance(int64_t num_references, int64_t num_
   if (num_references < 0 || num_queries < 0) {
     throw Error("frame-tolerance ground truth: counts must be >= 0");
   }
-  if (tolerance < 0) throw Error("--tolerance must be >= 0, got " + std::to_string(tolerance));
+  if (tolerance < 0) {
+    throw Error("GroundTruth::FromFrameTolerance(tolerance) must be >= 0, got " +
+                std::to_string(tolerance));
+  }
   GroundTruth truth;
   truth.num_references_ = num_references;
   truth.offsets_.reserve(num_queries + 1);

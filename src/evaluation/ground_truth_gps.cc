@@ -57,7 +57,10 @@ double HaversineM(double lat1, double lon1, double lat2, double lon2) {
 
 GroundTruth GroundTruth::FromGps(const std::string& reference_csv, const std::string& query_csv,
                                  double radius_m) {
-  if (!(radius_m >= 0)) throw Error("--radius must be >= 0 metres");
+  if (!(radius_m >= 0)) {
+    throw Error("GroundTruth::FromGps(radius_m) must be >= 0 metres, got " +
+                std::to_string(radius_m));
+  }
   const Positions refs = ReadPositions(reference_csv);
   const Positions queries = ReadPositions(query_csv);
   if (refs.geographic != queries.geographic) {

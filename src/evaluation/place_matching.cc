@@ -37,8 +37,8 @@ std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int
     throw Error("place matching: distances must be a queries x references matrix, have shape " +
                 ShapeToString(distances.shape()));
   }
-  if (window < 0) throw Error("--window must be >= 0, got " + std::to_string(window));
-  if (top_n < 0) throw Error("place matching: top_n must be >= 0");
+  if (window < 0) throw Error("MatchPlaces(window) must be >= 0, got " + std::to_string(window));
+  if (top_n < 0) throw Error("MatchPlaces(top_n) must be >= 0, got " + std::to_string(top_n));
   const int64_t queries = distances.dim(0), refs = distances.dim(1);
   if (refs == 0 && queries > 0) throw Error("place matching: there are no references");
   const int64_t top = std::min(top_n, refs);

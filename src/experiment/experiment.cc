@@ -12,7 +12,6 @@
 #include "vprfilter/calibration/random_filter.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/json_file.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/place_matching.h"
 #include "vprfilter/evaluation/report.h"
@@ -58,19 +57,20 @@ class ExperimentRunner {
   std::vector<ExperimentRow> Run() {
     std::vector<ExperimentRow> rows;
     for (const std::string& e : c_.extraction_layers) {
-      rows.push_back(Row(e, "none", FeatureMapFilter{}, 0));
+      rows.push_back(Row(e, ExperimentRowKind::kNone, FeatureMapFilter{}, 0));
       if (c_.same_layer) {
         const std::string path = Calibrate(e, e);
-        rows.push_back(Row(e, "same-layer", ReadFeatureMapFilter(path), sets_.size()));
+        rows.push_back(
+            Row(e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), sets_.size()));
       }
       for (const std::string& f : c_.filter_layers) {
         if (!model_.network->ComesBefore(f, e)) continue;
         const std::string path = Calibrate(f, e);
         const FeatureMapFilter filter = ReadFeatureMapFilter(path);
-        rows.push_back(Row(e, "early", filter, sets_.size()));
+        rows.push_back(Row(e, ExperimentRowKind::kEarly, filter, sets_.size()));
         if (c_.random_control) {
           const FeatureMapFilter random = MakeRandomFilter(filter, path, {c_.random_seed, {}});
-          rows.push_back(Row(e, "random", random, sets_.size()));
+          rows.push_back(Row(e, ExperimentRowKind::kRandom, random, sets_.size()));
         }
       }
       CalibrationCountSweep(e, rows);
@@ -99,7 +99,7 @@ class ExperimentRunner {
       FeatureMapFilter filter;
       filter.filter_layer = f;
       filter.removed_channels = ChannelsAboveVote(CountVotes(first, channels), n, c_.vote);
-      rows.push_back(Row(e, "calibration-count", filter, n));
+      rows.push_back(Row(e, ExperimentRowKind::kCalibrationCount, filter, n));
     }
   }
 
@@ -128,7 +128,7 @@ class ExperimentRunner {
       recorded.erase("strategy");
       if (recorded == options) return path;
     }
-    if (!o_.quiet) fmt::print(stderr, "calibrating {} -> {} on {} sets\n", f, e, sets_.size());
+    if (o_.calibration_started) o_.calibration_started({f, e, sets_.size()});
     CalibrationRunOptions run;
     run.search = SearchOptions{f, e, c_.batch_size, c_.cap, ScoreMode::kTrue, 32};
     run.sets = sets_;
@@ -139,14 +139,14 @@ class ExperimentRunner {
     run.options = options;
     run.checkpoint_path = CheckpointPathFor(path);
     run.resume = true;
-    run.quiet = o_.quiet;
+    run.progress = o_.calibration_progress;
     const CalibrationRunResult result = RunCalibration(model_, run);
     WriteCalibratedFilter(path, result.record);
     fs::remove(run.checkpoint_path);
     return path;
   }
 
-  ExperimentRow Row(const std::string& e, const std::string& kind, const FeatureMapFilter& filter,
+  ExperimentRow Row(const std::string& e, ExperimentRowKind kind, const FeatureMapFilter& filter,
                     size_t sets) {
     ExperimentRow row;
     row.extraction_layer = e;
@@ -165,10 +165,7 @@ class ExperimentRunner {
     if (!filter.removed_channels.empty()) {
       WriteRowReport(row, filter, report, distances, matches);
     }
-    if (!o_.quiet) {
-      fmt::print(stderr, "{} | {} {} ({} maps): max F1 (paper) {}\n", e, kind, row.filter_layer,
-                 row.maps_removed, row.metrics.value("max_f1_paper", json()).dump());
-    }
+    if (o_.row_done) o_.row_done(row);
     return row;
   }
 
@@ -198,8 +195,9 @@ class ExperimentRunner {
       inputs.heatmap_before = std::move(before);
       inputs.heatmap_after = std::move(after);
     }
-    inputs.title = fmt::format("{}: {} | {} filter {} ({} maps removed)", c_.name,
-                               row.extraction_layer, row.kind, row.filter_layer, row.maps_removed);
+    inputs.title =
+        fmt::format("{}: {} | {} filter {} ({} maps removed)", c_.name, row.extraction_layer,
+                    ToString(row.kind), row.filter_layer, row.maps_removed);
     inputs.summary = row.metrics;
     inputs.metrics = &report;
     inputs.distances = &distances;
@@ -207,11 +205,11 @@ class ExperimentRunner {
     inputs.truth = &truth_;
     inputs.query_images = test_images_;
     inputs.reference_images = references_;
-    WriteReport(
-        (fs::path(o_.out_dir) / "reports" /
-         (FileSafe(row.extraction_layer) + "__" + row.kind + "_" + FileSafe(row.filter_layer)))
-            .string(),
-        inputs);
+    WriteReport((fs::path(o_.out_dir) / "reports" /
+                 (FileSafe(row.extraction_layer) + "__" + ToString(row.kind) + "_" +
+                  FileSafe(row.filter_layer)))
+                    .string(),
+                inputs);
   }
 
   static void Accumulate(Tensor& heat, const Tensor& output, int64_t image, int64_t per_image,
@@ -225,9 +223,14 @@ class ExperimentRunner {
 
   Tensor Describe(const std::vector<std::string>& images, const DescribeOptions& d,
                   const std::string& what) {
-    ProgressReporter progress("describe " + what + " at " + d.layer, images.size(), o_.quiet);
+    DescribeProgress p{what, d.layer, 0, images.size()};
+    if (o_.describe_progress) o_.describe_progress(p);
     return DescribeImagesCached(*model_.network, model_.preprocessing, images, d, model_key_,
-                                o_.cache, [&](size_t done) { progress.Update(done); });
+                                o_.cache, [&](size_t done) {
+                                  if (!o_.describe_progress) return;
+                                  p.done = done;
+                                  o_.describe_progress(p);
+                                });
   }
 
   const ExperimentConfig& c_;
@@ -243,7 +246,7 @@ class ExperimentRunner {
 }  // namespace
 
 ExperimentResult RunExperiment(const ExperimentConfig& config, const ExperimentOptions& options) {
-  if (options.out_dir.empty()) throw Error("--out is required");
+  if (options.out_dir.empty()) throw Error("ExperimentOptions::out_dir is required");
   ExperimentRunner runner(config, options);
   ExperimentResult result;
   result.rows = runner.Run();

@@ -27,15 +27,16 @@ double MaxF1(const ExperimentRow& row) {
 // out of the labels; the overview chart labels bars as the tables do.
 Bar RowBar(const ExperimentRow& r, int64_t max_sets, bool short_label) {
   std::string label = ConfigurationName(r);
-  if (short_label && r.kind == "same-layer") label = "same layer";
-  if (short_label && r.kind == "calibration-count") label = SetCount(r.calibration_sets);
+  if (short_label && r.kind == ExperimentRowKind::kSameLayer) label = "same layer";
+  if (short_label && r.kind == ExperimentRowKind::kCalibrationCount)
+    label = SetCount(r.calibration_sets);
   return {label, MaxF1(r), RowColour(r, max_sets)};
 }
 
 // Groups in the order their extraction layer first appears in `rows`.
 std::vector<BarGroup> ByExtractionLayer(const std::vector<ExperimentRow>& rows,
-                                        const std::vector<std::string>& kinds, int64_t max_sets,
-                                        bool short_labels) {
+                                        const std::vector<ExperimentRowKind>& kinds,
+                                        int64_t max_sets, bool short_labels) {
   std::vector<BarGroup> groups;
   for (const ExperimentRow& r : rows) {
     if (std::find(kinds.begin(), kinds.end(), r.kind) == kinds.end()) continue;
@@ -53,10 +54,10 @@ std::vector<BarGroup> ByExtractionLayer(const std::vector<ExperimentRow>& rows,
 }  // namespace
 
 cv::Scalar RowColour(const ExperimentRow& row, int64_t max_sets) {
-  if (row.kind == "none") return plot::kGrey;
-  if (row.kind == "same-layer") return plot::kGreen;
-  if (row.kind == "random") return plot::kOrange;
-  if (row.kind == "calibration-count" && max_sets > 1) {
+  if (row.kind == ExperimentRowKind::kNone) return plot::kGrey;
+  if (row.kind == ExperimentRowKind::kSameLayer) return plot::kGreen;
+  if (row.kind == ExperimentRowKind::kRandom) return plot::kOrange;
+  if (row.kind == ExperimentRowKind::kCalibrationCount && max_sets > 1) {
     // Blend from a light blue (1 set) to the early filters' blue (all sets).
     const double t = static_cast<double>(row.calibration_sets - 1) / (max_sets - 1);
     const cv::Scalar light(235, 205, 160);
@@ -122,7 +123,8 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
   const std::string axis = "max F1 (paper)";
   int64_t max_sets = 1;
   for (const ExperimentRow& r : rows) {
-    if (r.kind == "calibration-count") max_sets = std::max(max_sets, r.calibration_sets);
+    if (r.kind == ExperimentRowKind::kCalibrationCount)
+      max_sets = std::max(max_sets, r.calibration_sets);
   }
   std::vector<std::string> written;
   auto write = [&](const BarChart& chart, const std::string& name) {
@@ -132,23 +134,30 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
   };
 
   write({"max F1 (paper) of every configuration", axis,
-         ByExtractionLayer(rows, {"none", "same-layer", "early", "random", "calibration-count"},
-                           max_sets, false)},
+         ByExtractionLayer(
+             rows,
+             {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
+              ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount},
+             max_sets, false)},
         "max_f1.png");
   for (const BarGroup& g :
-       ByExtractionLayer(rows, {"none", "same-layer", "early", "random"}, max_sets, true)) {
+       ByExtractionLayer(rows,
+                         {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer,
+                          ExperimentRowKind::kEarly, ExperimentRowKind::kRandom},
+                         max_sets, true)) {
     write({fmt::format("max F1 (paper), descriptors from {}", g.label), axis, {g}},
           fmt::format("max_f1_{}.png", FileSafe(g.label)));
   }
   // The sweep's groups, each led by its extraction layer's unfiltered baseline.
-  std::vector<BarGroup> sweep = ByExtractionLayer(rows, {"calibration-count"}, max_sets, true);
+  std::vector<BarGroup> sweep =
+      ByExtractionLayer(rows, {ExperimentRowKind::kCalibrationCount}, max_sets, true);
   for (BarGroup& g : sweep) {
     const auto baseline = std::find_if(rows.begin(), rows.end(), [&](const ExperimentRow& r) {
-      return r.kind == "none" && r.extraction_layer == g.label;
+      return r.kind == ExperimentRowKind::kNone && r.extraction_layer == g.label;
     });
     // Exists: the group was made from such rows.
     const auto filter = std::find_if(rows.begin(), rows.end(), [&](const ExperimentRow& r) {
-      return r.kind == "calibration-count" && r.extraction_layer == g.label;
+      return r.kind == ExperimentRowKind::kCalibrationCount && r.extraction_layer == g.label;
     });
     if (baseline != rows.end()) g.bars.insert(g.bars.begin(), RowBar(*baseline, max_sets, true));
     g.label = fmt::format("{} (filter {})", g.label, filter->filter_layer);

@@ -8,6 +8,7 @@
 
 #include "experiment_charts.h"
 #include "vprfilter/core/atomic_file.h"
+#include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
 
 namespace vprfilter {
@@ -32,12 +33,38 @@ std::string Number(const json& value) {
 
 std::string SetCount(int64_t sets) { return fmt::format("{} set{}", sets, sets == 1 ? "" : "s"); }
 
+const char* ToString(ExperimentRowKind kind) {
+  switch (kind) {
+    case ExperimentRowKind::kNone:
+      return "none";
+    case ExperimentRowKind::kSameLayer:
+      return "same-layer";
+    case ExperimentRowKind::kEarly:
+      return "early";
+    case ExperimentRowKind::kRandom:
+      return "random";
+    case ExperimentRowKind::kCalibrationCount:
+      return "calibration-count";
+  }
+  return "?";
+}
+
+ExperimentRowKind ExperimentRowKindFromString(const std::string& text) {
+  for (ExperimentRowKind kind :
+       {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
+        ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount}) {
+    if (text == ToString(kind)) return kind;
+  }
+  throw Error("experiment row kind '" + text +
+              "': expected none, same-layer, early, random or calibration-count");
+}
+
 std::string ConfigurationName(const ExperimentRow& r) {
-  if (r.kind == "none") return "no filter";
-  if (r.kind == "calibration-count") {
+  if (r.kind == ExperimentRowKind::kNone) return "no filter";
+  if (r.kind == ExperimentRowKind::kCalibrationCount) {
     return fmt::format("{} filter, {}", r.filter_layer, SetCount(r.calibration_sets));
   }
-  return fmt::format("{} {}", r.kind, r.filter_layer);
+  return fmt::format("{} {}", ToString(r.kind), r.filter_layer);
 }
 
 std::string FileSafe(std::string name) {
@@ -69,8 +96,8 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   json all = json::array();
   for (const ExperimentRow& r : rows) {
     md += fmt::format("| {} | {} | {} |", r.extraction_layer, ConfigurationName(r), r.maps_removed);
-    csv += fmt::format("{},{},{},{},{}", r.extraction_layer, r.kind, r.filter_layer, r.maps_removed,
-                       r.calibration_sets);
+    csv += fmt::format("{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
+                       r.maps_removed, r.calibration_sets);
     for (const auto& [key, header] : kColumns) {
       // (fmt rather than "," + std::string: GCC 12 warns falsely (-Wrestrict) on the latter)
       const std::string value = Number(r.metrics.value(key, json()));
@@ -80,7 +107,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
     md += "\n";
     csv += "\n";
     all.push_back({{"extraction_layer", r.extraction_layer},
-                   {"kind", r.kind},
+                   {"kind", ToString(r.kind)},
                    {"filter_layer", r.filter_layer},
                    {"maps_removed", r.maps_removed},
                    {"calibration_sets", r.calibration_sets},

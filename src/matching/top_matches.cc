@@ -48,10 +48,16 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
     throw Error("descriptor matrices must be Q x D and R x D with the same D, got " +
                 ShapeToString(queries.shape()) + " and " + ShapeToString(references.shape()));
   }
-  if (options.window < 0)
-    throw Error("--window must be >= 0, got " + std::to_string(options.window));
-  if (options.top_n < 0) throw Error("--top must be >= 0, got " + std::to_string(options.top_n));
-  if (options.block_size < 1) throw Error("matching: block size must be >= 1");
+  if (options.window < 0) {
+    throw Error("TopMatchOptions::window must be >= 0, got " + std::to_string(options.window));
+  }
+  if (options.top_n < 0) {
+    throw Error("TopMatchOptions::top_n must be >= 0, got " + std::to_string(options.top_n));
+  }
+  if (options.block_size < 1) {
+    throw Error("TopMatchOptions::block_size must be >= 1, got " +
+                std::to_string(options.block_size));
+  }
   const int64_t nq = queries.dim(0), nr = references.dim(0), d = queries.dim(1);
   if (nr == 0 && nq > 0) throw Error("matching: there are no references");
 

@@ -36,7 +36,7 @@ void ApplyOverrides(const ModelSource& source, PreprocessOptions& p) {
 }  // namespace
 
 Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
-  if (source.model.empty()) throw Error("--model is required");
+  if (source.model.empty()) throw Error("ModelSource::model is required");
   Model model;
   NetworkDef def;
   PreprocessOptions preprocessing;
@@ -49,31 +49,31 @@ Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
       def = ImportCaffe(card.model_path, weights);
       model.files = {card.model_path, weights};
     } else {
-      if (!source.weights.empty()) throw Error("--weights is only for Caffe models");
+      if (!source.weights.empty()) throw Error("ModelSource::weights is only for Caffe models");
       def = ImportOnnx(card.model_path);
       model.files = {card.model_path};
     }
   } else {
-    RequireFile(source.model, "--model");
+    RequireFile(source.model, "ModelSource::model");
     model.name = std::filesystem::path(source.model).stem().string();
     const std::string ext = Extension(source.model);
     if (ext == ".onnx") {
-      if (!source.weights.empty()) throw Error("--weights is only for Caffe models");
+      if (!source.weights.empty()) throw Error("ModelSource::weights is only for Caffe models");
       def = ImportOnnx(source.model);
       preprocessing.channel_order = ChannelOrder::kRGB;
       model.files = {source.model};
     } else if (ext == ".prototxt") {
       if (source.weights.empty()) {
-        throw Error("--model " + source.model +
-                    " is a Caffe prototxt: give its weights with "
-                    "--weights FILE.caffemodel");
+        throw Error("ModelSource::model " + source.model +
+                    " is a Caffe prototxt: give its weights (FILE.caffemodel) in "
+                    "ModelSource::weights");
       }
-      RequireFile(source.weights, "--weights");
+      RequireFile(source.weights, "ModelSource::weights");
       def = ImportCaffe(source.model, source.weights);
       preprocessing.channel_order = ChannelOrder::kBGR;
       model.files = {source.model, source.weights};
     } else {
-      throw Error("--model " + source.model +
+      throw Error("ModelSource::model " + source.model +
                   ": expected a model card (.json), an ONNX model (.onnx) or a Caffe "
                   "deploy.prototxt (.prototxt)");
     }
@@ -89,7 +89,10 @@ Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
   def.input_shape[2] = preprocessing.height;
   def.input_shape[3] = preprocessing.width;
   if (preprocessing.mean.size() != 3 || preprocessing.std.size() != 3) {
-    throw Error("--mean and --std need 3 values (one per input channel)");
+    throw Error("the preprocessing mean and std need 3 values each (one per input channel), got " +
+                std::to_string(preprocessing.mean.size()) + " and " +
+                std::to_string(preprocessing.std.size()) +
+                " (ModelSource::mean, ModelSource::std or the model card's)");
   }
   model.network = std::make_unique<Network>(std::move(def), options);
   model.preprocessing = preprocessing;

@@ -233,7 +233,7 @@ ModelCard ReadModelCard(const std::string& path) {
 std::string ResolveWeights(const ModelCard& card, const std::string& override_path) {
   if (card.format == ModelFormat::kOnnx) {
     if (!override_path.empty()) {
-      throw Error("--weights " + override_path + ": model card " + card.card_path +
+      throw Error("ModelSource::weights " + override_path + ": model card " + card.card_path +
                   " is an ONNX model, whose weights are inside " + card.model_path);
     }
     return "";
@@ -241,14 +241,14 @@ std::string ResolveWeights(const ModelCard& card, const std::string& override_pa
   const std::string chosen = override_path.empty() ? card.weights_path : override_path;
   if (chosen.empty()) {
     std::string message = "model card " + card.card_path + " (" + card.name +
-                          ") has no weights: pass --weights FILE.caffemodel";
+                          ") has no weights: give them (FILE.caffemodel) in ModelSource::weights";
     if (!card.weights_hint.empty()) message += " (" + card.weights_hint + ")";
     throw Error(message);
   }
   std::error_code ec;
   if (!fs::is_regular_file(chosen, ec)) {
     throw Error((override_path.empty() ? "model card " + card.card_path + ": weights file "
-                                       : std::string("--weights: file ")) +
+                                       : std::string("ModelSource::weights: file ")) +
                 chosen + " does not exist");
   }
   return chosen;

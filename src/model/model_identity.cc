@@ -126,8 +126,8 @@ std::string WeightsSha256(const ModelIdentity& identity) {
   return "";
 }
 
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model, bool force,
-                             const std::string& filter_path) {
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model,
+                             const FilterModelCheck& check, const std::string& filter_path) {
   const auto recorded = filter.extra.find("model");
   if (recorded == filter.extra.end()) return;
   const std::string where = filter_path.empty() ? "filter" : "filter file " + filter_path;
@@ -136,14 +136,14 @@ void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity
   if (expected_sha.empty() || expected_sha == WeightsSha256(model)) return;
   const std::string message = where + " was calibrated for model " + Describe(expected) +
                               ", but the loaded model is " + Describe(model);
-  if (!force) throw Error(message + "; pass --force to use it anyway");
-  fmt::print(stderr, "warning: {} (--force: using it anyway)\n", message);
+  if (!check.force) throw Error(message + "; set FilterModelCheck::force to use it anyway");
+  Warn(check.warning, message + " (FilterModelCheck::force: using it anyway)");
 }
 
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model, bool force,
-                             const std::string& filter_path) {
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model,
+                             const FilterModelCheck& check, const std::string& filter_path) {
   if (!filter.extra.contains("model")) return;
-  CheckFilterMatchesModel(filter, IdentifyModel(model), force, filter_path);
+  CheckFilterMatchesModel(filter, IdentifyModel(model), check, filter_path);
 }
 
 std::string ModelIdentityKey(const ModelIdentity& identity) {

@@ -1,13 +1,12 @@
 #include "vprfilter/network/network.h"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <map>
 #include <mutex>
 
 #include <dnnl.hpp>
 
+#include "core/omp_threads.h"
 #include "exec_graph.h"
 #include "execution_plan.h"
 #include "vprfilter/core/error.h"
@@ -46,6 +45,7 @@ Network::Network(Network&&) noexcept = default;
 Network& Network::operator=(Network&&) noexcept = default;
 
 const NetworkDef& Network::def() const { return impl_->def; }
+const NetworkOptions& Network::options() const { return impl_->options; }
 const std::string& Network::input_name() const { return impl_->def.input_name; }
 
 Shape Network::input_shape() const {
@@ -117,7 +117,7 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
   }
 
   std::lock_guard<std::mutex> lock(impl_->mutex);
-  if (impl_->options.num_threads > 0) omp_set_num_threads(impl_->options.num_threads);
+  const internal::ScopedOmpThreads threads(impl_->options.num_threads);
   const int64_t batch = input.dim(0);
   auto key = std::make_tuple(batch, output_nodes, zeroing_nodes);
   auto& plan = impl_->plans[key];

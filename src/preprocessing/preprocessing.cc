@@ -17,6 +17,11 @@
 namespace vprfilter {
 namespace {
 
+std::string CropText(const Crop& c) {
+  return std::to_string(c.top) + "," + std::to_string(c.bottom) + "," + std::to_string(c.left) +
+         "," + std::to_string(c.right);
+}
+
 // Text that reads back as the same float (9 significant digits), so Describe() can be a cache key.
 std::string FloatText(float v) {
   char buf[32];
@@ -59,13 +64,8 @@ void ValidateOptions(const PreprocessOptions& o) {
   }
   const Crop& c = o.crop;
   if (c.top < 0 || c.bottom < 0 || c.left < 0 || c.right < 0) {
-    throw Error("preprocessing: crop values must be >= 0 (--crop T,B,L,R)");
+    throw Error("PreprocessOptions::crop values must be >= 0, got " + CropText(c));
   }
-}
-
-std::string CropText(const Crop& c) {
-  return std::to_string(c.top) + "," + std::to_string(c.bottom) + "," + std::to_string(c.left) +
-         "," + std::to_string(c.right);
 }
 
 }  // namespace
@@ -74,7 +74,8 @@ ResizeMethod ParseResizeMethod(const std::string& name) {
   if (name == "lanczos") return ResizeMethod::kLanczos;
   if (name == "linear") return ResizeMethod::kLinear;
   if (name == "area") return ResizeMethod::kArea;
-  throw Error("--resize: unknown method '" + name + "' (expected lanczos, linear or area)");
+  throw Error("PreprocessOptions::resize: unknown method '" + name +
+              "' (expected lanczos, linear or area)");
 }
 
 const char* ResizeMethodName(ResizeMethod method) {
@@ -92,7 +93,8 @@ const char* ResizeMethodName(ResizeMethod method) {
 Crop ParseCrop(const std::string& text) {
   const auto fail = [&]() -> Error {
     return Error(
-        "--crop: expected T,B,L,R (four non-negative pixel counts removed from the top, "
+        "PreprocessOptions::crop: expected T,B,L,R (four non-negative pixel counts removed from "
+        "the top, "
         "bottom, left and right, e.g. 20,140,0,0), got '" +
         text + "'");
   };

@@ -183,7 +183,7 @@ TEST(RandomFilterTest, NeedsTheChannelCount) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_THAT(e.what(), HasSubstr("hand.json"));
-    EXPECT_THAT(e.what(), HasSubstr("--channels"));
+    EXPECT_THAT(e.what(), HasSubstr("RandomFilterOptions::channels"));
   }
   RandomFilterOptions options;
   options.channels = 1;

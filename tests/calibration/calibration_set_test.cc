@@ -210,18 +210,20 @@ TEST(CalibrationSetTest, BadInputGivesClearErrors) {
               HasSubstr("no frame-aligned reference"));
   options.hard_offset = 10;
   EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(options, 4000, 4000); }),
-              HasSubstr("--hard-offset 10 must be larger than --gt-tolerance 10"));
+              HasSubstr("CalibrationSetOptions::hard_offset 10 must be larger than "
+                        "CalibrationSetOptions::gt_tolerance 10"));
   options = Nordland();
   options.negative_range = IndexRange{0, 1, 4000};
   EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(options, 4000, 4000); }),
-              HasSubstr("--neg-range reaches frame 4000"));
+              HasSubstr("CalibrationSetOptions::negative_range reaches frame 4000"));
   // Folders too short: 60 references, offset 50, reference 30: neither 80 nor -20 exists.
   CalibrationSetOptions short_folders;
   short_folders.queries = {30};
   EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(short_folders, 60, 60); }),
               HasSubstr("folders too short"));
   short_folders.queries = {};
-  EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(short_folders, 60, 60); }), HasSubstr("--calib"));
+  EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(short_folders, 60, 60); }),
+              HasSubstr("CalibrationSetOptions::queries"));
   EXPECT_THAT(ErrorOf([&] { BuildCalibrationSets(Nordland(), 0, 4000); }),
               HasSubstr("query folder has no images"));
 }
@@ -280,7 +282,7 @@ TEST_F(CsvTest, BadSetsNameFileAndLine) {
   EXPECT_THAT(error("1,2,2\n"), HasSubstr("is the reference itself"));
   EXPECT_THAT(error("1,2,50,50\n"), HasSubstr("listed twice"));
   EXPECT_THAT(error("1,2,-3\n"), HasSubstr("non-negative integer"));
-  EXPECT_THAT(error("1,20,25\n", 10), HasSubstr("within --gt-tolerance 10"));
+  EXPECT_THAT(error("1,20,25\n", 10), HasSubstr("within ReadSetsCsv(gt_tolerance) 10"));
 }
 
 }  // namespace

@@ -137,7 +137,7 @@ TEST_P(FilterSearchExactness, FastEqualsNaive) {
       options.score = score;
       options.candidates_per_pass = 5;  // several passes, and a padded last one
       FilterSearch search(network, options);
-      EXPECT_EQ(search.strategy(), c.strategy);
+      EXPECT_EQ(SearchStrategyName(search.strategy()), c.strategy);
       const SetResult fast = search.Run(images, set);
       const SetResult naive = NaiveFilterSearch(network, options, images, set);
       SCOPED_TRACE("batch " + std::to_string(batch) + ", score " +
@@ -227,7 +227,7 @@ TEST(FilterSearch, SqueezeNetFastEqualsNaive) {
   // One iteration of two maps: the naive side runs the network 129 times.
   SearchOptions options{"fire3/concat", "fire5/concat", 2, 2.0 / 128, ScoreMode::kTrue, 16};
   FilterSearch search(network, options);
-  EXPECT_EQ(search.strategy(), "incremental");
+  EXPECT_EQ(search.strategy(), SearchStrategy::kIncremental);
   const CalibrationSet set{20, 20, {30, 70, 110, 150, 190}};
   ExpectSameSearch(search.Run(images, set), NaiveFilterSearch(network, options, images, set));
 }

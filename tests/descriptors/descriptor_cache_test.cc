@@ -1,5 +1,6 @@
 #include "vprfilter/descriptors/descriptor_cache.h"
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -7,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -178,15 +181,23 @@ TEST_F(DescriptorCacheTest, CorruptEntryIsRecomputedAndOverwritten) {
   }
   ASSERT_TRUE(entry);
   std::ofstream(*entry, std::ios::trunc) << "not an npy file";
+  // The warning goes to the callback; the library prints nothing.
+  std::vector<std::string> warnings;
+  cache_.warning = [&](const std::string& m) { warnings.push_back(m); };
   ::testing::internal::CaptureStderr();
   EXPECT_TRUE(SameBits(Cached(net), fresh));
-  EXPECT_NE(::testing::internal::GetCapturedStderr().find("corrupt descriptor cache entry"),
-            std::string::npos);
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_THAT(warnings[0], ::testing::HasSubstr("corrupt descriptor cache entry"));
+  EXPECT_THAT(warnings[0], ::testing::HasSubstr(entry->string()));
   const Tensor row = ReadNpy(entry->string());
   EXPECT_EQ(row.shape(), (Shape{1, fresh.dim(1)}));
   // A well-formed entry of the wrong length is ignored too.
   WriteNpy(entry->string(), Tensor({1, 3}));
+  warnings.clear();
   EXPECT_TRUE(SameBits(Cached(net), fresh));
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_THAT(warnings[0], ::testing::HasSubstr("wrong shape"));
 }
 
 TEST_F(DescriptorCacheTest, RefusesACacheInsideTheSharedDataFolder) {

@@ -73,7 +73,6 @@ class ExperimentTest : public ::testing::Test {
     ExperimentOptions o;
     o.out_dir = (tmp_ / "out").string();
     o.cache.dir = (tmp_ / "cache").string();
-    o.quiet = true;
     return o;
   }
 
@@ -83,10 +82,36 @@ class ExperimentTest : public ::testing::Test {
 
 TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
   const ExperimentConfig config = ReadExperimentConfig(config_);
-  const ExperimentResult result = RunExperiment(config, Options());
+  // The library prints nothing: it reports through the callbacks.
+  ExperimentOptions options = Options();
+  std::vector<std::string> started, reported;
+  size_t iterations = 0, sets_done = 0, describe_starts = 0, describe_ends = 0;
+  options.calibration_started = [&](const CalibrationStart& s) {
+    started.push_back(s.filter_layer + " -> " + s.extract_layer + " " + std::to_string(s.sets));
+  };
+  options.calibration_progress = [&](const CalibrationProgress& p) {
+    if (p.event == CalibrationProgress::Event::kIteration) ++iterations;
+    if (p.event == CalibrationProgress::Event::kSetDone) ++sets_done;
+  };
+  options.describe_progress = [&](const DescribeProgress& p) {
+    EXPECT_LE(p.done, p.total);
+    if (p.done == 0) ++describe_starts;
+    if (p.done == p.total) ++describe_ends;
+  };
+  options.row_done = [&](const ExperimentRow& r) { reported.push_back(ConfigurationName(r)); };
+  ::testing::internal::CaptureStderr();
+  const ExperimentResult result = RunExperiment(config, options);
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+  EXPECT_THAT(started, ::testing::ElementsAre("relu2 -> relu2 3", "relu1 -> relu2 3"));
+  EXPECT_EQ(sets_done, 6u);
+  EXPECT_GE(iterations, sets_done);
+  EXPECT_EQ(describe_starts, 2 * result.rows.size());  // references and test queries per row
+  EXPECT_EQ(describe_ends, describe_starts);
   const std::vector<ExperimentRow>& rows = result.rows;
+  ASSERT_EQ(reported.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(reported[i], ConfigurationName(rows[i]));
   std::vector<std::string> kinds;
-  for (const auto& r : rows) kinds.push_back(r.kind);
+  for (const auto& r : rows) kinds.push_back(ToString(r.kind));
   EXPECT_THAT(kinds, ::testing::ElementsAre("none", "same-layer", "early", "random",
                                             "calibration-count", "calibration-count"));
   EXPECT_EQ(rows[0].maps_removed, 0);
@@ -131,8 +156,8 @@ TEST_F(ExperimentTest, SweepsAndChartsEveryExtractionLayer) {
   const ExperimentResult result = RunExperiment(ReadExperimentConfig(config_), Options());
   std::vector<std::string> rows;
   for (const auto& r : result.rows) {
-    rows.push_back(
-        fmt::format("{} {} {} {}", r.extraction_layer, r.kind, r.filter_layer, r.calibration_sets));
+    rows.push_back(fmt::format("{} {} {} {}", r.extraction_layer, ToString(r.kind), r.filter_layer,
+                               r.calibration_sets));
   }
   // relu1 has no earlier filter layer: its sweep uses the same-layer search.
   EXPECT_THAT(rows, ::testing::ElementsAre("relu1 none  0", "relu1 calibration-count relu1 1",
@@ -160,12 +185,26 @@ TEST(ExperimentChartTest, DrawsGroupsAndMissingValues) {
 
 TEST(ExperimentChartTest, SweepColoursGoFromLightToDark) {
   ExperimentRow first, last, none;
-  first.kind = last.kind = "calibration-count";
+  first.kind = last.kind = ExperimentRowKind::kCalibrationCount;
   first.calibration_sets = 1;
   last.calibration_sets = 5;
-  none.kind = "none";
+  none.kind = ExperimentRowKind::kNone;
   EXPECT_GT(RowColour(first, 5)[0], RowColour(last, 5)[0]);
   EXPECT_NE(RowColour(none, 5), RowColour(last, 5));
+}
+
+TEST(ExperimentRowKindTest, NamesRoundTrip) {
+  const std::vector<std::string> names = {"none", "same-layer", "early", "random",
+                                          "calibration-count"};
+  for (const std::string& name : names)
+    EXPECT_EQ(ToString(ExperimentRowKindFromString(name)), name);
+  EXPECT_EQ(ExperimentRowKindFromString("same-layer"), ExperimentRowKind::kSameLayer);
+  try {
+    ExperimentRowKindFromString("same layer");
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("'same layer'"));
+  }
 }
 
 TEST_F(ExperimentTest, ConfigErrorsNameTheKey) {

@@ -135,9 +135,10 @@ TEST_F(ModelCardTest, NullWeightsNeedAnOverride) {
       "preprocessing": {"width": 227, "height": 227}})");
   const ModelCard card = ReadModelCard(path);
   EXPECT_TRUE(card.weights_path.empty());
-  EXPECT_THAT([&] { ResolveWeights(card, ""); },
-              ::testing::ThrowsMessage<Error>(
-                  AllOf(HasSubstr(path), HasSubstr("--weights"), HasSubstr("ask the authors"))));
+  EXPECT_THAT(
+      [&] { ResolveWeights(card, ""); },
+      ::testing::ThrowsMessage<Error>(
+          AllOf(HasSubstr(path), HasSubstr("ModelSource::weights"), HasSubstr("ask the authors"))));
   const std::string weights = (dir_ / "net.caffemodel").string();
   EXPECT_EQ(ResolveWeights(card, weights), weights);
   EXPECT_THAT([&] { ResolveWeights(card, (dir_ / "missing.caffemodel").string()); },

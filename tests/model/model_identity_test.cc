@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <vector>
 
 #include "test_support.h"
 #include "vprfilter/core/error.h"
@@ -108,26 +109,34 @@ TEST_F(ModelIdentityTest, FilterForOtherWeightsIsRefusedUnlessForced) {
   filter.filter_layer = "relu1";
   filter.removed_channels = {1};
   // Without identity: accepted for any model.
-  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(1), false, "hand.json"));
+  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(1), {}, "hand.json"));
 
   filter.extra["model"] = ModelIdentityToJson(IdentifyModel(Load(0)));
-  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(0), false, "calibrated.json"));
+  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(0), {}, "calibrated.json"));
   try {
-    CheckFilterMatchesModel(filter, Load(1), false, "calibrated.json");
+    CheckFilterMatchesModel(filter, Load(1), {}, "calibrated.json");
     FAIL();
   } catch (const Error& e) {
     EXPECT_THAT(e.what(), HasSubstr("calibrated.json"));
     // Both weights are named tiny.caffemodel: the message tells them apart by their hashes.
     EXPECT_THAT(e.what(), HasSubstr(Sha256OfFile(weights_[0])));
     EXPECT_THAT(e.what(), HasSubstr(Sha256OfFile(weights_[1])));
-    EXPECT_THAT(e.what(), HasSubstr("--force"));
+    EXPECT_THAT(e.what(), HasSubstr("FilterModelCheck::force"));
   }
+  // Forced: no error, one warning to the callback and nothing printed.
+  std::vector<std::string> warnings;
   ::testing::internal::CaptureStderr();
-  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(1), true, "calibrated.json"));
-  EXPECT_THAT(::testing::internal::GetCapturedStderr(), HasSubstr("warning"));
+  EXPECT_NO_THROW(CheckFilterMatchesModel(
+      filter, Load(1), {true, [&](const std::string& m) { warnings.push_back(m); }},
+      "calibrated.json"));
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_THAT(warnings[0], HasSubstr("calibrated.json"));
+  EXPECT_THAT(warnings[0], HasSubstr("using it anyway"));
+  EXPECT_NO_THROW(CheckFilterMatchesModel(filter, Load(1), {true, {}}, "calibrated.json"));
 
   filter.extra["model"] = "broken";
-  EXPECT_THROW(CheckFilterMatchesModel(filter, Load(0), false, "calibrated.json"), Error);
+  EXPECT_THROW(CheckFilterMatchesModel(filter, Load(0), {}, "calibrated.json"), Error);
 }
 
 TEST(OnnxIdentityTest, TheOnnxFileIsTheWeights) {

@@ -4,6 +4,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -999,6 +1000,23 @@ TEST(NetworkLayersTest, NumThreadsOption) {
   Rng rng(1);
   const Tensor input = RandomTensor({2, 3, 7, 9}, rng);
   ExpectMatches(one.Forward(input, {"prob"})[0], two.Forward(input, {"prob"})[0], "threads");
+}
+
+// The thread count applies to the library's own work only: an embedding program's OpenMP
+// setting is the same after a Forward as before.
+TEST(NetworkLayersTest, NumThreadsLeavesTheCallersSettingAlone) {
+  const int before = omp_get_max_threads();
+  omp_set_num_threads(3);
+  const NetworkDef def = TwoBranchNet();
+  Rng rng(1);
+  const Tensor input = RandomTensor({2, 3, 7, 9}, rng);
+  Network one(def, NetworkOptions{1});
+  one.Forward(input, {"prob"});
+  EXPECT_EQ(omp_get_max_threads(), 3);
+  Network all(def, NetworkOptions{0});
+  all.Forward(input, {"prob"});
+  EXPECT_EQ(omp_get_max_threads(), 3);
+  omp_set_num_threads(before);
 }
 
 }  // namespace

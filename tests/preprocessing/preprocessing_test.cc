@@ -244,7 +244,7 @@ TEST(ParseCrop, RejectsBadText) {
   for (const char* bad : {"", "1,2,3", "1,2,3,4,5", "1,2,3,4,", "a,b,c,d", "-1,0,0,0", "1.5,0,0,0",
                           "1,,2,3", "1 2 3 4", "99999999999,0,0,0"}) {
     const std::string message = ErrorOf([&] { ParseCrop(bad); });
-    EXPECT_THAT(message, HasSubstr("--crop")) << "'" << bad << "'";
+    EXPECT_THAT(message, HasSubstr("PreprocessOptions::crop")) << "'" << bad << "'";
     EXPECT_THAT(message, HasSubstr("T,B,L,R")) << "'" << bad << "'";
   }
 }
@@ -257,7 +257,7 @@ TEST(ParseResizeMethod, NamesAndErrors) {
     EXPECT_EQ(ParseResizeMethod(ResizeMethodName(m)), m);
   }
   const std::string message = ErrorOf([] { ParseResizeMethod("cubic"); });
-  EXPECT_THAT(message, HasSubstr("--resize"));
+  EXPECT_THAT(message, HasSubstr("PreprocessOptions::resize"));
   EXPECT_THAT(message, HasSubstr("'cubic'"));
   EXPECT_THAT(message, HasSubstr("lanczos, linear or area"));
 }

@@ -1,9 +1,12 @@
 #include <fmt/format.h>
 
 #include <filesystem>
+#include <optional>
 
 #include "commands.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/calibration/calibration_plots.h"
 #include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/calibration/calibration_set.h"
@@ -13,34 +16,35 @@
 namespace vprfilter::cli {
 namespace {
 
+// The flags write into the library's options where they map one to one, so that the defaults are
+// the structs' own (and --help shows them).
 struct CalibrateFlags {
   ModelFlags model;
-  std::string filter_layer, extract_layer, query, reference, calib, pairs, sets, neg_range, out;
-  std::string score = "true", plots;
-  int64_t hard_offset = 50, negatives = 4, batch_size = 4, stop_after = -1, candidates = 32;
-  int64_t gt_tolerance = -1;
-  uint64_t seed = 1;
-  double cap = 0.5, vote = 0.66;
-  bool resume = false, quiet = false;
+  std::string query, reference, calib, pairs, sets, neg_range, out, plots;
+  std::string score = ScoreModeName(SearchOptions{}.score);
+  CalibrationSetOptions set_options;  // hard_offset, random_negatives, seed
+  SearchOptions search;               // layers, batch_size, cap, candidates_per_pass
+  CalibrationRunOptions run;          // vote_threshold, resume, stop_after
+  int64_t gt_tolerance = -1;          // < 0: unknown
+  bool quiet = false;
 };
+
+std::optional<int64_t> Tolerance(const CalibrateFlags& f) {
+  return f.gt_tolerance >= 0 ? std::optional<int64_t>(f.gt_tolerance) : std::nullopt;
+}
 
 std::vector<CalibrationSet> BuildSets(const CalibrateFlags& f, int64_t queries,
                                       int64_t references) {
-  const std::optional<int64_t> tolerance =
-      f.gt_tolerance >= 0 ? std::optional<int64_t>(f.gt_tolerance) : std::nullopt;
   if (!f.sets.empty()) {
     if (!f.calib.empty()) throw Error("--calib and --sets exclude each other");
-    return ReadSetsCsv(f.sets, queries, references, tolerance);
+    return ReadSetsCsv(f.sets, queries, references, Tolerance(f));
   }
   if (f.calib.empty()) throw Error("give the calibration queries with --calib S:T:E or --sets");
-  CalibrationSetOptions o;
+  CalibrationSetOptions o = f.set_options;
   o.queries = Expand(ParseIndexRange(f.calib, "--calib"));
   if (!f.pairs.empty()) o.references = ReadPairsCsv(f.pairs);
-  o.hard_offset = f.hard_offset;
-  o.random_negatives = f.negatives;
   if (!f.neg_range.empty()) o.negative_range = ParseIndexRange(f.neg_range, "--neg-range");
-  o.seed = f.seed;
-  o.gt_tolerance = tolerance;
+  o.gt_tolerance = Tolerance(f);
   return BuildCalibrationSets(o, queries, references);
 }
 
@@ -51,49 +55,42 @@ nlohmann::json RecordedOptions(const CalibrateFlags& f) {
           {"calib", f.calib},
           {"pairs", f.pairs},
           {"sets", f.sets},
-          {"hard_offset", f.hard_offset},
-          {"negatives", f.negatives},
+          {"hard_offset", f.set_options.hard_offset},
+          {"negatives", f.set_options.random_negatives},
           {"neg_range", f.neg_range},
           {"gt_tolerance", f.gt_tolerance},
-          {"seed", f.seed},
-          {"batch_size", f.batch_size},
-          {"cap", f.cap},
+          {"seed", f.set_options.seed},
+          {"batch_size", f.search.batch_size},
+          {"cap", f.search.cap},
           {"score", f.score},
-          {"vote", f.vote},
-          {"filter_layer", f.filter_layer},
-          {"extract_layer", f.extract_layer}};
+          {"vote", f.run.vote_threshold},
+          {"filter_layer", f.search.filter_layer},
+          {"extract_layer", f.search.extract_layer}};
 }
 
 void RunCalibrate(const CalibrateFlags& f) {
   if (f.out.empty()) throw Error("--out is required");
   const std::vector<std::string> queries = ListImages(f.query);
   const std::vector<std::string> references = ListImages(f.reference);
-  CalibrationRunOptions run;
+  CalibrationRunOptions run = f.run;
   run.sets =
       BuildSets(f, static_cast<int64_t>(queries.size()), static_cast<int64_t>(references.size()));
   Model model = LoadModel(f.model.ToSource(), NetworkOptions{f.model.threads});
-  run.search.filter_layer = f.filter_layer;
-  run.search.extract_layer = f.extract_layer;
-  run.search.batch_size = f.batch_size;
-  run.search.cap = f.cap;
+  run.search = f.search;
   run.search.score = ParseScoreMode(f.score);
-  run.search.candidates_per_pass = f.candidates;
   run.query_images = queries;
   run.reference_images = references;
-  run.vote_threshold = f.vote;
-  run.seed = f.seed;
+  run.seed = f.set_options.seed;  // recorded: it drew the negatives
   nlohmann::json recorded = RecordedOptions(f);
   recorded["preprocessing"] = model.preprocessing.Describe();
   run.options = recorded;
   run.checkpoint_path = CheckpointPathFor(f.out);
-  run.resume = f.resume;
-  run.stop_after = f.stop_after;
-  run.quiet = f.quiet;
+  if (!f.quiet) run.progress = PrintCalibrationProgress;
 
   const CalibrationRunResult result = RunCalibration(model, run);
   if (!result.complete) {
     fmt::print(stderr, "stopped after {} set(s) as asked; continue with --resume ({})\n",
-               f.stop_after, run.checkpoint_path);
+               run.stop_after, run.checkpoint_path);
     return;
   }
   WriteCalibratedFilter(f.out, result.record);
@@ -103,12 +100,12 @@ void RunCalibrate(const CalibrateFlags& f) {
       PlotSetCurve(result.record.sets[i],
                    (std::filesystem::path(f.plots) / fmt::format("set_{:03d}.png", i)).string());
     }
-    PlotVotes(result.record.votes, static_cast<int64_t>(result.record.sets.size()), f.vote,
-              (std::filesystem::path(f.plots) / "votes.png").string());
+    PlotVotes(result.record.votes, static_cast<int64_t>(result.record.sets.size()),
+              run.vote_threshold, (std::filesystem::path(f.plots) / "votes.png").string());
   }
   std::filesystem::remove(run.checkpoint_path);
   fmt::print("calibrated {} -> {} on {} sets ({}): removes {} of {} maps; wrote {}\n",
-             f.filter_layer, f.extract_layer, result.record.sets.size(),
+             run.search.filter_layer, run.search.extract_layer, result.record.sets.size(),
              result.record.options.value("strategy", ""), result.record.removed_channels.size(),
              result.record.channels, f.out);
 }
@@ -121,42 +118,60 @@ void RegisterCalibrate(CLI::App& app) {
                                "triplet-loss search, method.md §4-5)");
   auto f = std::make_shared<CalibrateFlags>();
   AddModelFlags(*c, f->model);
-  c->add_option("--filter-layer", f->filter_layer, "Layer whose maps are removed (F)")->required();
-  c->add_option("--extract-layer", f->extract_layer,
-                "Layer the descriptors come from (E): F itself or a later layer")
+  AddBoundOption(*c, "--filter-layer", f->search.filter_layer, "SearchOptions::filter_layer",
+                 "Layer whose maps are removed (F)")
+      ->required();
+  AddBoundOption(*c, "--extract-layer", f->search.extract_layer, "SearchOptions::extract_layer",
+                 "Layer the descriptors come from (E): F itself or a later layer")
       ->required();
   c->add_option("--query", f->query, "Query image folder (the changed condition)")->required();
   c->add_option("--reference", f->reference, "Reference image folder (the database)")->required();
   c->add_option("--calib", f->calib, "Calibration query indices S:T:E (E included), 0-based");
+  BindFlag(*c, "--calib", "CalibrationSetOptions::queries");
   c->add_option("--pairs", f->pairs,
                 "CSV with header query,reference giving each query's matching reference "
                 "(default: the same index, frame-aligned traverses)");
+  BindFlag(*c, "--pairs", "CalibrationSetOptions::references");
   c->add_option("--sets", f->sets,
                 "Explicit sets: CSV without header, rows query,reference,neg1,neg2,...");
-  c->add_option("--hard-offset", f->hard_offset,
-                "Frames from the reference to the hard negative (default 50)");
-  c->add_option("--negatives", f->negatives, "Random negatives per set (default 4)");
+  BindFlag(*c, "--sets", "CalibrationRunOptions::sets");
+  AddBoundOption(*c, "--hard-offset", f->set_options.hard_offset,
+                 "CalibrationSetOptions::hard_offset",
+                 "Frames from the reference to the hard negative");
+  AddBoundOption(*c, "--negatives", f->set_options.random_negatives,
+                 "CalibrationSetOptions::random_negatives", "Random negatives per set");
   c->add_option("--neg-range", f->neg_range,
                 "Reference frames A:B the random negatives come from (default: all)");
+  BindFlag(*c, "--neg-range", "CalibrationSetOptions::negative_range");
   c->add_option("--gt-tolerance", f->gt_tolerance,
                 "Ground-truth tolerance in frames; --hard-offset must be larger");
-  c->add_option("--seed", f->seed, "Seed of the random negatives (default 1)");
-  c->add_option("--batch-size", f->batch_size,
-                "Maps removed per greedy iteration (default 4; 1 = exact unbatched greedy)");
-  c->add_option("--cap", f->cap, "Most maps removed, as a fraction of F's channels (default 0.5)");
+  BindFlag(*c, "--gt-tolerance", "CalibrationSetOptions::gt_tolerance");
+  BindFlag(*c, "--gt-tolerance", "ReadSetsCsv(gt_tolerance)");
+  AddBoundOption(*c, "--seed", f->set_options.seed, "CalibrationSetOptions::seed",
+                 "Seed of the random negatives");
+  BindFlag(*c, "--seed", "CalibrationRunOptions::seed");
+  AddBoundOption(*c, "--batch-size", f->search.batch_size, "SearchOptions::batch_size",
+                 "Maps removed per greedy iteration (1 = exact unbatched greedy)");
+  AddBoundOption(*c, "--cap", f->search.cap, "SearchOptions::cap",
+                 "Most maps removed, as a fraction of F's channels");
   c->add_option("--score", f->score,
-                "Which iteration to keep: true = best J of the stored selection (default), "
-                "reference = best single-map value (the authors' code)");
-  c->add_option("--vote", f->vote,
-                "Remove the maps selected by more than this fraction of the sets (default 0.66)");
-  c->add_option("--candidates-per-pass", f->candidates,
-                "Candidates stacked in one forward pass (default 32; memory vs speed)");
+                "Which iteration to keep: true = best J of the stored selection, "
+                "reference = best single-map value (the authors' code)")
+      ->capture_default_str();
+  BindFlag(*c, "--score", "SearchOptions::score");
+  AddBoundOption(*c, "--vote", f->run.vote_threshold, "CalibrationRunOptions::vote_threshold",
+                 "Remove the maps selected by more than this fraction of the sets");
+  AddBoundOption(*c, "--candidates-per-pass", f->search.candidates_per_pass,
+                 "SearchOptions::candidates_per_pass",
+                 "Candidates stacked in one forward pass (memory vs speed)");
   c->add_option("--plots", f->plots, "Folder for PNG plots (per set curves, votes)");
   c->add_option("--out", f->out, "Output filter JSON (see docs/filter_format.md)")->required();
-  c->add_flag("--resume", f->resume,
+  c->add_flag("--resume", f->run.resume,
               "Continue an interrupted run from the checkpoint beside --out");
-  c->add_option("--stop-after", f->stop_after,
-                "Stop after this many sets, keeping the checkpoint (for testing --resume)");
+  BindFlag(*c, "--resume", "CalibrationRunOptions::resume");
+  AddBoundOption(*c, "--stop-after", f->run.stop_after, "CalibrationRunOptions::stop_after",
+                 "Stop after this many sets, keeping the checkpoint (for testing --resume; "
+                 "-1: never)");
   c->add_flag("--quiet", f->quiet, "No progress output");
   c->callback([f]() { RunCalibrate(*f); });
 }

@@ -2,9 +2,10 @@
 
 #include "commands.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/descriptors/image_describer.h"
 #include "vprfilter/model/model_identity.h"
@@ -36,7 +37,7 @@ void RunDescribe(const DescribeFlags& f) {
   if (!f.filter.empty()) {
     options.zeroings.push_back(LoadFilterFlag(f.filter, f.force, model, f.layer));
   }
-  DescriptorCacheOptions cache{f.cache_dir, !f.no_cache};
+  DescriptorCacheOptions cache{f.cache_dir, !f.no_cache, PrintWarning};
   // Hashing the weights only when the cache is used.
   const std::string model_key = cache.enabled ? ModelIdentityKey(IdentifyModel(model)) : "";
   ProgressReporter progress("describe " + f.layer, images.size(), f.quiet);

@@ -1,7 +1,11 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <optional>
+
 #include "commands.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/experiment/experiment.h"
 
@@ -9,34 +13,54 @@ namespace vprfilter::cli {
 namespace {
 
 struct ExperimentFlags {
-  std::string config, out, cache_dir;
+  std::string config;
+  ExperimentOptions options;  // --out, --cache-dir, --threads write into it
   bool no_cache = false, quiet = false;
-  int threads = 0;
 };
+
+std::string Number(const nlohmann::json& v) {
+  return v.is_number() ? fmt::format("{:.4f}", v.get<double>()) : std::string("n/a");
+}
 
 void RunExperimentCommand(const ExperimentFlags& f) {
   const ExperimentConfig config = ReadExperimentConfig(f.config);
-  ExperimentOptions options;
-  options.out_dir = f.out;
-  options.cache.dir = f.cache_dir;
+  ExperimentOptions options = f.options;
   options.cache.enabled = !f.no_cache;
-  options.quiet = f.quiet;
-  options.network.num_threads = f.threads;
+  options.cache.warning = PrintWarning;
+  std::optional<ProgressReporter> describing;
+  if (!f.quiet) {
+    options.calibration_started = [](const CalibrationStart& s) {
+      fmt::print(stderr, "calibrating {} -> {} on {} sets\n", s.filter_layer, s.extract_layer,
+                 s.sets);
+    };
+    options.calibration_progress = PrintCalibrationProgress;
+    options.describe_progress = [&describing](const DescribeProgress& p) {
+      if (p.done == 0) {
+        describing.emplace("describe " + p.what + " at " + p.layer, p.total);
+      } else if (describing) {
+        describing->Update(p.done);
+      }
+    };
+    options.row_done = [](const ExperimentRow& r) {
+      const nlohmann::json& f1 = r.metrics.value("max_f1_paper", nlohmann::json());
+      fmt::print(stderr, "{} | {} {} ({} maps): max F1 (paper) {}\n", r.extraction_layer,
+                 ToString(r.kind), r.filter_layer, r.maps_removed,
+                 f1.is_number() ? fmt::format("{:.4f}", f1.get<double>()) : f1.dump());
+    };
+  }
   const ExperimentResult result = RunExperiment(config, options);
   fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
              "maps", "maxF1 pap", "floor", "R@1", "AUPRC");
-  auto number = [](const nlohmann::json& v) {
-    return v.is_number() ? fmt::format("{:.4f}", v.get<double>()) : std::string("n/a");
-  };
   for (const ExperimentRow& r : result.rows) {
     fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", r.extraction_layer,
                ConfigurationName(r), r.maps_removed,
-               number(r.metrics.value("max_f1_paper", nlohmann::json())),
-               number(r.metrics.value("f1_floor", nlohmann::json())),
-               number(r.metrics.value("recall_at_1", nlohmann::json())),
-               number(r.metrics.value("auprc", nlohmann::json())));
+               Number(r.metrics.value("max_f1_paper", nlohmann::json())),
+               Number(r.metrics.value("f1_floor", nlohmann::json())),
+               Number(r.metrics.value("recall_at_1", nlohmann::json())),
+               Number(r.metrics.value("auprc", nlohmann::json())));
   }
-  fmt::print("wrote in {}: {}, reports/, filters/\n", f.out, fmt::join(result.files, ", "));
+  fmt::print("wrote in {}: {}, reports/, filters/\n", options.out_dir,
+             fmt::join(result.files, ", "));
 }
 
 }  // namespace
@@ -47,12 +71,14 @@ void RegisterExperiment(CLI::App& app) {
       "The paper's experiment grid on one dataset from a JSON config (docs/experiment.md)");
   auto f = std::make_shared<ExperimentFlags>();
   c->add_option("CONFIG", f->config, "Experiment config (JSON)")->required();
-  c->add_option("--out", f->out, "Output folder (tables, charts, reports, calibrated filters)")
+  AddBoundOption(*c, "--out", f->options.out_dir, "ExperimentOptions::out_dir",
+                 "Output folder (tables, charts, reports, calibrated filters)")
       ->required();
-  c->add_option("--cache-dir", f->cache_dir,
-                "Descriptor cache (default ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter)");
+  AddBoundOption(*c, "--cache-dir", f->options.cache.dir, "DescriptorCacheOptions::dir",
+                 "Descriptor cache (default ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter)");
   c->add_flag("--no-cache", f->no_cache, "Neither read nor write the descriptor cache");
-  c->add_option("--threads", f->threads, "Threads for the forward pass (default: all cores)");
+  AddBoundOption(*c, "--threads", f->options.network.num_threads, "NetworkOptions::num_threads",
+                 "Threads for the forward pass (0: all cores)");
   c->add_flag("--quiet", f->quiet, "No progress output");
   c->callback([f]() { RunExperimentCommand(*f); });
 }

@@ -1,6 +1,7 @@
 #include <fmt/format.h>
 
 #include "commands.h"
+#include "option_binding.h"
 #include "vprfilter/calibration/mat_filter_import.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/filtering/feature_map_filter.h"
@@ -32,15 +33,16 @@ void RegisterImportFilter(CLI::App& app) {
   auto f = std::make_shared<ImportFilterFlags>();
   command->add_option("--mat", f->mat, "The authors' *_finalMaps_*.mat file")->required();
   command->add_option("--out", f->out, "Output filter JSON")->required();
-  command
-      ->add_option("--vote", f->options.vote_threshold,
-                   "Remove maps with votes > VOTE x sets (default 0.66, the authors' deployment)")
+  AddBoundOption(*command, "--vote", f->options.vote_threshold,
+                 "MatFilterImportOptions::vote_threshold",
+                 "Remove maps with votes > VOTE x sets (the default is the authors' deployment)")
       ->check(CLI::Range(0.0, 1.0));
-  command->add_option("--filter-layer", f->options.filter_layer,
-                      "Our name of the file's filter layer (default relu2: HybridNet layer 7)");
-  command->add_option(
-      "--extract-layer", f->options.extract_layer,
-      "Our name of the file's extraction layer (default relu5: HybridNet layer 15)");
+  AddBoundOption(*command, "--filter-layer", f->options.filter_layer,
+                 "MatFilterImportOptions::filter_layer",
+                 "Our name of the file's filter layer (the default: HybridNet's layer 7)");
+  AddBoundOption(*command, "--extract-layer", f->options.extract_layer,
+                 "MatFilterImportOptions::extract_layer",
+                 "Our name of the file's extraction layer (the default: HybridNet's layer 15)");
   command->callback([f]() { RunImportFilter(*f); });
 }
 

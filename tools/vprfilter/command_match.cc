@@ -9,10 +9,11 @@
 #include "evaluation_outputs.h"
 #include "ground_truth_options.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/report.h"
@@ -64,6 +65,7 @@ void RunMatch(const MatchFlags& f) {
   DescriptorCacheOptions cache;
   cache.dir = f.cache_dir;
   cache.enabled = !f.no_cache;
+  cache.warning = PrintWarning;
   // Hashing large weights takes a noticeable time: only when the cache is used.
   const std::string model_key = cache.enabled ? ModelIdentityKey(IdentifyModel(model)) : "";
   const auto describe = [&](const std::vector<std::string>& images, const std::string& what) {

@@ -1,11 +1,14 @@
 // vprfilter: visual place recognition with CNN feature-map filtering ("Filter Early, Match Late").
 
 #include <cstdio>
+#include <initializer_list>
+#include <utility>
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core.hpp>
 
 #include "commands.h"
+#include "option_binding.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
 
@@ -24,12 +27,38 @@ int main(int argc, char** argv) {
   vprfilter::cli::RegisterMatch(app);
   vprfilter::cli::RegisterRandomFilter(app);
   vprfilter::cli::RegisterImportFilter(app);
+  // Flags that shared helpers (model_options.cc, ground_truth_options.cc) or several commands add,
+  // with the library fields they set: messages name the flags.
+  for (const auto& [flag, field] : std::initializer_list<std::pair<const char*, const char*>>{
+           {"--model", "ModelSource::model"},
+           {"--weights", "ModelSource::weights"},
+           {"--mean", "ModelSource::mean"},
+           {"--std", "ModelSource::std"},
+           {"--resize", "PreprocessOptions::resize"},
+           {"--crop", "PreprocessOptions::crop"},
+           {"--threads", "NetworkOptions::num_threads"},
+           {"--force", "FilterModelCheck::force"},
+           {"--cache-dir", "DescriptorCacheOptions::dir"},
+           {"--layer", "DescribeOptions::layer"},
+           {"--batch", "DescribeOptions::batch_size"},
+           {"--top", "TopMatchOptions::top_n"},
+           {"--window", "TopMatchOptions::window"},
+           {"--window", "MatchPlaces(window)"},
+           {"--radius", "GroundTruth::FromGps(radius_m)"},
+           {"--gt-tolerance", "GroundTruth::FromFrameTolerance(tolerance)"}}) {
+    vprfilter::cli::BindFlagEverywhere(flag, field);
+  }
+  // Messages of a command name its own flags.
+  for (CLI::App* command : app.get_subcommands([](CLI::App*) { return true; })) {
+    command->preparse_callback(
+        [command](std::size_t) { vprfilter::cli::SetRunningCommand(command); });
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const vprfilter::Error& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
+    std::fprintf(stderr, "error: %s\n", vprfilter::cli::FieldsToFlags(e.what()).c_str());
     return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

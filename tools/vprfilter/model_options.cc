@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "option_binding.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model_identity.h"
@@ -59,7 +60,7 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags) {
 ChannelZeroing LoadFilterFlag(const std::string& path, bool force, const Model& model,
                               const std::string& extract_layer) {
   const FeatureMapFilter filter = ReadFeatureMapFilter(path);
-  CheckFilterMatchesModel(filter, model, force, path);
+  CheckFilterMatchesModel(filter, model, {force, PrintWarning}, path);
   ValidateFilter(filter, model.network->OutputShape(filter.filter_layer).at(1));
   if (filter.filter_layer != extract_layer &&
       !model.network->ComesBefore(filter.filter_layer, extract_layer)) {

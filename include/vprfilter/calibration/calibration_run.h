@@ -1,5 +1,7 @@
 #pragma once
 
+#include <cstddef>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -10,6 +12,28 @@
 #include "vprfilter/model/model.h"
 
 namespace vprfilter {
+
+// What a calibration run reports while it runs.
+struct CalibrationProgress {
+  enum class Event {
+    kResumed,    // a checkpoint was read: `sets_done` of `sets` are done already
+    kIteration,  // iteration `iteration` of `iterations` of set `set` is done
+    kSetDone,    // set `set` is done (and checkpointed)
+  };
+  Event event = Event::kIteration;
+  size_t set = 0;                         // 1-based index of the set (kIteration, kSetDone)
+  size_t sets = 0;                        // sets in the whole run
+  size_t sets_done = 0;                   // kResumed: sets read from the checkpoint
+  std::string checkpoint_path;            // kResumed
+  int64_t query = 0, reference = 0;       // the set's query and reference indices
+  int64_t iteration = 0, iterations = 0;  // kIteration
+  // kIteration: this iteration's own time; kSetDone: the time since this run's first set began.
+  double seconds = 0;
+  // Estimated time to the end of the set (kIteration) or of the run (kSetDone).
+  double eta_seconds = 0;
+  size_t maps_selected = 0;  // kSetDone: maps the set's search selected
+};
+using CalibrationProgressCallback = std::function<void(const CalibrationProgress&)>;
 
 // A whole calibration: the search on every set, votes, the final filter (method.md sections 4-5).
 struct CalibrationRunOptions {
@@ -25,7 +49,7 @@ struct CalibrationRunOptions {
   std::string checkpoint_path;
   bool resume = false;      // continue from the checkpoint (Error if its options differ)
   int64_t stop_after = -1;  // stop after this many sets in this run (-1: never), for tests
-  bool quiet = false;       // no progress lines
+  CalibrationProgressCallback progress;  // empty: nothing is reported
 };
 
 struct CalibrationRunResult {

@@ -50,9 +50,9 @@ struct CalibrationSetOptions {
 };
 
 // Builds one set per query, in order, exactly as docs/calibration_sets.md describes. Errors (naming
-// the flag) for a query or reference out of range, a query missing from the pairs, a hard offset
-// not larger than the tolerance, folders too short for the hard negative, a negative range
-// outside the reference folder, or too few candidates for the random negatives.
+// the CalibrationSetOptions field) for a query or reference out of range, a query missing from the
+// pairs, a hard offset not larger than the tolerance, folders too short for the hard negative, a
+// negative range outside the reference folder, or too few candidates for the random negatives.
 std::vector<CalibrationSet> BuildCalibrationSets(const CalibrationSetOptions& options,
                                                  int64_t num_queries, int64_t num_references);
 

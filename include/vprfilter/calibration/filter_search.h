@@ -14,6 +14,7 @@ enum class ScoreMode {
   kReference,  // score(k) = max_j s_j, the best single-map value (the authors' code)
 };
 ScoreMode ParseScoreMode(const std::string& text);  // "true" | "reference"
+const char* ScoreModeName(ScoreMode mode);          // the inverse
 
 // The greedy search of method.md section 4 for one calibration set.
 struct SearchOptions {
@@ -25,16 +26,21 @@ struct SearchOptions {
   int64_t candidates_per_pass = 32;  // candidates stacked along the batch in one forward pass
 };
 
+// How FilterSearch evaluates candidates (see FilterSearch).
+enum class SearchStrategy { kSameLayer, kIncremental, kTail };
+// "same-layer" | "incremental" | "tail", as filter files record it (options.strategy).
+const char* SearchStrategyName(SearchStrategy strategy);
+
 // Called after every iteration with (iterations done, iterations in all).
 using IterationCallback = std::function<void(int64_t done, int64_t total)>;
 
 // The fast exact search. Built once per network and options (creates the sub-networks), then run
 // per calibration set. Depending on the structure between F and E it evaluates candidates
-//  - "same-layer": F = E, from the unfiltered descriptors directly;
-//  - "incremental": F -> per-channel layers (ReLU, pooling, ...) [-> LRN] -> convolution C1 -> E:
+//  - kSameLayer: F = E, from the unfiltered descriptors directly;
+//  - kIncremental: F -> per-channel layers (ReLU, pooling, ...) [-> LRN] -> convolution C1 -> E:
 //    the chain and C1 once per iteration, and per candidate only C1's change from the few input
 //    channels that differ, then the rest of the network for many candidates at once;
-//  - "tail": otherwise, the layers from F to E for many candidates at once.
+//  - kTail: otherwise, the layers from F to E for many candidates at once.
 class FilterSearch {
  public:
   FilterSearch(Network& network, SearchOptions options);
@@ -46,9 +52,9 @@ class FilterSearch {
   SetResult Run(const Tensor& images, const CalibrationSet& set,
                 const IterationCallback& progress = {});
 
-  const std::string& strategy() const;  // "same-layer" | "incremental" | "tail"
-  int64_t channels() const;             // C, the channels of F
-  int64_t iterations() const;           // greedy iterations per set
+  SearchStrategy strategy() const;
+  int64_t channels() const;    // C, the channels of F
+  int64_t iterations() const;  // greedy iterations per set
 
  private:
   struct Impl;

@@ -2,8 +2,8 @@
 
 // How library code reports to its caller. The library never prints: long operations take a
 // progress callback, and anything the caller should know but that is not an error (a cache entry
-// ignored, a filter used with --force semantics) goes to a warning callback. An empty callback
-// drops the message; the CLI passes callbacks that print to stderr.
+// ignored, a filter used although it was calibrated for other weights) goes to a warning callback.
+// An empty callback drops the message; the CLI passes callbacks that print to stderr.
 
 #include <functional>
 #include <string>

@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/descriptors/image_describer.h"
 
 namespace vprfilter {
@@ -12,7 +13,10 @@ namespace vprfilter {
 // removed channels), the preprocessing, and each image file (absolute path, size, mtime).
 struct DescriptorCacheOptions {
   std::string dir;      // default (empty): ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter
-  bool enabled = true;  // false: --no-cache, nothing is read or written
+  bool enabled = true;  // false: nothing is read or written
+  // Entries ignored (corrupt, wrong shape) or not written, or the cache not usable: the
+  // descriptors are computed all the same.
+  WarningCallback warning;
 };
 
 // ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter

@@ -12,9 +12,12 @@ namespace vprfilter {
 
 struct DescribeOptions {
   std::string layer;                     // extraction layer (required)
-  int batch_size = 16;                   // images per forward pass
+  int batch_size = 16;                   // images per forward pass (>= 1)
   std::vector<ChannelZeroing> zeroings;  // the feature-map filter applied, if any
 };
+
+// Error naming the field for options DescribeImages rejects (batch_size < 1, no layer).
+void CheckDescribeOptions(const DescribeOptions& options);
 
 // Called after every batch with the number of images described so far.
 using ProgressCallback = std::function<void(size_t done)>;

@@ -1,10 +1,13 @@
 #pragma once
 
+#include <cstddef>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/model/model.h"
 
@@ -34,11 +37,25 @@ struct ExperimentConfig {
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
 
+// What a row of the results table measures.
+enum class ExperimentRowKind {
+  kNone,              // no filter
+  kSameLayer,         // a filter calibrated at the extraction layer itself (F = E)
+  kEarly,             // a filter calibrated at an earlier layer F
+  kRandom,            // the random control of an early filter (as many maps, drawn at random)
+  kCalibrationCount,  // the early filter voted from the first n calibration sets
+};
+// The names the tables, files and charts use: "none" | "same-layer" | "early" | "random" |
+// "calibration-count".
+const char* ToString(ExperimentRowKind kind);
+// The inverse; Error naming the text for any other.
+ExperimentRowKind ExperimentRowKindFromString(const std::string& text);
+
 // One row of the results table.
 struct ExperimentRow {
   std::string extraction_layer;
-  std::string kind;          // "none" | "same-layer" | "early" | "random" | "calibration-count"
-  std::string filter_layer;  // empty for "none"
+  ExperimentRowKind kind = ExperimentRowKind::kNone;
+  std::string filter_layer;  // empty for kNone
   int64_t maps_removed = 0;
   int64_t calibration_sets = 0;
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
@@ -48,11 +65,30 @@ struct ExperimentRow {
 // "fire2/concat filter, 1 set", ...
 std::string ConfigurationName(const ExperimentRow& row);
 
+// A descriptor pass of the experiment: `done` of `total` images of `what` ("references",
+// "test queries") described at `layer`. Reported with done = 0 when the pass starts, then after
+// every batch.
+struct DescribeProgress {
+  std::string what;
+  std::string layer;
+  size_t done = 0, total = 0;
+};
+
+// A calibration F -> E on `sets` sets starts (a filter reused from an earlier run is not one).
+struct CalibrationStart {
+  std::string filter_layer, extract_layer;
+  size_t sets = 0;
+};
+
+// Every callback may be empty: nothing is reported then.
 struct ExperimentOptions {
-  std::string out_dir;
+  std::string out_dir;  // required
   DescriptorCacheOptions cache;
-  bool quiet = false;
   NetworkOptions network;
+  std::function<void(const CalibrationStart&)> calibration_started;
+  CalibrationProgressCallback calibration_progress;  // the progress of each calibration
+  std::function<void(const DescribeProgress&)> describe_progress;
+  std::function<void(const ExperimentRow&)> row_done;  // a row is measured (rows in order)
 };
 
 struct ExperimentResult {

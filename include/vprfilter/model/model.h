@@ -33,7 +33,8 @@ struct Model {
   PreprocessOptions preprocessing;
 };
 
-// Loads the network and resolves its preprocessing. Errors name the file or flag at fault.
+// Loads the network and resolves its preprocessing. Errors name the file or the ModelSource field
+// at fault.
 Model LoadModel(const ModelSource& source, const NetworkOptions& options = {});
 
 }  // namespace vprfilter

@@ -32,10 +32,10 @@ ModelCard ReadModelCard(const std::string& path);
 // True if `path` names a model card (extension .json, any case) rather than a model file.
 bool IsModelCard(const std::string& path);
 
-// The weights file to load: `override_path` (e.g. --weights) if non-empty, else the card's. Error
-// naming the card, with its weights_hint, when a Caffe card has no weights and none was given, or
-// when the chosen file does not exist. For ONNX cards (weights inside the model file) returns ""
-// and an override is an Error.
+// The weights file to load: `override_path` (ModelSource::weights) if non-empty, else the card's.
+// Error naming the card, with its weights_hint, when a Caffe card has no weights and none was
+// given, or when the chosen file does not exist. For ONNX cards (weights inside the model file)
+// returns "" and an override is an Error.
 std::string ResolveWeights(const ModelCard& card, const std::string& override_path);
 
 }  // namespace vprfilter

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model.h"
 
@@ -46,16 +47,22 @@ std::string ModelIdentityKey(const ModelIdentity& identity);
 // The SHA-256 of the "weights" file, or "" when the identity has none.
 std::string WeightsSha256(const ModelIdentity& identity);
 
+// What to do with a filter calibrated for other weights.
+struct FilterModelCheck {
+  bool force = false;       // accept it, reporting a warning, instead of throwing
+  WarningCallback warning;  // receives that warning
+};
+
 // A filter records the model it was calibrated for under the top-level key "model". If it does and
 // its weights SHA-256 differs from `model`'s: Error naming both (and `filter_path`), or with
-// `force` a warning on stderr. A filter without "model" (hand-written, imported from MATLAB) is
-// accepted as it is.
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model, bool force,
-                             const std::string& filter_path = "");
+// `check.force` a warning to `check.warning`. A filter without "model" (hand-written, imported
+// from MATLAB) is accepted as it is.
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model,
+                             const FilterModelCheck& check, const std::string& filter_path = "");
 
 // The same, hashing the model's files only when the filter records an identity (hashing large
 // weights takes a noticeable fraction of a second).
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model, bool force,
-                             const std::string& filter_path = "");
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model,
+                             const FilterModelCheck& check, const std::string& filter_path = "");
 
 }  // namespace vprfilter

@@ -10,7 +10,9 @@
 namespace vprfilter {
 
 struct NetworkOptions {
-  // Threads used by the forward pass (oneDNN's OpenMP pool). 0 = all cores.
+  // Threads used by the forward pass (oneDNN's OpenMP pool) and the calibration search on this
+  // network; 0 = the caller's OpenMP default (all cores unless changed). Applied only while the
+  // library computes: the caller's omp_get_max_threads() is the same afterwards.
   int num_threads = 0;
 };
 
@@ -40,6 +42,7 @@ class Network {
   Network& operator=(Network&&) noexcept;
 
   const NetworkDef& def() const;
+  const NetworkOptions& options() const;
   const std::string& input_name() const;
   // Input shape per image: C x H x W.
   Shape input_shape() const;

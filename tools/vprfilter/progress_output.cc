@@ -1,11 +1,11 @@
-#include "vprfilter/core/progress.h"
+#include "progress_output.h"
 
 #include <fmt/format.h>
 
 #include <cstdio>
 #include <utility>
 
-namespace vprfilter {
+namespace vprfilter::cli {
 
 ProgressReporter::ProgressReporter(std::string label, size_t total, bool quiet, std::string unit)
     : label_(std::move(label)),
@@ -35,4 +35,23 @@ void ProgressReporter::Update(size_t done) {
   std::fprintf(stderr, "%s\n", line.c_str());
 }
 
-}  // namespace vprfilter
+void PrintCalibrationProgress(const CalibrationProgress& p) {
+  switch (p.event) {
+    case CalibrationProgress::Event::kResumed:
+      fmt::print(stderr, "resuming: {} of {} calibration sets done ({})\n", p.sets_done, p.sets,
+                 p.checkpoint_path);
+      break;
+    case CalibrationProgress::Event::kIteration:
+      fmt::print(
+          stderr,
+          "[{}/{}] set {}/{} (query {}, reference {}): iteration in {:.2f} s, ETA {:.0f} s\n",
+          p.iteration, p.iterations, p.set, p.sets, p.query, p.reference, p.seconds, p.eta_seconds);
+      break;
+    case CalibrationProgress::Event::kSetDone:
+      fmt::print(stderr, "[{}/{}] calibration sets in {:.1f} s ({} maps selected, ETA {:.0f} s)\n",
+                 p.set, p.sets, p.seconds, p.maps_selected, p.eta_seconds);
+      break;
+  }
+}
+
+}  // namespace vprfilter::cli
