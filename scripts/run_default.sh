@@ -4,8 +4,9 @@
 # paper's experiment (configs/gardens_point_short.json): reference day_left, query night_right,
 # a filter calibrated at fire3/concat on queries 20, 60, 100, 140, 180, descriptors at fire9/concat,
 # tested on the other 195 queries with a +-3 frame tolerance; no filter vs calibrated vs random.
-# On 2 cores the first run builds (about 7 minutes) and calibrates (4 to 8 minutes); a second run
-# reuses the filter and the cached descriptors.
+# The first run builds the CLI only (not the tests and benchmarks, which scripts/test.sh builds)
+# and calibrates (4 to 8 minutes on 2 cores); a second run reuses the filter and the cached
+# descriptors.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 shared=${VPRFILTER_SHARED:-$root/../shared}
@@ -16,7 +17,7 @@ if [ ! -d "$data/day_left" ] || [ ! -d "$data/night_right" ]; then
   exit 1
 fi
 "$root/scripts/setup.sh"
-"$root/scripts/build.sh"
+"$root/scripts/build.sh" --target vprfilter_cli
 build=${VPRFILTER_BUILD_DIR:-$root/build}
 out=${VPRFILTER_OUT:-$root/out/default}
 "$build/tools/vprfilter" experiment "$root/configs/gardens_point_short.json" --out "$out"

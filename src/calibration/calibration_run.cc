@@ -1,5 +1,7 @@
 #include "vprfilter/calibration/calibration_run.h"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <filesystem>
 
@@ -73,10 +75,9 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   if (options.sets.empty()) throw Error("CalibrationRunOptions::sets is empty");
   // Checked before the search, which takes minutes, rather than at the vote after it.
   if (!(options.vote_threshold >= 0 && options.vote_threshold <= 1)) {
-    throw Error(
-        "CalibrationRunOptions::vote_threshold must be a fraction of the sets in [0, 1], "
-        "got " +
-        std::to_string(options.vote_threshold));
+    throw Error(fmt::format(
+        "CalibrationRunOptions::vote_threshold must be a fraction of the sets in [0, 1], got {}",
+        options.vote_threshold));
   }
   const auto start = Clock::now();
   const ModelIdentity identity = IdentifyModel(model);

@@ -1,5 +1,7 @@
 #include "greedy_search.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -34,7 +36,7 @@ int64_t GreedyIterations(int64_t channels, const SearchOptions& options) {
                 std::to_string(options.batch_size));
   }
   if (!(options.cap > 0 && options.cap <= 1)) {
-    throw Error("SearchOptions::cap must be in (0, 1], got " + std::to_string(options.cap));
+    throw Error(fmt::format("SearchOptions::cap must be in (0, 1], got {}", options.cap));
   }
   const int64_t cap = static_cast<int64_t>(std::floor(options.cap * channels));
   if (cap < options.batch_size) {

@@ -1,5 +1,7 @@
 #include "vprfilter/calibration/mat_filter_import.h"
 
+#include <fmt/format.h>
+
 #include <matio.h>
 
 #include <cmath>
@@ -123,10 +125,9 @@ std::vector<double> Vector(const Matrix& m, const std::string& where) {
 FeatureMapFilter ImportMatFilter(const std::string& mat_path,
                                  const MatFilterImportOptions& options) {
   if (!(options.vote_threshold >= 0 && options.vote_threshold <= 1)) {
-    throw Error(
-        "MatFilterImportOptions::vote_threshold must be a fraction of the sets in [0, 1], "
-        "got " +
-        std::to_string(options.vote_threshold));
+    throw Error(fmt::format(
+        "MatFilterImportOptions::vote_threshold must be a fraction of the sets in [0, 1], got {}",
+        options.vote_threshold));
   }
   MatFile mat(mat_path);
   const std::string where = "MATLAB file " + mat_path + ": variable ";

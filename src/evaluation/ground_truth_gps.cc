@@ -1,4 +1,7 @@
 // Ground truth from positions within a radius (method.md section 8).
+
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -59,7 +62,7 @@ GroundTruth GroundTruth::FromGps(const std::string& reference_csv, const std::st
                                  double radius_m) {
   if (!(radius_m >= 0)) {
     throw Error("GroundTruth::FromGps(radius_m) must be >= 0 metres, got " +
-                std::to_string(radius_m));
+                fmt::format("{}", radius_m));
   }
   const Positions refs = ReadPositions(reference_csv);
   const Positions queries = ReadPositions(query_csv);

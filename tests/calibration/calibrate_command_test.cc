@@ -6,6 +6,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
@@ -132,6 +135,47 @@ TEST_F(CalibrateCommand, ResumeGivesTheIdenticalFilter) {
   EXPECT_FALSE(fs::exists(out + ".checkpoint.json"));
   EXPECT_EQ(WithoutTimings(ReadJsonObject(out, "filter")),
             WithoutTimings(ReadJsonObject(full, "filter")));
+}
+
+// The library reports progress through a callback; the command prints the lines.
+TEST_F(CalibrateCommand, PrintsProgressLines) {
+  const std::string out = (tmp_ / "filter.json").string();
+  std::string args = Calibrate(out);
+  args.replace(args.find(" --quiet"), 8, "");
+  args.replace(args.find("--calib 1:3:10"), 14, "--calib 1:3:4");
+  const auto stopped = Run(args + " --stop-after 1");
+  ASSERT_EQ(stopped.exit_code, 0) << stopped.output;
+  EXPECT_THAT(stopped.output, HasSubstr("set 1/2 (query 1, reference 1): iteration in "));
+  EXPECT_THAT(stopped.output, HasSubstr("[1/2] calibration sets in "));
+  EXPECT_THAT(stopped.output, HasSubstr("stopped after 1 set(s) as asked; continue with --resume"));
+  const auto resumed = Run(args + " --resume");
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_THAT(resumed.output, HasSubstr("resuming: 1 of 2 calibration sets done"));
+  EXPECT_THAT(resumed.output, HasSubstr("set 2/2 (query 4, reference 4): iteration in "));
+  EXPECT_THAT(resumed.output, HasSubstr("[2/2] calibration sets in "));
+  EXPECT_THAT(Run(Calibrate((tmp_ / "quiet.json").string())).output,
+              ::testing::Not(HasSubstr("iteration in")));
+}
+
+// Library errors name option fields; the command shows its flags instead.
+TEST_F(CalibrateCommand, ErrorsNameTheFlags) {
+  const std::string out = (tmp_ / "filter.json").string();
+  const std::string args = Calibrate(out);
+  const auto with = [&](const std::string& from, const std::string& to) {
+    return std::string(args).replace(args.find(from), from.size(), to);
+  };
+  for (const auto& [changed, message] : std::vector<std::pair<std::string, std::string>>{
+           {with("--batch-size 2", "--batch-size 0"), "--batch-size must be >= 1, got 0"},
+           {args + " --cap 0", "--cap must be in (0, 1], got 0"},
+           {args + " --vote 1.5", "--vote must be a fraction of the sets in [0, 1], got 1.5"},
+           {args + " --candidates-per-pass 0", "--candidates-per-pass must be >= 1, got 0"},
+           {with("--negatives 2", "--negatives -1"), "--negatives must be >= 0, got -1"},
+           {with("relu2", "conv9"), "--extract-layer 'conv9' is not in the model"}}) {
+    const auto r = Run(changed);
+    EXPECT_NE(r.exit_code, 0) << changed;
+    EXPECT_THAT(r.output, HasSubstr(message)) << changed;
+    EXPECT_THAT(r.output, ::testing::Not(HasSubstr("Options::"))) << r.output;
+  }
 }
 
 TEST_F(CalibrateCommand, BadInput) {
