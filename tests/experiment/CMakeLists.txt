@@ -1,1 +1,4 @@
 vprfilter_add_test(experiment/experiment_test)
+# The `experiment` command's progress lines.
+target_compile_definitions(experiment_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
+add_dependencies(experiment_test vprfilter_cli)

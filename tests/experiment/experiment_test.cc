@@ -193,6 +193,31 @@ TEST(ExperimentChartTest, SweepColoursGoFromLightToDark) {
   EXPECT_NE(RowColour(none, 5), RowColour(last, 5));
 }
 
+// The command prints the library's reports: calibrations, descriptor passes, and one line per row
+// with max F1 rounded to 4 decimals.
+TEST_F(ExperimentTest, CommandPrintsProgress) {
+  WriteConfig(R"(, "same_layer": false, "random_control": false, "calibration_counts": [])");
+  const std::string command = std::string(VPRFILTER_CLI) + " experiment " + config_ + " --out " +
+                              (tmp_ / "out").string() + " --cache-dir " + (tmp_ / "cache").string();
+  const testing::CommandResult r = testing::RunCommand(command);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("calibrating relu1 -> relu2 on 3 sets"));
+  EXPECT_THAT(r.output, HasSubstr("set 3/3 (query 10, reference 10): iteration in "));
+  EXPECT_THAT(r.output, HasSubstr("[3/3] calibration sets in "));
+  EXPECT_THAT(r.output, HasSubstr("[16/16] describe references at relu2 in "));
+  EXPECT_THAT(r.output, HasSubstr("[13/13] describe test queries at relu2 in "));
+  EXPECT_THAT(r.output, ::testing::ContainsRegex("relu2 \\| none  \\(0 maps\\): max F1 \\(paper\\) "
+                                                 "[0-9]\\.[0-9][0-9][0-9][0-9]\n"));
+  EXPECT_THAT(r.output, ::testing::ContainsRegex("relu2 \\| early relu1 \\([0-9]+ maps\\): max F1 "
+                                                 "\\(paper\\) [0-9]\\.[0-9][0-9][0-9][0-9]\n"));
+  // --quiet: only the table and the files written.
+  const testing::CommandResult quiet = testing::RunCommand(command + " --quiet");
+  ASSERT_EQ(quiet.exit_code, 0) << quiet.output;
+  EXPECT_THAT(quiet.output, ::testing::Not(HasSubstr("describe")));
+  EXPECT_THAT(quiet.output, ::testing::Not(HasSubstr("max F1 (paper)")));
+  EXPECT_THAT(quiet.output, HasSubstr("wrote in"));
+}
+
 TEST(ExperimentRowKindTest, NamesRoundTrip) {
   const std::vector<std::string> names = {"none", "same-layer", "early", "random",
                                           "calibration-count"};
