@@ -38,7 +38,7 @@ std::string RequireString(const json& doc, const char* key, const std::string& w
 // "hybridnet (weights hybridnet.caffemodel, SHA-256 1a2b...)"
 std::string Describe(const ModelIdentity& identity) {
   for (const ModelFile& file : identity.files) {
-    if (file.role == "weights") {
+    if (file.role == ModelFileRole::kWeights) {
       return fmt::format("'{}' (weights {}, SHA-256 {})", identity.name, file.file_name,
                          file.sha256);
     }
@@ -84,7 +84,8 @@ ModelIdentity IdentifyModel(const Model& model) {
   for (size_t i = 0; i < model.files.size(); ++i) {
     const std::string& path = model.files[i];
     const bool weights = i > 0 || IsOnnx(path);
-    identity.files.push_back({BaseName(path), Sha256OfFile(path), weights ? "weights" : "model"});
+    identity.files.push_back({BaseName(path), Sha256OfFile(path),
+                              weights ? ModelFileRole::kWeights : ModelFileRole::kModel});
   }
   return identity;
 }
@@ -92,7 +93,8 @@ ModelIdentity IdentifyModel(const Model& model) {
 json ModelIdentityToJson(const ModelIdentity& identity) {
   json files = json::array();
   for (const ModelFile& file : identity.files) {
-    files.push_back({{"file_name", file.file_name}, {"sha256", file.sha256}, {"role", file.role}});
+    files.push_back(
+        {{"file_name", file.file_name}, {"sha256", file.sha256}, {"role", ToString(file.role)}});
   }
   return {{"name", identity.name}, {"files", files}};
 }
@@ -109,19 +111,32 @@ ModelIdentity ModelIdentityFromJson(const json& doc, const std::string& where) {
     const json& entry = (*files)[i];
     const std::string at = where + ": \"model\".\"files\"[" + std::to_string(i) + "]";
     if (!entry.is_object()) throw Error(at + " must be an object");
+    const std::string role = RequireString(entry, "role", at);
     ModelFile file{RequireString(entry, "file_name", at), RequireString(entry, "sha256", at),
-                   RequireString(entry, "role", at)};
-    if (file.role != "model" && file.role != "weights") {
-      throw Error(at + ": \"role\" must be \"model\" or \"weights\", got \"" + file.role + "\"");
+                   ModelFileRole::kWeights};
+    try {
+      file.role = ModelFileRoleFromString(role);
+    } catch (const Error& e) {
+      throw Error(at + ": \"role\": " + e.what());
     }
     identity.files.push_back(std::move(file));
   }
   return identity;
 }
 
+const char* ToString(ModelFileRole role) {
+  return role == ModelFileRole::kModel ? "model" : "weights";
+}
+
+ModelFileRole ModelFileRoleFromString(const std::string& text) {
+  if (text == "model") return ModelFileRole::kModel;
+  if (text == "weights") return ModelFileRole::kWeights;
+  throw Error("model file role \"" + text + "\": expected \"model\" or \"weights\"");
+}
+
 std::string WeightsSha256(const ModelIdentity& identity) {
   for (const ModelFile& file : identity.files) {
-    if (file.role == "weights") return file.sha256;
+    if (file.role == ModelFileRole::kWeights) return file.sha256;
   }
   return "";
 }
@@ -150,7 +165,7 @@ std::string ModelIdentityKey(const ModelIdentity& identity) {
   std::string key;
   for (const ModelFile& f : identity.files) {
     if (!key.empty()) key += '|';
-    key += f.role + ':' + f.sha256;
+    key += std::string(ToString(f.role)) + ':' + f.sha256;
   }
   return key;
 }

@@ -34,8 +34,8 @@ SetResult SampleSet(int64_t query) {
 CalibrationRecord SampleRecord() {
   CalibrationRecord record;
   record.model = {"tiny",
-                  {{"tiny.prototxt", std::string(64, 'a'), "model"},
-                   {"tiny.caffemodel", std::string(64, 'b'), "weights"}}};
+                  {{"tiny.prototxt", std::string(64, 'a'), ModelFileRole::kModel},
+                   {"tiny.caffemodel", std::string(64, 'b'), ModelFileRole::kWeights}}};
   record.filter_layer = "relu2";
   record.extract_layer = "relu5";
   record.channels = 10;

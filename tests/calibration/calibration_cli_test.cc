@@ -125,7 +125,8 @@ TEST(CalibrationCliTest, DescribeRefusesAFilterForOtherWeightsUnlessForced) {
   FeatureMapFilter filter;
   filter.filter_layer = "relu1";
   filter.removed_channels = {2};
-  const ModelIdentity identity = {"tiny", {{"w0.caffemodel", Sha256OfFile(weights[0]), "weights"}}};
+  const ModelIdentity identity = {
+      "tiny", {{"w0.caffemodel", Sha256OfFile(weights[0]), ModelFileRole::kWeights}}};
   filter.extra["model"] = ModelIdentityToJson(identity);
   const std::string filter_path = (dir / "filter.json").string();
   WriteFeatureMapFilter(filter_path, filter);

@@ -84,10 +84,10 @@ TEST_F(ModelIdentityTest, CaffeModelHasModelAndWeightsFiles) {
   EXPECT_EQ(identity.name, "tiny");
   ASSERT_EQ(identity.files.size(), 2u);
   EXPECT_EQ(identity.files[0].file_name, "tiny.prototxt");
-  EXPECT_EQ(identity.files[0].role, "model");
+  EXPECT_EQ(identity.files[0].role, ModelFileRole::kModel);
   EXPECT_EQ(identity.files[0].sha256, Sha256OfFile(prototxt_));
   EXPECT_EQ(identity.files[1].file_name, "tiny.caffemodel");
-  EXPECT_EQ(identity.files[1].role, "weights");
+  EXPECT_EQ(identity.files[1].role, ModelFileRole::kWeights);
   EXPECT_EQ(WeightsSha256(identity), Sha256OfFile(weights_[0]));
 }
 
@@ -97,6 +97,14 @@ TEST_F(ModelIdentityTest, JsonRoundTrip) {
   EXPECT_EQ(back.name, identity.name);
   ASSERT_EQ(back.files.size(), 2u);
   EXPECT_EQ(back.files[1].sha256, identity.files[1].sha256);
+  EXPECT_EQ(back.files[0].role, ModelFileRole::kModel);
+  EXPECT_EQ(back.files[1].role, ModelFileRole::kWeights);
+  // Filter files keep the role names.
+  EXPECT_EQ(ModelIdentityToJson(identity)["files"][0]["role"], "model");
+  EXPECT_EQ(ModelIdentityToJson(identity)["files"][1]["role"], "weights");
+  EXPECT_EQ(ModelFileRoleFromString(ToString(ModelFileRole::kModel)), ModelFileRole::kModel);
+  EXPECT_EQ(ModelFileRoleFromString(ToString(ModelFileRole::kWeights)), ModelFileRole::kWeights);
+  EXPECT_THROW(ModelFileRoleFromString("Weights"), Error);
   EXPECT_THROW(ModelIdentityFromJson({{"name", "a"}}, "x"), Error);
   EXPECT_THROW(
       ModelIdentityFromJson(
@@ -148,7 +156,7 @@ TEST(OnnxIdentityTest, TheOnnxFileIsTheWeights) {
   const ModelIdentity identity = IdentifyModel(LoadModel(source));
   ASSERT_EQ(identity.files.size(), 1u);
   EXPECT_EQ(identity.files[0].file_name, "mobilenet_v1_0.25_128_quant.onnx");
-  EXPECT_EQ(identity.files[0].role, "weights");
+  EXPECT_EQ(identity.files[0].role, ModelFileRole::kWeights);
   EXPECT_EQ(WeightsSha256(identity), Sha256OfFile(path.string()));
 }
 

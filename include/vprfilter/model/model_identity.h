@@ -15,12 +15,19 @@
 
 namespace vprfilter {
 
+enum class ModelFileRole {
+  kModel,    // the Caffe deploy.prototxt: architecture only
+  kWeights,  // the file holding the trained weights: the .caffemodel, or the .onnx (holds both)
+};
+// "model" | "weights", as filter files record it.
+const char* ToString(ModelFileRole role);
+// The inverse; Error naming the text for any other.
+ModelFileRole ModelFileRoleFromString(const std::string& text);
+
 struct ModelFile {
   std::string file_name;  // base name, no folder ("hybridnet.caffemodel")
   std::string sha256;     // 64 lower-case hex digits
-  // "model" (the Caffe deploy.prototxt: architecture only) or "weights" (the file holding the
-  // trained weights: the .caffemodel, or the .onnx, which holds both)
-  std::string role;
+  ModelFileRole role = ModelFileRole::kWeights;
 };
 
 struct ModelIdentity {
