@@ -130,7 +130,10 @@ class ExperimentRunner {
     }
     if (o_.calibration_started) o_.calibration_started({f, e, sets_.size()});
     CalibrationRunOptions run;
-    run.search = SearchOptions{f, e, c_.batch_size, c_.cap, ScoreMode::kTrue, 32};
+    run.search.filter_layer = f;
+    run.search.extract_layer = e;
+    run.search.batch_size = c_.batch_size;
+    run.search.cap = c_.cap;
     run.sets = sets_;
     run.query_images = queries_;
     run.reference_images = references_;

@@ -72,20 +72,21 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.window = r.Get<int64_t>(doc, "window", "", c.gt_tolerance);
   c.extraction_layers = r.Get<std::vector<std::string>>(doc, "extraction_layers", "", {}, true);
   c.filter_layers = r.Get<std::vector<std::string>>(doc, "filter_layers", "", {});
-  c.same_layer = r.Get<bool>(doc, "same_layer", "", true);
+  c.same_layer = r.Get<bool>(doc, "same_layer", "", c.same_layer);
   c.calibration_counts = r.Get<std::vector<int64_t>>(doc, "calibration_counts", "", {});
-  c.random_control = r.Get<bool>(doc, "random_control", "", true);
-  c.random_seed = r.Get<uint64_t>(doc, "random_seed", "", 1);
-  c.describe_batch = r.Get<int64_t>(doc, "describe_batch", "", 16);
+  c.random_control = r.Get<bool>(doc, "random_control", "", c.random_control);
+  c.random_seed = r.Get<uint64_t>(doc, "random_seed", "", c.random_seed);
+  c.describe_batch = r.Get<int64_t>(doc, "describe_batch", "", c.describe_batch);
   const json calibration = r.Get<json>(doc, "calibration", "", json::object(), true);
   c.calibration_queries =
       r.Get<std::vector<int64_t>>(calibration, "queries", "calibration.", {}, true);
-  c.hard_offset = r.Get<int64_t>(calibration, "hard_offset", "calibration.", 50);
-  c.negatives = r.Get<int64_t>(calibration, "negatives", "calibration.", 4);
-  c.seed = r.Get<uint64_t>(calibration, "seed", "calibration.", 1);
-  c.batch_size = r.Get<int64_t>(calibration, "batch_size", "calibration.", 4);
-  c.cap = r.Get<double>(calibration, "cap", "calibration.", 0.5);
-  c.vote = r.Get<double>(calibration, "vote", "calibration.", 0.66);
+  // The defaults are ExperimentConfig's own, which are the library options' defaults.
+  c.hard_offset = r.Get<int64_t>(calibration, "hard_offset", "calibration.", c.hard_offset);
+  c.negatives = r.Get<int64_t>(calibration, "negatives", "calibration.", c.negatives);
+  c.seed = r.Get<uint64_t>(calibration, "seed", "calibration.", c.seed);
+  c.batch_size = r.Get<int64_t>(calibration, "batch_size", "calibration.", c.batch_size);
+  c.cap = r.Get<double>(calibration, "cap", "calibration.", c.cap);
+  c.vote = r.Get<double>(calibration, "vote", "calibration.", c.vote);
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");

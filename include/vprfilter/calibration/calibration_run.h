@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibrated_filter.h"
 #include "vprfilter/calibration/filter_search.h"
 #include "vprfilter/model/model.h"
@@ -39,10 +40,10 @@ using CalibrationProgressCallback = std::function<void(const CalibrationProgress
 struct CalibrationRunOptions {
   SearchOptions search;
   std::vector<CalibrationSet> sets;
-  std::vector<std::string> query_images;      // natural-sorted query folder
-  std::vector<std::string> reference_images;  // natural-sorted reference folder
-  double vote_threshold = 0.66;               // remove channels with votes > threshold x sets
-  uint64_t seed = 1;                          // recorded in the filter (drew the negatives)
+  std::vector<std::string> query_images;          // natural-sorted query folder
+  std::vector<std::string> reference_images;      // natural-sorted reference folder
+  double vote_threshold = kDefaultVoteThreshold;  // remove channels with votes > threshold x sets
+  uint64_t seed = 1;                              // recorded in the filter (drew the negatives)
   nlohmann::json options = nlohmann::json::object();  // every option, recorded in the filter
   // A checkpoint is written here after every set (atomically); empty = none. It is removed once
   // the run completes.

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vprfilter/calibration/calibration_run.h"
+#include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/model/model.h"
 
@@ -23,16 +24,20 @@ struct ExperimentConfig {
   int64_t gt_tolerance = 0;                  // "gt_tolerance": frame-aligned ground truth
   int64_t window = -1;                       // "window": quality window (default: the tolerance)
   std::vector<int64_t> calibration_queries;  // "calibration.queries" (excluded from the test)
-  int64_t hard_offset = 50, negatives = 4, batch_size = 4;
-  uint64_t seed = 1;
-  double cap = 0.5, vote = 0.66;
+  // "calibration.*": defaults of the library's calibration options.
+  int64_t hard_offset = CalibrationSetOptions{}.hard_offset;
+  int64_t negatives = CalibrationSetOptions{}.random_negatives;
+  int64_t batch_size = SearchOptions{}.batch_size;
+  uint64_t seed = CalibrationSetOptions{}.seed;
+  double cap = SearchOptions{}.cap;
+  double vote = kDefaultVoteThreshold;
   std::vector<std::string> extraction_layers;  // "extraction_layers"
   std::vector<std::string> filter_layers;      // "filter_layers" (early layers; used before E)
   bool same_layer = true;                      // "same_layer": also F = E
   std::vector<int64_t> calibration_counts;     // "calibration_counts": sweep per extraction layer
   bool random_control = true;                  // "random_control": a random filter per early one
   uint64_t random_seed = 1;                    // "random_seed"
-  int64_t describe_batch = 16;                 // "describe_batch"
+  int64_t describe_batch = DescribeOptions{}.batch_size;  // "describe_batch"
 };
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
