@@ -4,6 +4,7 @@
 #include "vprfilter/calibration/filter_search.h"
 
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -65,12 +66,13 @@ layer { name: "conv4" type: "Convolution" bottom: "concat" top: "conv4"
 layer { name: "relu4" type: "ReLU" bottom: "conv4" top: "conv4" }
 )";
 
-Network SmallNetwork(const testing::TempDir& tmp, const std::string& body, uint64_t seed) {
+Network SmallNetwork(const testing::TempDir& tmp, const std::string& body, uint64_t seed,
+                     NetworkOptions options = {}) {
   const std::string path = (tmp / "small.prototxt").string();
   std::ofstream(path) << kHeader << body;
   NetworkDef def = ImportCaffePrototxt(path);
   FillRandomWeights(def, seed);
-  return Network(std::move(def));
+  return Network(std::move(def), options);
 }
 
 Tensor RandomImages(int64_t n, int64_t size, uint32_t seed) {
@@ -230,6 +232,27 @@ TEST(FilterSearch, SqueezeNetFastEqualsNaive) {
   EXPECT_EQ(search.strategy(), SearchStrategy::kIncremental);
   const CalibrationSet set{20, 20, {30, 70, 110, 150, 190}};
   ExpectSameSearch(search.Run(images, set), NaiveFilterSearch(network, options, images, set));
+}
+
+// The network's thread count applies to the search's own work only (its evaluators run oneDNN
+// primitives of their own): the caller's OpenMP setting is the same afterwards.
+TEST(FilterSearchThreads, LeaveTheCallersSettingAlone) {
+  const int before = omp_get_max_threads();
+  omp_set_num_threads(3);
+  testing::TempDir tmp;
+  Network network = SmallNetwork(tmp, kWithLrn, 11, NetworkOptions{1});
+  const Tensor images = RandomImages(7, 35, 5);
+  for (const char* filter : {"relu1", "relu3"}) {  // incremental, same-layer
+    SearchOptions options;
+    options.filter_layer = filter;
+    options.extract_layer = "relu3";
+    options.batch_size = 2;
+    FilterSearch search(network, options);
+    EXPECT_EQ(omp_get_max_threads(), 3) << filter;
+    search.Run(images, CalibrationSet{0, 1, {2, 3, 4, 5, 6}});
+    EXPECT_EQ(omp_get_max_threads(), 3) << filter;
+  }
+  omp_set_num_threads(before);
 }
 
 }  // namespace
