@@ -1,4 +1,7 @@
 // Ground truth from positions within a radius (method.md section 8).
+
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -57,7 +60,10 @@ double HaversineM(double lat1, double lon1, double lat2, double lon2) {
 
 GroundTruth GroundTruth::FromGps(const std::string& reference_csv, const std::string& query_csv,
                                  double radius_m) {
-  if (!(radius_m >= 0)) throw Error("--radius must be >= 0 metres");
+  if (!(radius_m >= 0)) {
+    throw Error("GroundTruth::FromGps(radius_m) must be >= 0 metres, got " +
+                fmt::format("{}", radius_m));
+  }
   const Positions refs = ReadPositions(reference_csv);
   const Positions queries = ReadPositions(query_csv);
   if (refs.geographic != queries.geographic) {

@@ -48,8 +48,10 @@ void CalibrateOptions::Check() const {
         "(sets_csv), exactly one of them");
   }
   if (!(vote_threshold >= 0 && vote_threshold <= 1)) {
-    throw Error("CalibrateOptions::vote_threshold must be in [0, 1], got " +
-                std::to_string(vote_threshold));
+    throw Error(
+        fmt::format("CalibrateOptions::vote_threshold must be a fraction of the sets in "
+                    "[0, 1], got {}",
+                    vote_threshold));
   }
   if (num_threads < 0) {
     throw Error("CalibrateOptions::num_threads must be >= 0, got " + std::to_string(num_threads));
@@ -95,7 +97,7 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   run.checkpoint_path = CheckpointPathFor(o.out);
   run.resume = o.resume;
   run.stop_after = o.stop_after;
-  run.quiet = o.quiet;
+  run.progress = o.progress;
   CalibrationRunResult result = RunCalibration(model, run);
   if (!result.complete) return result;
   WriteCalibratedFilter(o.out, result.record);

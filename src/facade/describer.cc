@@ -180,7 +180,7 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
   if (o.filter) s.filter = o.filter;
   if (s.filter) {
     const std::string where = o.filter_path.empty() ? "DescriberOptions::filter" : o.filter_path;
-    CheckFilterMatchesModel(*s.filter, s.model, o.force, where);
+    CheckFilterMatchesModel(*s.filter, s.model, FilterModelCheck{o.force, o.warning}, where);
     ValidateFilter(*s.filter, s.model.network->OutputShape(s.filter->filter_layer).at(1));
     if (s.filter->filter_layer != o.layer &&
         !s.model.network->ComesBefore(s.filter->filter_layer, o.layer)) {
@@ -222,6 +222,7 @@ Tensor Describer::DescribeFiles(const std::vector<std::string>& paths,
   const std::string model_key = s.options.cache.enabled ? identity().model_key : "";
   std::lock_guard<std::mutex> lock(s.network_mutex);
   DescriptorCacheOptions cache = s.options.cache;
+  if (!cache.warning) cache.warning = s.options.warning;
   return DescribeImagesCached(*s.model.network, s.model.preprocessing, paths, s.describe, model_key,
                               cache, progress);
 }

@@ -5,9 +5,10 @@
 
 #include "commands.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/preprocessing/image_folder.h"
 

@@ -14,9 +14,10 @@
 
 #include "commands.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/facade/localizer.h"
 #include "vprfilter/preprocessing/image_folder.h"
 #include "vprfilter/preprocessing/preprocessing.h"
@@ -74,7 +75,7 @@ std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f) {
   if (!f.model.empty()) options.model.model = f.model;
   if (!f.weights.empty()) options.model.weights = f.weights;
   options.num_threads = f.threads;
-  options.warning = StderrWarning();
+  options.warning = PrintWarning;
   auto describer = std::make_shared<const Describer>(std::move(options));
   return std::make_unique<Localizer>(describer, database, f.options);
 }

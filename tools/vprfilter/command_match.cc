@@ -10,8 +10,9 @@
 #include "commands.h"
 #include "ground_truth_options.h"
 #include "model_options.h"
+#include "option_binding.h"
+#include "progress_output.h"
 #include "vprfilter/core/error.h"
-#include "vprfilter/core/progress.h"
 #include "vprfilter/evaluation/evaluation_outputs.h"
 #include "vprfilter/facade/match_pipeline.h"
 
@@ -36,7 +37,7 @@ void RunMatch(const MatchFlags& f) {
   if (o.report && o.ground_truth.kind == GroundTruthKind::kNone) {
     throw Error("--report needs a ground truth (--gt-tolerance, --gt-matrix, ...)");
   }
-  o.warning = StderrWarning();
+  o.warning = PrintWarning;
   std::map<std::string, std::unique_ptr<ProgressReporter>> reporters;
   o.progress = [&](const std::string& stage, size_t done, size_t total) {
     auto& reporter = reporters[stage];

@@ -1,9 +1,9 @@
 #include "model_options.h"
 
-#include <cstdio>
 #include <filesystem>
 #include <sstream>
 
+#include "option_binding.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model_identity.h"
@@ -79,15 +79,9 @@ DescriberOptions DescriberFlags::ToOptions() const {
   o.num_threads = model.threads;
   o.cache.dir = cache_dir;
   o.cache.enabled = !no_cache;
-  o.warning = StderrWarning();
-  if (o.batch_size < 1) {
-    throw Error("--batch must be >= 1, got " + std::to_string(o.batch_size));
-  }
+  o.cache.warning = PrintWarning;
+  o.warning = PrintWarning;
   return o;
-}
-
-WarningCallback StderrWarning() {
-  return [](const std::string& message) { std::fprintf(stderr, "warning: %s\n", message.c_str()); };
 }
 
 ModelSource ModelFlags::ToSource() const {

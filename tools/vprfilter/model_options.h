@@ -40,7 +40,4 @@ struct DescriberFlags {
 // `layer_required`: false where the layer can come from elsewhere (a database).
 void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required = true);
 
-// The warning callback of every command: "warning: <message>" on stderr.
-WarningCallback StderrWarning();
-
 }  // namespace vprfilter::cli

@@ -44,7 +44,7 @@ struct CalibrateOptions {
   std::string plots_dir;    // optional: set_NNN.png per set and votes.png
   bool resume = false;      // continue from the checkpoint beside `out`
   int64_t stop_after = -1;  // stop after this many sets in this call (-1: never), for tests
-  bool quiet = true;        // no progress lines (the library prints nothing by default)
+  CalibrationProgressCallback progress;  // per iteration and per set; empty: nothing reported
 
   // Error naming the field for a missing folder, layer or output, both or neither of calib and
   // sets_csv, a vote threshold outside [0, 1], or num_threads < 0.

@@ -9,17 +9,25 @@
 
 #include <nlohmann/json.hpp>
 
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model.h"
 
 namespace vprfilter {
 
+enum class ModelFileRole {
+  kModel,    // the Caffe deploy.prototxt: architecture only
+  kWeights,  // the file holding the trained weights: the .caffemodel, or the .onnx (holds both)
+};
+// "model" | "weights", as filter files record it.
+const char* ToString(ModelFileRole role);
+// The inverse; Error naming the text for any other.
+ModelFileRole ModelFileRoleFromString(const std::string& text);
+
 struct ModelFile {
   std::string file_name;  // base name, no folder ("hybridnet.caffemodel")
   std::string sha256;     // 64 lower-case hex digits
-  // "model" (the Caffe deploy.prototxt: architecture only) or "weights" (the file holding the
-  // trained weights: the .caffemodel, or the .onnx, which holds both)
-  std::string role;
+  ModelFileRole role = ModelFileRole::kWeights;
 };
 
 struct ModelIdentity {
@@ -46,16 +54,22 @@ std::string ModelIdentityKey(const ModelIdentity& identity);
 // The SHA-256 of the "weights" file, or "" when the identity has none.
 std::string WeightsSha256(const ModelIdentity& identity);
 
+// What to do with a filter calibrated for other weights.
+struct FilterModelCheck {
+  bool force = false;       // accept it, reporting a warning, instead of throwing
+  WarningCallback warning;  // receives that warning
+};
+
 // A filter records the model it was calibrated for under the top-level key "model". If it does and
 // its weights SHA-256 differs from `model`'s: Error naming both (and `filter_path`), or with
-// `force` a warning on stderr. A filter without "model" (hand-written, imported from MATLAB) is
-// accepted as it is.
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model, bool force,
-                             const std::string& filter_path = "");
+// `check.force` a warning to `check.warning`. A filter without "model" (hand-written, imported
+// from MATLAB) is accepted as it is.
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const ModelIdentity& model,
+                             const FilterModelCheck& check, const std::string& filter_path = "");
 
 // The same, hashing the model's files only when the filter records an identity (hashing large
 // weights takes a noticeable fraction of a second).
-void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model, bool force,
-                             const std::string& filter_path = "");
+void CheckFilterMatchesModel(const FeatureMapFilter& filter, const Model& model,
+                             const FilterModelCheck& check, const std::string& filter_path = "");
 
 }  // namespace vprfilter
