@@ -11,6 +11,12 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(VPRFILTER_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(VPRFILTER_BUILD_BENCH "Build the benchmarks" ON)
+include(GNUInstallDirs)
+# libvprfilter is a shared library, so everything linked into it (including the generated protobuf
+# object library) is position-independent.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+# Installed programs find libvprfilter.so in ../lib (relative, so the prefix can be moved).
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 
 # Debian's dnnl-config.cmake insists on OpenCL headers (its GPU runtime); we only use the CPU
 # engine, so locate the library directly instead of pulling in OpenCL development packages.
@@ -22,7 +28,16 @@ set_target_properties(DNNL::dnnl PROPERTIES IMPORTED_LOCATION ${DNNL_LIBRARY}
 find_package(ONNX REQUIRED)
 find_package(Protobuf REQUIRED)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
-find_package(OpenCVModules REQUIRED COMPONENTS core imgproc imgcodecs dnn)
+# The library uses core, imgproc and imgcodecs (public: preprocessing.h includes opencv2/core.hpp);
+# dnn is only a reference implementation for tests and benchmarks (OpenCV::dnn, never linked into
+# the library).
+set(VPRFILTER_OPENCV_MODULES core imgproc imgcodecs)
+set(VPRFILTER_OPENCV_EXTRA_MODULES)
+if(VPRFILTER_BUILD_TESTS OR VPRFILTER_BUILD_BENCH)
+  set(VPRFILTER_OPENCV_EXTRA_MODULES dnn)
+endif()
+find_package(OpenCVModules REQUIRED COMPONENTS ${VPRFILTER_OPENCV_MODULES}
+                                               ${VPRFILTER_OPENCV_EXTRA_MODULES})
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
@@ -36,16 +51,25 @@ pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 # Warnings apply to our own targets only (generated protobuf code is compiled without them).
 set(VPRFILTER_WARNINGS -Wall -Wextra)
 
-add_library(vprfilter STATIC)
-target_include_directories(vprfilter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+add_library(vprfilter SHARED)
+add_library(vprfilter::vprfilter ALIAS vprfilter)
+# SONAME libvprfilter.so.0.1: before 1.0 every minor version may change the ABI.
+set_target_properties(vprfilter PROPERTIES
+  VERSION ${PROJECT_VERSION}
+  SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}
+  LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib
+  EXPORT_NAME vprfilter)
+target_include_directories(vprfilter PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
                                      PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(vprfilter PRIVATE ${VPRFILTER_WARNINGS})
+target_compile_features(vprfilter PUBLIC cxx_std_20)
 # The default location of the shared data is ../shared relative to the repository root.
 target_compile_definitions(vprfilter PRIVATE
   VPRFILTER_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
   VPRFILTER_VERSION="${PROJECT_VERSION}")
 target_link_libraries(vprfilter
-  PUBLIC ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt
+  PUBLIC OpenCV::core OpenCV::imgproc OpenCV::imgcodecs nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE DNNL::dnnl onnx_proto protobuf::libprotobuf OpenMP::OpenMP_CXX Threads::Threads)
 target_link_libraries(vprfilter PRIVATE OpenSSL::Crypto PkgConfig::MATIO)
 
@@ -58,3 +82,27 @@ endif()
 if(VPRFILTER_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# Python module (python/): built when pybind11 is found unless VPRFILTER_BUILD_PYTHON=OFF. The
+# interpreter defaults to Debian's /usr/bin/python3 (where python3-numpy and python3-pybind11
+# live); a pyenv `python3` earlier on PATH usually lacks numpy. -DPython_EXECUTABLE=... overrides.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python interpreter of the module and its tests")
+endif()
+find_package(Python 3.9 COMPONENTS Interpreter Development.Module)
+set(pybind11_FOUND FALSE)
+if(Python_FOUND)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 2.10 CONFIG QUIET)
+endif()
+option(VPRFILTER_BUILD_PYTHON "Build the Python module (needs Python and pybind11)" ${pybind11_FOUND})
+if(VPRFILTER_BUILD_PYTHON)
+  if(NOT pybind11_FOUND)
+    message(FATAL_ERROR "VPRFILTER_BUILD_PYTHON is ON but Python ${Python_EXECUTABLE} with "
+                        "pybind11 was not found (Debian: pybind11-dev python3-dev)")
+  endif()
+  add_subdirectory(python)
+endif()
+
+# cmake --install: headers, libvprfilter.so, the CLI, CMake package files and vprfilter.pc.
+include(cmake/Install.cmake)

@@ -1,6 +1,8 @@
 # Benchmarks: standalone programs printing tables (see docs/benchmarks.md).
 add_library(vprfilter_bench_support STATIC bench_support.cc)
 target_link_libraries(vprfilter_bench_support PUBLIC vprfilter DNNL::dnnl)
+# OpenCV's dnn module is the speed and accuracy reference; the library never links it.
+target_link_libraries(vprfilter_bench_support PUBLIC OpenCV::dnn)
 target_compile_options(vprfilter_bench_support PRIVATE ${VPRFILTER_WARNINGS})
 
 add_executable(describe_bench describe_bench.cc)

@@ -6,6 +6,8 @@ include(GoogleTest)
 add_library(vprfilter_test_support STATIC test_support.cc)
 target_include_directories(vprfilter_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(vprfilter_test_support PUBLIC vprfilter GTest::gtest)
+# OpenCV's dnn module is the reference some tests compare with; the library never links it.
+target_link_libraries(vprfilter_test_support PUBLIC OpenCV::dnn)
 target_compile_options(vprfilter_test_support PRIVATE ${VPRFILTER_WARNINGS})
 
 # vprfilter_add_test(<module>/<name>): builds tests/<module>/<name>.cc into one test executable.
@@ -35,3 +37,9 @@ add_subdirectory(matching)
 add_subdirectory(evaluation)
 add_subdirectory(experiment)
 add_subdirectory(tools)
+# Packaging: cmake --install into a temporary prefix, a find_package(vprfilter) consumer and
+# pkg-config (tests/install/install_test.sh).
+add_test(NAME install_find_package
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${PROJECT_SOURCE_DIR}
+                 ${CMAKE_BINARY_DIR})
+set_tests_properties(install_find_package PROPERTIES TIMEOUT 600)

@@ -1,0 +1,283 @@
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <optional>
+
+#include "bindings.h"
+#include "evaluation_summary.h"
+#include "ground_truth_binding.h"
+#include "numpy_convert.h"
+#include "vprfilter/calibration/calibration_set.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/evaluation/metrics.h"
+#include "vprfilter/evaluation/place_matching.h"
+
+namespace vprfilter::python {
+namespace {
+
+template <typename T>
+void CollectTrue(const py::buffer_info& info, std::vector<std::vector<int64_t>>& matches) {
+  const auto* base = static_cast<const char*>(info.ptr);
+  for (py::ssize_t r = 0; r < info.shape[0]; ++r) {
+    for (py::ssize_t q = 0; q < info.shape[1]; ++q) {
+      const T value = *reinterpret_cast<const T*>(base + r * info.strides[0] + q * info.strides[1]);
+      if (value != T(0)) matches[q].push_back(r);
+    }
+  }
+}
+
+GroundTruth DenseToGroundTruth(const py::array& array, const std::string& argument) {
+  const char kind = array.dtype().kind();
+  if (kind != 'b' && kind != 'i' && kind != 'u') {
+    throw py::type_error(argument +
+                         ": expected a GroundTruth or a bool/integer numpy array "
+                         "(references x queries, nonzero = true), got dtype " +
+                         std::string(py::str(array.dtype())));
+  }
+  if (array.ndim() != 2) {
+    throw py::value_error(argument + ": expected a 2-D array (references x queries), got " +
+                          std::to_string(array.ndim()) + "-D with shape " + ShapeText(array));
+  }
+  const py::buffer_info info = array.request();
+  std::vector<std::vector<int64_t>> matches(static_cast<size_t>(info.shape[1]));
+  switch (info.itemsize) {
+    case 1:
+      CollectTrue<uint8_t>(info, matches);
+      break;
+    case 2:
+      CollectTrue<uint16_t>(info, matches);
+      break;
+    case 4:
+      CollectTrue<uint32_t>(info, matches);
+      break;
+    case 8:
+      CollectTrue<uint64_t>(info, matches);
+      break;
+    default:
+      throw py::type_error(argument + ": unsupported integer size " +
+                           std::to_string(info.itemsize));
+  }
+  return GroundTruth(static_cast<int64_t>(info.shape[0]), matches);
+}
+
+PyGroundTruth Wrap(GroundTruth truth, nlohmann::json source, std::string what,
+                   std::optional<int64_t> tolerance = std::nullopt) {
+  PyGroundTruth g;
+  g.truth = std::move(truth);
+  g.source = std::move(source);
+  g.what = std::move(what);
+  g.tolerance = tolerance;
+  return g;
+}
+
+PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query_csv,
+                      double radius_m) {
+  py::gil_scoped_release release;
+  return Wrap(
+      GroundTruth::FromGps(reference_csv, query_csv, radius_m),
+      {{"source", "gps"},
+       {"reference_csv", reference_csv},
+       {"query_csv", query_csv},
+       {"radius_m", radius_m}},
+      "ground truth from GPS " + reference_csv + " " + query_csv + " (rows of the CSV files)");
+}
+
+py::object Evaluate(const py::object& distances, const py::object& ground_truth,
+                    const std::optional<int64_t>& window_arg,
+                    const std::optional<std::string>& queries) {
+  Tensor all = Float32MatrixToTensor(distances, "distances", "queries x references");
+  const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
+  int64_t window = 10;
+  if (window_arg) {
+    if (*window_arg < 0) throw py::value_error("window: must be >= 0");
+    window = *window_arg;
+  } else if (gt.tolerance) {
+    window = *gt.tolerance;
+  }
+  std::vector<int64_t> indices;
+  if (queries) {
+    indices = Expand(ParseIndexRange(*queries, "queries"));
+    if (indices.back() >= all.dim(0)) {
+      throw Error("queries " + *queries + ": index " + std::to_string(indices.back()) +
+                  " is outside the " + std::to_string(all.dim(0)) + " queries (0.." +
+                  std::to_string(all.dim(0) - 1) + ")");
+    }
+  } else {
+    indices.resize(static_cast<size_t>(all.dim(0)));
+    for (int64_t i = 0; i < all.dim(0); ++i) indices[i] = i;
+  }
+  gt.truth.CheckShape(all.dim(1), all.dim(0), gt.what);
+
+  nlohmann::json summary;
+  {
+    py::gil_scoped_release release;
+    const GroundTruth selected = gt.truth.Select(indices);
+    Tensor rows({static_cast<int64_t>(indices.size()), all.dim(1)});
+    for (size_t i = 0; i < indices.size(); ++i) {
+      std::copy_n(all.data() + indices[i] * all.dim(1), all.dim(1), rows.data() + i * all.dim(1));
+    }
+    // Recall@20 needs the 20 nearest references of each query (as in `vprfilter evaluate`).
+    const std::vector<QueryMatch> matches = MatchPlaces(rows, window, 20);
+    const EvaluationReport report = vprfilter::Evaluate(matches, selected);
+    nlohmann::json protocol = {{"ground_truth", gt.source},
+                               {"window", window},
+                               {"queries", queries ? *queries : "all"},
+                               {"query_indices", indices}};
+    protocol["sources"] = {{"distances", "numpy array " + ShapeToString(all.shape())}};
+    protocol["filter"] = nullptr;  // distances are evaluated as given
+    summary = EvaluationSummary(report, protocol, indices);
+  }
+  return JsonToPython(summary);
+}
+
+}  // namespace
+
+PyGroundTruth GroundTruthFromPython(const py::handle& obj, const std::string& argument) {
+  if (py::isinstance<PyGroundTruth>(obj)) return obj.cast<PyGroundTruth>();
+  if (py::isinstance<py::array>(obj)) {
+    return Wrap(DenseToGroundTruth(py::reinterpret_borrow<py::array>(obj), argument),
+                {{"source", "array"}}, argument + " (array)");
+  }
+  throw py::type_error(argument +
+                       ": expected a vprfilter.GroundTruth or a 2-D bool/integer "
+                       "numpy array (references x queries), got " +
+                       std::string(py::str(py::type::handle_of(obj).attr("__name__"))));
+}
+
+void BindEvaluation(py::module_& m) {
+  py::class_<PyGroundTruth>(m, "GroundTruth",
+                            "The references x queries 'same place' relation (method.md section "
+                            "8), stored sparsely.")
+      .def(py::init([](const py::array& dense) {
+             return Wrap(DenseToGroundTruth(dense, "dense"), {{"source", "array"}},
+                         "ground_truth (array)");
+           }),
+           py::arg("dense"),
+           "From a dense bool/integer array, references x queries, nonzero = true")
+      .def(py::init([](int64_t num_references,
+                       const std::vector<std::vector<int64_t>>& matches_per_query) {
+             return Wrap(GroundTruth(num_references, matches_per_query), {{"source", "lists"}},
+                         "ground_truth (lists)");
+           }),
+           py::arg("num_references"), py::arg("matches_per_query"),
+           "From the list of true references of every query")
+      .def_static(
+          "from_frame_tolerance",
+          [](int64_t num_references, int64_t num_queries, int64_t tolerance) {
+            return Wrap(GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance),
+                        {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}},
+                        "ground_truth (frame tolerance)", tolerance);
+          },
+          py::arg("num_references"), py::arg("num_queries"), py::arg("tolerance"),
+          "Aligned traverses: reference k matches query q when |k - q| <= tolerance")
+      .def_static("from_gps", &FromGps, py::arg("reference_csv"), py::arg("query_csv"),
+                  py::arg("radius_m"),
+                  "Positions in CSV files (lat,lon or easting,northing): match within radius_m "
+                  "metres")
+      .def_property_readonly("num_references",
+                             [](const PyGroundTruth& g) { return g.truth.num_references(); })
+      .def_property_readonly("num_queries",
+                             [](const PyGroundTruth& g) { return g.truth.num_queries(); })
+      .def_property_readonly("num_true", [](const PyGroundTruth& g) { return g.truth.num_true(); })
+      .def_property_readonly("shape",
+                             [](const PyGroundTruth& g) {
+                               return py::make_tuple(g.truth.num_references(),
+                                                     g.truth.num_queries());
+                             })
+      .def_property_readonly(
+          "source", [](const PyGroundTruth& g) { return JsonToPython(g.source); },
+          "Where it came from, as recorded in summary.json's protocol.ground_truth")
+      .def(
+          "is_match",
+          [](const PyGroundTruth& g, int64_t reference, int64_t query) {
+            return g.truth.IsMatch(reference, query);
+          },
+          py::arg("reference"), py::arg("query"))
+      .def(
+          "matches",
+          [](const PyGroundTruth& g, int64_t query) {
+            if (query < 0 || query >= g.truth.num_queries()) {
+              throw py::index_error("query " + std::to_string(query) + " outside 0.." +
+                                    std::to_string(g.truth.num_queries() - 1));
+            }
+            const auto m = g.truth.Matches(query);
+            return std::vector<int64_t>(m.begin(), m.end());
+          },
+          py::arg("query"), "Sorted true references of `query`")
+      .def("queries_without_match",
+           [](const PyGroundTruth& g) { return g.truth.QueriesWithoutMatch(); })
+      .def(
+          "select",
+          [](const PyGroundTruth& g, const std::vector<int64_t>& query_indices) {
+            PyGroundTruth selected = g;
+            selected.truth = g.truth.Select(query_indices);
+            return selected;
+          },
+          py::arg("query_indices"), "The relation restricted to these queries, in that order")
+      .def(
+          "to_dense",
+          [](const PyGroundTruth& g) {
+            const int64_t refs = g.truth.num_references(), qs = g.truth.num_queries();
+            py::array_t<bool> dense({refs, qs});
+            bool* data = dense.mutable_data();
+            std::fill_n(data, refs * qs, false);
+            for (int64_t q = 0; q < qs; ++q) {
+              for (const int64_t r : g.truth.Matches(q)) data[r * qs + q] = true;
+            }
+            return dense;
+          },
+          "Dense bool array, references x queries")
+      .def("__array__", [](const py::object& self) { return self.attr("to_dense")(); })
+      .def("__repr__", [](const PyGroundTruth& g) {
+        return "GroundTruth(" + g.truth.ShapeString() + ", " + std::to_string(g.truth.num_true()) +
+               " true pairs)";
+      });
+
+  m.def(
+      "read_mat_ground_truth",
+      [](const std::string& path, const std::string& variable) {
+        py::gil_scoped_release release;
+        return Wrap(ReadMatGroundTruth(path, variable),
+                    {{"source", "mat"}, {"file", path}, {"variable", variable}},
+                    "ground truth " + path);
+      },
+      py::arg("path"), py::arg("variable") = "GPSMatrix",
+      "A MATLAB .mat matrix (v5/v7.3, sparse or dense), references x queries");
+  m.def(
+      "read_npy_ground_truth",
+      [](const std::string& path) {
+        py::gil_scoped_release release;
+        return Wrap(ReadNpyGroundTruth(path), {{"source", "npy"}, {"file", path}},
+                    "ground truth " + path);
+      },
+      py::arg("path"), "A plain 2-D .npy, references x queries, nonzero = true");
+  m.def(
+      "read_csv_ground_truth",
+      [](const std::string& path, int64_t num_references, int64_t num_queries) {
+        py::gil_scoped_release release;
+        return Wrap(ReadCsvGroundTruth(path, num_references, num_queries),
+                    {{"source", "csv"}, {"file", path}}, "ground truth " + path);
+      },
+      py::arg("path"), py::arg("num_references") = -1, py::arg("num_queries") = -1,
+      "A CSV query,reference (pairs) or query,first,last (ranges); -1 infers a size");
+  m.def(
+      "ground_truth_from_frame_tolerance",
+      [](int64_t num_references, int64_t num_queries, int64_t tolerance) {
+        return Wrap(GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance),
+                    {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}},
+                    "ground_truth (frame tolerance)", tolerance);
+      },
+      py::arg("num_references"), py::arg("num_queries"), py::arg("tolerance"));
+  m.def("ground_truth_from_gps", &FromGps, py::arg("reference_csv"), py::arg("query_csv"),
+        py::arg("radius_m"));
+
+  m.def("evaluate", &Evaluate, py::arg("distances"), py::arg("ground_truth"),
+        py::arg("window") = py::none(), py::arg("queries") = py::none(),
+        "Evaluates a queries x references float32 cosine distance matrix against a ground truth "
+        "(vprfilter.GroundTruth or a dense references x queries bool/int array). Returns the "
+        "dict `vprfilter evaluate --out` writes as summary.json. window: the quality exclusion "
+        "window (default: the frame tolerance of a from_frame_tolerance ground truth, else 10); "
+        "queries: 'S:T:E' evaluates only those queries.");
+}
+
+}  // namespace vprfilter::python

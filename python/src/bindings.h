@@ -1,0 +1,14 @@
+#pragma once
+
+#include <pybind11/pybind11.h>
+
+namespace vprfilter::python {
+
+namespace py = pybind11;
+
+// One function per group of bindings, called in this order by module.cc.
+void BindCore(py::module_& m);         // Error, version, filters, random Caffe weights
+void BindEvaluation(py::module_& m);   // GroundTruth and its readers, evaluate
+void BindCalibration(py::module_& m);  // calibrate
+
+}  // namespace vprfilter::python

@@ -1,0 +1,15 @@
+// The compiled part of the Python package `vprfilter` (python/vprfilter/__init__.py re-exports
+// it). Every vprfilter::Error becomes vprfilter.Error (a RuntimeError) with the same message.
+
+#include <pybind11/pybind11.h>
+
+#include "bindings.h"
+#include "vprfilter/core/error.h"
+
+PYBIND11_MODULE(_vprfilter, m) {
+  m.doc() = "vprfilter: visual place recognition with CNN feature-map filtering";
+  pybind11::register_exception<vprfilter::Error>(m, "Error", PyExc_RuntimeError);
+  vprfilter::python::BindCore(m);
+  vprfilter::python::BindEvaluation(m);
+  vprfilter::python::BindCalibration(m);
+}

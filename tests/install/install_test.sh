@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Install test (ctest `install_find_package`): installs the build folder into a temporary prefix,
+# then (1) configures, builds and runs tests/install/consumer with find_package(vprfilter CONFIG)
+# and vprfilter::vprfilter, (2) checks `pkg-config --cflags --libs vprfilter` against the prefix
+# and builds the same program with those flags, (3) checks the installed CLI runs and that the
+# library does not link OpenCV's dnn module. No Python involved.
+# Usage: install_test.sh SOURCE_DIR BUILD_DIR
+set -euo pipefail
+src=$1
+build=$2
+tmp=$(mktemp -d "${TMPDIR:-/tmp}/vprfilter-install.XXXXXX")
+trap 'rm -rf "$tmp"' EXIT
+prefix=$tmp/prefix
+
+cmake --install "$build" --prefix "$prefix" >"$tmp/install.log"
+lib=$(find "$prefix" -name 'libvprfilter.so' | head -n 1)
+[ -n "$lib" ] || { echo "FAIL: no libvprfilter.so under $prefix"; exit 1; }
+libdir=$(dirname "$lib")
+for f in "$prefix/include/vprfilter/core/error.h" "$prefix/include/vprfilter/evaluation/metrics.h" \
+         "$libdir/cmake/vprfilter/vprfilterConfig.cmake" \
+         "$libdir/cmake/vprfilter/vprfilterConfigVersion.cmake" \
+         "$libdir/cmake/vprfilter/vprfilterTargets.cmake" "$libdir/pkgconfig/vprfilter.pc"; do
+  [ -f "$f" ] || { echo "FAIL: $f not installed"; exit 1; }
+done
+if find "$prefix" -name '_vprfilter*' | grep -q .; then
+  echo "FAIL: the Python extension belongs to the python component only"; exit 1
+fi
+if readelf -d "$lib" | grep -q 'opencv_dnn'; then
+  echo "FAIL: libvprfilter.so links OpenCV dnn"; exit 1
+fi
+"$prefix/bin/vprfilter" --version | grep -q '^vprfilter ' || { echo "FAIL: installed CLI"; exit 1; }
+
+# (1) CMake consumer.
+cmake -S "$src/tests/install/consumer" -B "$tmp/consumer" -DCMAKE_BUILD_TYPE=Release \
+      -DCMAKE_PREFIX_PATH="$prefix" >"$tmp/consumer-configure.log" ||
+  { cat "$tmp/consumer-configure.log"; exit 1; }
+cmake --build "$tmp/consumer" >"$tmp/consumer-build.log" || { cat "$tmp/consumer-build.log"; exit 1; }
+"$tmp/consumer/vprfilter_consumer"
+if ldd "$tmp/consumer/vprfilter_consumer" | grep 'libvprfilter' | grep -qv "$prefix"; then
+  echo "FAIL: the consumer does not load the installed libvprfilter.so"; exit 1
+fi
+
+# (2) pkg-config.
+export PKG_CONFIG_PATH="$libdir/pkgconfig"
+flags=$(pkg-config --cflags --libs vprfilter)
+echo "pkg-config --cflags --libs vprfilter: $flags"
+real_prefix=$(realpath "$prefix")
+includedir=$(realpath "$(pkg-config --variable=includedir vprfilter)")
+pc_libdir=$(realpath "$(pkg-config --variable=libdir vprfilter)")
+[ "$includedir" = "$real_prefix/include" ] || { echo "FAIL: includedir $includedir"; exit 1; }
+[ "$pc_libdir" = "$(realpath "$libdir")" ] || { echo "FAIL: libdir $pc_libdir"; exit 1; }
+echo " $flags " | grep -q -- " -lvprfilter " || { echo "FAIL: no -lvprfilter"; exit 1; }
+# shellcheck disable=SC2086
+c++ -std=c++20 "$src/tests/install/consumer/main.cc" -o "$tmp/consumer_pc" $flags \
+    -Wl,-rpath,"$libdir"
+"$tmp/consumer_pc"
+echo "install test passed"
