@@ -1,0 +1,112 @@
+"""calibrate: the same filter file as `vprfilter calibrate` for the same options."""
+
+import json
+import threading
+import time
+
+import pytest
+
+import vprfilter
+from conftest import cli_error, read_json, run_cli
+
+
+def without_timings(doc):
+    """Everything but the measured wall times."""
+    doc = json.loads(json.dumps(doc))
+    doc.pop("timings", None)
+    for s in doc["sets"]:
+        s.pop("seconds", None)
+    return doc
+
+
+def cli_args(data, out, *extra, hard_offset=3):
+    return ["calibrate", "--model", data["prototxt"], "--weights", data["weights"],
+            "--filter-layer", "relu1", "--extract-layer", "relu2", "--query", data["query"],
+            "--reference", data["reference"], "--calib", "1:3:10", "--hard-offset", str(hard_offset),
+            "--negatives", "2", "--batch-size", "2", "--quiet", "--out", out, *extra]
+
+
+def py_calibrate(data, **kwargs):
+    options = dict(weights=data["weights"], calib="1:3:10", hard_offset=3, negatives=2,
+                   batch_size=2)
+    options.update(kwargs)
+    return vprfilter.calibrate(data["prototxt"], "relu1", "relu2", data["query"],
+                               data["reference"], **options)
+
+
+def test_file_equals_the_cli_file(cli, tiny_data, tmp_path):
+    run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json"))
+    record = py_calibrate(tiny_data, out=str(tmp_path / "py.json"))
+    expected = read_json(tmp_path / "cli.json")
+    written = read_json(tmp_path / "py.json")
+    assert without_timings(written) == without_timings(expected)
+    assert record == written
+    assert set(written["timings"]) == set(expected["timings"])
+    assert not (tmp_path / "py.json.checkpoint").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cli.json", "py.json"]
+    # The filter reads back as a FeatureMapFilter.
+    f = vprfilter.load_filter(str(tmp_path / "py.json"))
+    assert f.filter_layer == "relu1" and f.removed_channels == written["removed_channels"]
+
+
+def test_other_options_equal_the_cli(cli, tiny_data, tmp_path):
+    extra = ["--seed", "4", "--vote", "0.5", "--cap", "0.25", "--score", "reference",
+             "--neg-range", "2:13", "--gt-tolerance", "1", "--size", "24x24", "--mean",
+             "10,20,30", "--scale", "0.5", "--resize", "linear"]
+    run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json", *extra))
+    record = py_calibrate(tiny_data, seed=4, vote=0.5, cap=0.25, score="reference",
+                          neg_range="2:13", gt_tolerance=1, size=(24, 24), mean=(10, 20, 30),
+                          scale=0.5, resize="linear")
+    assert without_timings(record) == without_timings(read_json(tmp_path / "cli.json"))
+    assert record["options"]["seed"] == 4 and record["options"]["gt_tolerance"] == 1
+
+
+def test_sets_csv_and_plots(cli, tiny_data, tmp_path):
+    (tmp_path / "sets.csv").write_text("2,2,9,12\n6,6,0,11\n")
+    args = cli_args(tiny_data, tmp_path / "cli.json")
+    i = args.index("--calib")
+    del args[i:i + 2]
+    run_cli(cli, *args, "--sets", tmp_path / "sets.csv")
+    record = py_calibrate(tiny_data, calib=None, sets=str(tmp_path / "sets.csv"),
+                          plots=str(tmp_path / "plots"))
+    assert without_timings(record) == without_timings(read_json(tmp_path / "cli.json"))
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [
+        "set_000.png", "set_001.png", "votes.png"]
+
+
+def test_errors(cli, tiny_data, tmp_path):
+    # Library messages come through unchanged (here: the hard negative past the folder's end).
+    with pytest.raises(vprfilter.Error) as caught:
+        py_calibrate(tiny_data, calib="1:3:10", hard_offset=30)
+    cli_message = cli_error(cli, *cli_args(tiny_data, tmp_path / "x.json", hard_offset=30))
+    assert str(caught.value) == cli_message
+    with pytest.raises(vprfilter.Error, match="calib"):
+        py_calibrate(tiny_data, calib=None)
+    with pytest.raises(vprfilter.Error, match="exclude each other"):
+        py_calibrate(tiny_data, sets=str(tmp_path / "sets.csv"))
+    with pytest.raises(vprfilter.Error, match="nolayer"):
+        vprfilter.calibrate(tiny_data["prototxt"], "nolayer", "relu2", tiny_data["query"],
+                            tiny_data["reference"], weights=tiny_data["weights"], calib="1",
+                            hard_offset=3, negatives=2)
+    with pytest.raises(ValueError, match="channel_order"):
+        py_calibrate(tiny_data, channel_order="gbr")
+    with pytest.raises(ValueError, match="size"):
+        py_calibrate(tiny_data, size="24by24")
+    with pytest.raises(ValueError, match="mean: expected 3 numbers"):
+        py_calibrate(tiny_data, mean=(1, 2))
+    with pytest.raises(TypeError):
+        vprfilter.calibrate(tiny_data["prototxt"], "relu1", "relu2", tiny_data["query"],
+                            tiny_data["reference"], "1:3:10")  # options are keyword-only
+
+
+def test_calibrate_releases_the_gil(tiny_data):
+    ticks = []
+    worker = threading.Thread(target=py_calibrate, args=(tiny_data,), kwargs={"batch_size": 1})
+    start = time.perf_counter()
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+        time.sleep(0.001)
+    duration = time.perf_counter() - start
+    assert len(ticks) > 10, duration
+    assert max(b - a for a, b in zip(ticks, ticks[1:])) < max(0.5 * duration, 0.05), duration

@@ -1,0 +1,41 @@
+"""The package itself: version, exception type, C++ errors carried over with their message."""
+
+import numpy as np
+import pytest
+
+import vprfilter
+from conftest import cli_error
+
+
+def test_version_matches_cli(cli):
+    from conftest import run_cli
+    assert run_cli(cli, "--version").stdout.strip() == "vprfilter " + vprfilter.__version__
+
+
+def test_error_is_runtime_error():
+    assert issubclass(vprfilter.Error, RuntimeError)
+    with pytest.raises(RuntimeError):
+        vprfilter.load_filter("/nonexistent/filter.json")
+
+
+def test_error_message_equals_the_cli_one(cli, tmp_path):
+    missing = tmp_path / "missing.npy"
+    distances = tmp_path / "d.npy"
+    np.save(distances, np.zeros((3, 3), dtype=np.float32))
+    expected = cli_error(cli, "evaluate", "--distances", distances, "--gt-npy", missing)
+    with pytest.raises(vprfilter.Error) as caught:
+        vprfilter.read_npy_ground_truth(str(missing))
+    assert str(caught.value) == expected
+
+
+def test_shape_error_message_equals_the_cli_one(cli, tmp_path):
+    gt = tmp_path / "gt.npy"
+    np.save(gt, np.eye(4, dtype=bool))
+    distances = tmp_path / "d.npy"
+    np.save(distances, np.zeros((3, 4), dtype=np.float32))  # 3 queries, 4 references
+    cli_message = cli_error(cli, "evaluate", "--distances", distances, "--gt-npy", gt)
+    with pytest.raises(vprfilter.Error) as caught:
+        vprfilter.evaluate(np.zeros((3, 4), dtype=np.float32),
+                           vprfilter.read_npy_ground_truth(str(gt)))
+    # Same sentence; the CLI names the flag where the binding names the file.
+    assert str(caught.value) == cli_message.replace("--gt-npy " + str(gt), "ground truth " + str(gt))
