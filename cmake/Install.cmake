@@ -30,14 +30,15 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/vprfilterConfig.cmake
 
 # vprfilter.pc: the prefix is computed from the file's own location (${pcfiledir}), so the file is
 # right wherever the tree is installed. Debian has no opencv4.pc without libopencv-dev, so the
-# OpenCV include folders and libraries are written out instead of a Requires entry.
+# OpenCV include folders (-isystem, as CMake treats imported targets) and libraries are written
+# out instead of a Requires entry.
 file(RELATIVE_PATH VPRFILTER_PC_PREFIX_FROM_PCFILEDIR
      /prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig /prefix)
 string(REGEX REPLACE "/$" "" VPRFILTER_PC_PREFIX_FROM_PCFILEDIR
        "${VPRFILTER_PC_PREFIX_FROM_PCFILEDIR}")
-set(VPRFILTER_PC_OPENCV_CFLAGS "-I${OpenCV_INCLUDE_DIR}")
+set(VPRFILTER_PC_OPENCV_CFLAGS "-isystem ${OpenCV_INCLUDE_DIR}")
 if(OpenCV_CONFIG_INCLUDE_DIR AND NOT OpenCV_CONFIG_INCLUDE_DIR STREQUAL OpenCV_INCLUDE_DIR)
-  string(APPEND VPRFILTER_PC_OPENCV_CFLAGS " -I${OpenCV_CONFIG_INCLUDE_DIR}")
+  string(APPEND VPRFILTER_PC_OPENCV_CFLAGS " -isystem ${OpenCV_CONFIG_INCLUDE_DIR}")
 endif()
 set(VPRFILTER_PC_OPENCV_LIBS "")
 foreach(module IN LISTS VPRFILTER_OPENCV_MODULES)

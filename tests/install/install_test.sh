@@ -51,7 +51,7 @@ pc_libdir=$(realpath "$(pkg-config --variable=libdir vprfilter)")
 [ "$pc_libdir" = "$(realpath "$libdir")" ] || { echo "FAIL: libdir $pc_libdir"; exit 1; }
 echo " $flags " | grep -q -- " -lvprfilter " || { echo "FAIL: no -lvprfilter"; exit 1; }
 # shellcheck disable=SC2086
-c++ -std=c++20 "$src/tests/install/consumer/main.cc" -o "$tmp/consumer_pc" $flags \
+c++ -std=c++20 -Wall -Wextra -Werror "$src/tests/install/consumer/main.cc" -o "$tmp/consumer_pc" $flags \
     -Wl,-rpath,"$libdir"
 "$tmp/consumer_pc"
 echo "install test passed"

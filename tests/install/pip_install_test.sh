@@ -12,6 +12,8 @@ build=$2
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/vprfilter-pip.XXXXXX")
 trap 'rm -rf "$tmp"' EXIT
 /usr/bin/python3 -m venv --system-site-packages "$tmp/venv"
+# No wheel cache in ~/.cache/pip for a test.
+export PIP_NO_CACHE_DIR=1
 cd "$src"
 VPRFILTER_BUILD_DIR=$build "$tmp/venv/bin/pip" install --no-build-isolation --no-index . \
   >"$tmp/pip.log" 2>&1 || { cat "$tmp/pip.log"; exit 1; }
