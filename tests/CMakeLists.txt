@@ -43,3 +43,8 @@ add_test(NAME install_find_package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${PROJECT_SOURCE_DIR}
                  ${CMAKE_BINARY_DIR})
 set_tests_properties(install_find_package PROPERTIES TIMEOUT 600)
+
+# scripts/fetch_data.sh, tested offline (checksums and layout, with a file:// mirror built from the
+# shared data); the test exits 77, shown as skipped, when the shared data is missing.
+add_test(NAME fetch_data_script COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/fetch_data_test.sh)
+set_tests_properties(fetch_data_script PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
