@@ -73,6 +73,14 @@ nlohmann::json RecordedOptions(const CalibrateArgs& a) {
           {"extract_layer", a.extract_layer}};
 }
 
+// CalibrationRunOptions::quiet (library progress lines on stderr) is being replaced by a progress
+// callback on another branch; this compiles with and without the field (without it, the library
+// prints nothing anyway).
+template <typename Options>
+void SetQuiet(Options& run, bool quiet) {
+  if constexpr (requires { run.quiet = quiet; }) run.quiet = quiet;
+}
+
 nlohmann::json RunCalibrate(const CalibrateArgs& a, const ModelSource& source) {
   const std::vector<std::string> queries = ListImages(a.query);
   const std::vector<std::string> references = ListImages(a.reference);
@@ -95,7 +103,7 @@ nlohmann::json RunCalibrate(const CalibrateArgs& a, const ModelSource& source) {
   run.options = recorded;
   if (!a.out.empty()) run.checkpoint_path = CheckpointPathFor(a.out);
   run.resume = a.resume;
-  run.quiet = a.quiet;
+  SetQuiet(run, a.quiet);
 
   const CalibrationRunResult result = RunCalibration(model, run);
   if (!result.complete) throw Error("the calibration stopped before its last set");
