@@ -7,10 +7,12 @@ into the package folder.
 
 VPRFILTER_BUILD_DIR=DIR reuses an existing CMake build folder (configured or not), so nothing is
 compiled twice; without it the build goes to build/python-wheel. VPRFILTER_JOBS sets the parallel
-jobs (default 2).
+jobs (default 2); CMAKE_ARGS (space-separated) adds options to a fresh configure, e.g.
+CMAKE_ARGS=-DCMAKE_CXX_COMPILER_LAUNCHER=ccache.
 """
 
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -51,7 +53,8 @@ class CMakeBuild(build_ext):
         if not (build_dir / "CMakeCache.txt").exists():
             run(["cmake", "-S", ROOT, "-B", build_dir, "-DCMAKE_BUILD_TYPE=Release",
                  "-DVPRFILTER_BUILD_PYTHON=ON", "-DVPRFILTER_BUILD_TESTS=OFF",
-                 "-DVPRFILTER_BUILD_BENCH=OFF", "-DPython_EXECUTABLE=" + python])
+                 "-DVPRFILTER_BUILD_BENCH=OFF", "-DPython_EXECUTABLE=" + python]
+                + shlex.split(os.environ.get("CMAKE_ARGS", "")))
         elif cmake_cache_value(build_dir, "VPRFILTER_BUILD_PYTHON") != "ON":
             run(["cmake", "-B", build_dir, "-DVPRFILTER_BUILD_PYTHON=ON"])
         jobs = os.environ.get("VPRFILTER_JOBS", "2")
