@@ -37,6 +37,7 @@ add_subdirectory(matching)
 add_subdirectory(evaluation)
 add_subdirectory(experiment)
 add_subdirectory(tools)
+add_subdirectory(facade)
 # Packaging: cmake --install into a temporary prefix, a find_package(vprfilter) consumer and
 # pkg-config (tests/install/install_test.sh).
 add_test(NAME install_find_package
