@@ -13,11 +13,8 @@ pybind11_add_module(_vprfilter MODULE NO_EXTRAS
   src/model_source.cc
   src/bind_core.cc
   src/bind_evaluation.cc
-  src/bind_calibration.cc)
-# SummaryJson is still in the CLI's sources (see src/evaluation_summary.h): compiled in here until
-# it moves into the library.
-target_sources(_vprfilter PRIVATE ${PROJECT_SOURCE_DIR}/tools/vprfilter/evaluation_outputs.cc)
-target_include_directories(_vprfilter PRIVATE ${PROJECT_SOURCE_DIR}/tools/vprfilter)
+  src/bind_calibration.cc
+  src/bind_facade.cc)
 target_link_libraries(_vprfilter PRIVATE vprfilter)
 target_compile_options(_vprfilter PRIVATE ${VPRFILTER_WARNINGS})
 set_target_properties(_vprfilter PROPERTIES

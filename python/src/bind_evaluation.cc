@@ -9,6 +9,7 @@
 #include "numpy_convert.h"
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/place_matching.h"
 
@@ -60,26 +61,51 @@ GroundTruth DenseToGroundTruth(const py::array& array, const std::string& argume
   return GroundTruth(static_cast<int64_t>(info.shape[0]), matches);
 }
 
-PyGroundTruth Wrap(GroundTruth truth, nlohmann::json source, std::string what,
-                   std::optional<int64_t> tolerance = std::nullopt) {
+// A relation built in memory (array, lists): no file to record; the default window is 10.
+PyGroundTruth Wrap(GroundTruth truth, nlohmann::json source, std::string what) {
   PyGroundTruth g;
   g.truth = std::move(truth);
   g.source = std::move(source);
   g.what = std::move(what);
-  g.tolerance = tolerance;
   return g;
+}
+
+// A relation read from one of the library's sources; the protocol record and the default window
+// come from GroundTruthSource, the shape-error prefix is the one GroundTruthSource::Load uses.
+PyGroundTruth Wrap(GroundTruth truth, const GroundTruthSource& source, std::string what) {
+  PyGroundTruth g;
+  g.truth = std::move(truth);
+  g.source = source.ToJson();
+  g.default_window = DefaultQualityWindow(source);
+  g.what = std::move(what);
+  return g;
+}
+
+GroundTruthSource Source(GroundTruthKind kind, const std::string& file = "") {
+  GroundTruthSource source;
+  source.kind = kind;
+  source.file = file;
+  return source;
+}
+
+PyGroundTruth FromTolerance(int64_t num_references, int64_t num_queries, int64_t tolerance) {
+  GroundTruthSource source = Source(GroundTruthKind::kFrameTolerance);
+  source.tolerance = tolerance;
+  source.Check();
+  return Wrap(GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance), source,
+              "frame-tolerance ground truth");
 }
 
 PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query_csv,
                       double radius_m) {
+  GroundTruthSource source = Source(GroundTruthKind::kGps);
+  source.reference_csv = reference_csv;
+  source.query_csv = query_csv;
+  source.radius_m = radius_m;
+  source.Check();
   py::gil_scoped_release release;
-  return Wrap(
-      GroundTruth::FromGps(reference_csv, query_csv, radius_m),
-      {{"source", "gps"},
-       {"reference_csv", reference_csv},
-       {"query_csv", query_csv},
-       {"radius_m", radius_m}},
-      "ground truth from GPS " + reference_csv + " " + query_csv + " (rows of the CSV files)");
+  return Wrap(GroundTruth::FromGps(reference_csv, query_csv, radius_m), source,
+              "GPS ground truth " + reference_csv + " " + query_csv + " (rows of the CSV files)");
 }
 
 py::object Evaluate(const py::object& distances, const py::object& ground_truth,
@@ -87,12 +113,10 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
                     const std::optional<std::string>& queries) {
   Tensor all = Float32MatrixToTensor(distances, "distances", "queries x references");
   const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
-  int64_t window = 10;
+  int64_t window = gt.default_window;
   if (window_arg) {
     if (*window_arg < 0) throw py::value_error("window: must be >= 0");
     window = *window_arg;
-  } else if (gt.tolerance) {
-    window = *gt.tolerance;
   }
   std::vector<int64_t> indices;
   if (queries) {
@@ -161,15 +185,9 @@ void BindEvaluation(py::module_& m) {
            }),
            py::arg("num_references"), py::arg("matches_per_query"),
            "From the list of true references of every query")
-      .def_static(
-          "from_frame_tolerance",
-          [](int64_t num_references, int64_t num_queries, int64_t tolerance) {
-            return Wrap(GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance),
-                        {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}},
-                        "ground_truth (frame tolerance)", tolerance);
-          },
-          py::arg("num_references"), py::arg("num_queries"), py::arg("tolerance"),
-          "Aligned traverses: reference k matches query q when |k - q| <= tolerance")
+      .def_static("from_frame_tolerance", &FromTolerance, py::arg("num_references"),
+                  py::arg("num_queries"), py::arg("tolerance"),
+                  "Aligned traverses: reference k matches query q when |k - q| <= tolerance")
       .def_static("from_gps", &FromGps, py::arg("reference_csv"), py::arg("query_csv"),
                   py::arg("radius_m"),
                   "Positions in CSV files (lat,lon or easting,northing): match within radius_m "
@@ -236,10 +254,10 @@ void BindEvaluation(py::module_& m) {
   m.def(
       "read_mat_ground_truth",
       [](const std::string& path, const std::string& variable) {
+        GroundTruthSource source = Source(GroundTruthKind::kMat, path);
+        source.mat_variable = variable;
         py::gil_scoped_release release;
-        return Wrap(ReadMatGroundTruth(path, variable),
-                    {{"source", "mat"}, {"file", path}, {"variable", variable}},
-                    "ground truth " + path);
+        return Wrap(ReadMatGroundTruth(path, variable), source, "ground-truth matrix " + path);
       },
       py::arg("path"), py::arg("variable") = "GPSMatrix",
       "A MATLAB .mat matrix (v5/v7.3, sparse or dense), references x queries");
@@ -247,8 +265,8 @@ void BindEvaluation(py::module_& m) {
       "read_npy_ground_truth",
       [](const std::string& path) {
         py::gil_scoped_release release;
-        return Wrap(ReadNpyGroundTruth(path), {{"source", "npy"}, {"file", path}},
-                    "ground truth " + path);
+        return Wrap(ReadNpyGroundTruth(path), Source(GroundTruthKind::kNpy, path),
+                    "ground-truth array " + path);
       },
       py::arg("path"), "A plain 2-D .npy, references x queries, nonzero = true");
   m.def(
@@ -256,18 +274,12 @@ void BindEvaluation(py::module_& m) {
       [](const std::string& path, int64_t num_references, int64_t num_queries) {
         py::gil_scoped_release release;
         return Wrap(ReadCsvGroundTruth(path, num_references, num_queries),
-                    {{"source", "csv"}, {"file", path}}, "ground truth " + path);
+                    Source(GroundTruthKind::kCsv, path), "ground-truth CSV " + path);
       },
       py::arg("path"), py::arg("num_references") = -1, py::arg("num_queries") = -1,
       "A CSV query,reference (pairs) or query,first,last (ranges); -1 infers a size");
-  m.def(
-      "ground_truth_from_frame_tolerance",
-      [](int64_t num_references, int64_t num_queries, int64_t tolerance) {
-        return Wrap(GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance),
-                    {{"source", "frame_tolerance"}, {"tolerance_frames", tolerance}},
-                    "ground_truth (frame tolerance)", tolerance);
-      },
-      py::arg("num_references"), py::arg("num_queries"), py::arg("tolerance"));
+  m.def("ground_truth_from_frame_tolerance", &FromTolerance, py::arg("num_references"),
+        py::arg("num_queries"), py::arg("tolerance"));
   m.def("ground_truth_from_gps", &FromGps, py::arg("reference_csv"), py::arg("query_csv"),
         py::arg("radius_m"));
 

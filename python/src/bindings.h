@@ -10,5 +10,6 @@ namespace py = pybind11;
 void BindCore(py::module_& m);         // Error, version, filters, random Caffe weights
 void BindEvaluation(py::module_& m);   // GroundTruth and its readers, evaluate
 void BindCalibration(py::module_& m);  // calibrate
+void BindFacade(py::module_& m);       // Describer, PlaceDatabase, Localizer
 
 }  // namespace vprfilter::python

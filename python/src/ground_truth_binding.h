@@ -3,7 +3,6 @@
 #include <pybind11/pybind11.h>
 
 #include <cstdint>
-#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -18,9 +17,9 @@ namespace py = pybind11;
 // same "protocol.ground_truth" entry and uses the same default window as the CLI.
 struct PyGroundTruth {
   GroundTruth truth;
-  nlohmann::json source = nullptr;    // the CLI's protocol.ground_truth object
-  std::optional<int64_t> tolerance;   // frame tolerance (default window) when built from one
-  std::string what = "ground_truth";  // names the source in shape errors
+  nlohmann::json source = nullptr;    // GroundTruthSource::ToJson(), as in summary.json
+  int64_t default_window = 10;        // DefaultQualityWindow of the source
+  std::string what = "ground_truth";  // names the source in shape errors, as the library does
 };
 
 // A GroundTruth object, or a dense 2-D bool/integer numpy array (references x queries, nonzero =

@@ -12,4 +12,5 @@ PYBIND11_MODULE(_vprfilter, m) {
   vprfilter::python::BindCore(m);
   vprfilter::python::BindEvaluation(m);
   vprfilter::python::BindCalibration(m);
+  vprfilter::python::BindFacade(m);
 }

@@ -37,5 +37,4 @@ def test_shape_error_message_equals_the_cli_one(cli, tmp_path):
     with pytest.raises(vprfilter.Error) as caught:
         vprfilter.evaluate(np.zeros((3, 4), dtype=np.float32),
                            vprfilter.read_npy_ground_truth(str(gt)))
-    # Same sentence; the CLI names the flag where the binding names the file.
-    assert str(caught.value) == cli_message.replace("--gt-npy " + str(gt), "ground truth " + str(gt))
+    assert str(caught.value) == cli_message

@@ -1,0 +1,191 @@
+"""Describer, PlaceDatabase, Localizer (include/vprfilter/facade/)."""
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vprfilter
+from conftest import run_cli
+
+
+def image_paths(data, folder="reference"):
+    return [str(Path(data[folder]) / "img{}.png".format(i)) for i in range(14)]
+
+
+@pytest.fixture(scope="module")
+def describer(tiny_data):
+    return vprfilter.Describer(tiny_data["prototxt"], layer="relu2", weights=tiny_data["weights"],
+                               cache=False)
+
+
+def test_describe_paths_equals_the_cli(cli, tiny_data, describer, tmp_path):
+    paths = image_paths(tiny_data)
+    X = describer.describe(paths)
+    assert X.dtype == np.float32 and X.shape == (14, describer.dim)
+    assert X.flags.c_contiguous and X.flags.owndata is False  # owns the C++ buffer via a capsule
+    run_cli(cli, "describe", "--model", tiny_data["prototxt"], "--weights", tiny_data["weights"],
+            "--layer", "relu2", "--images", tiny_data["reference"], "--out", tmp_path / "d.npy",
+            "--no-cache", "--quiet")
+    np.testing.assert_array_equal(X, np.load(tmp_path / "d.npy"))
+
+
+def test_describe_arrays_bgr_and_rgb(tiny_data, describer):
+    import cv2
+    paths = image_paths(tiny_data)[:5]
+    images = np.stack([cv2.imread(p) for p in paths])  # BGR, as cv2.imread decodes
+    from_files = describer.describe(paths)
+    np.testing.assert_array_equal(describer.describe(images), from_files)
+    rgb = np.ascontiguousarray(images[..., ::-1])
+    np.testing.assert_array_equal(describer.describe(rgb, rgb=True), from_files)
+    np.testing.assert_array_equal(describer.describe(rgb, format="rgb"), from_files)
+
+
+def test_describe_argument_errors(describer):
+    images = np.zeros((2, 30, 40, 3), dtype=np.uint8)
+    with pytest.raises(TypeError, match="images: expected dtype uint8"):
+        describer.describe(images.astype(np.float32))
+    with pytest.raises(ValueError, match=r"images: expected shape N x H x W x 3.*images\[None\]"):
+        describer.describe(images[0])
+    with pytest.raises(ValueError, match="images: expected shape N x H x W x 3"):
+        describer.describe(np.zeros((2, 30, 40, 4), dtype=np.uint8))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        describer.describe(images[:, :, ::2])
+    with pytest.raises(TypeError, match="one str"):
+        describer.describe("img0.png")
+    with pytest.raises(ValueError, match="contradict"):
+        describer.describe(images, rgb=True, format="bgr")
+    with pytest.raises(vprfilter.Error):
+        describer.describe(images, format="gbr")
+    with pytest.raises(vprfilter.Error, match="missing.png"):
+        describer.describe(["missing.png"])
+
+
+def test_describer_errors_name_the_layer_and_filter(tiny_data, tmp_path):
+    with pytest.raises(vprfilter.Error, match="nolayer"):
+        vprfilter.Describer(tiny_data["prototxt"], layer="nolayer", weights=tiny_data["weights"])
+    vprfilter.FeatureMapFilter("relu2", [999]).save(str(tmp_path / "f.json"))
+    with pytest.raises(vprfilter.Error, match="999"):
+        vprfilter.Describer(tiny_data["prototxt"], layer="relu2", weights=tiny_data["weights"],
+                            filter=str(tmp_path / "f.json"))
+
+
+def test_filter_from_file_or_object_matches_the_cli(cli, tiny_data, tmp_path):
+    f = vprfilter.FeatureMapFilter("relu1", [0, 3, 5])
+    f.save(str(tmp_path / "f.json"))
+    by_path = vprfilter.Describer(tiny_data["prototxt"], layer="relu2",
+                                  weights=tiny_data["weights"], filter=str(tmp_path / "f.json"),
+                                  cache=False)
+    by_object = vprfilter.Describer(tiny_data["prototxt"], layer="relu2",
+                                    weights=tiny_data["weights"], filter=f, cache=False)
+    paths = image_paths(tiny_data)
+    X = by_path.describe(paths)
+    np.testing.assert_array_equal(X, by_object.describe(paths))
+    assert by_path.filter.removed_channels == [0, 3, 5]
+    run_cli(cli, "describe", "--model", tiny_data["prototxt"], "--weights", tiny_data["weights"],
+            "--layer", "relu2", "--images", tiny_data["reference"], "--filter",
+            tmp_path / "f.json", "--out", tmp_path / "d.npy", "--no-cache", "--quiet")
+    np.testing.assert_array_equal(X, np.load(tmp_path / "d.npy"))
+
+
+def test_progress_callback_runs_in_python(tiny_data):
+    d = vprfilter.Describer(tiny_data["prototxt"], layer="relu2", weights=tiny_data["weights"],
+                            batch_size=4, cache=False)
+    calls = []
+    d.describe(image_paths(tiny_data), progress=lambda done, total: calls.append((done, total)))
+    assert calls and calls[-1] == (14, 14)
+    assert all(total == 14 for _, total in calls)
+    assert [done for done, _ in calls] == sorted(done for done, _ in calls)
+
+    def fail(done, total):
+        raise KeyError("stop here")
+    with pytest.raises(KeyError, match="stop here"):
+        d.describe(image_paths(tiny_data), progress=fail)
+    with pytest.raises(TypeError, match="progress"):
+        d.describe(image_paths(tiny_data), progress=3)
+
+
+def test_describe_from_threads(tiny_data, describer):
+    paths = image_paths(tiny_data)
+    expected = describer.describe(paths)
+    results = [None] * 3
+
+    def work(i):
+        results[i] = describer.describe(paths)
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for r in results:
+        np.testing.assert_array_equal(r, expected)
+
+
+def test_place_database_search_equals_the_distance_matrix(tiny_data, describer, tmp_path):
+    R = describer.describe(image_paths(tiny_data))
+    Q = describer.describe(image_paths(tiny_data, "query"))
+    db = vprfilter.PlaceDatabase(R, names=image_paths(tiny_data), describer=describer)
+    assert len(db) == 14 and db.dim == describer.dim
+    dist, idx = db.search(Q, k=5)
+    assert dist.dtype == np.float32 and idx.dtype == np.int64
+    assert dist.shape == idx.shape == (14, 5)
+    Rn = R / np.linalg.norm(R, axis=1, keepdims=True)
+    Qn = Q / np.linalg.norm(Q, axis=1, keepdims=True)
+    full = 1 - Qn @ Rn.T
+    np.testing.assert_array_equal(idx[:, 0], np.argmin(full, axis=1))
+    np.testing.assert_allclose(dist, np.take_along_axis(full, idx, axis=1), atol=1e-5)
+    assert np.all(np.diff(dist, axis=1) >= 0)
+    dist3, idx3, quality = db.search(Q, k=3, return_quality=True)
+    np.testing.assert_array_equal(idx3, idx[:, :3])
+    assert quality.shape == (14,)
+    # Save / load keeps everything.
+    db.metadata = {"images": "reference"}
+    db.save(str(tmp_path / "db.vprdb"))
+    loaded = vprfilter.PlaceDatabase.load(str(tmp_path / "db.vprdb"))
+    assert loaded.names == db.names and loaded.metadata == {"images": "reference"}
+    np.testing.assert_array_equal(loaded.descriptors, R)
+    assert not loaded.descriptors.flags.writeable
+    assert loaded.identity == db.identity
+
+
+def test_place_database_argument_errors(describer):
+    db = vprfilter.PlaceDatabase(dim=describer.dim)
+    with pytest.raises(TypeError, match="descriptors: expected dtype float32"):
+        db.add(np.zeros((2, describer.dim)))
+    with pytest.raises(ValueError, match="descriptors: expected {} columns".format(describer.dim)):
+        db.add(np.zeros((2, describer.dim + 1), dtype=np.float32))
+    with pytest.raises(ValueError, match="names: expected 2 names"):
+        db.add(np.zeros((2, describer.dim), dtype=np.float32), names=["a"])
+    with pytest.raises(vprfilter.Error):
+        db.search(np.ones((1, describer.dim), dtype=np.float32))  # empty database
+    db.add(np.ones((2, describer.dim), dtype=np.float32))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        db.search(np.ones((describer.dim, 2), dtype=np.float32).T)
+    with pytest.raises(vprfilter.Error, match="k"):
+        db.search(np.ones((1, describer.dim), dtype=np.float32), k=0)
+
+
+def test_localizer(tiny_data, describer):
+    import cv2
+    R = describer.describe(image_paths(tiny_data))
+    names = ["ref{}".format(i) for i in range(14)]
+    db = vprfilter.PlaceDatabase(R, names=names, describer=describer)
+    loc = vprfilter.Localizer(describer, db, top_k=3)
+    path = image_paths(tiny_data)[4]
+    result = loc.localize(path)
+    assert result["best"] == 4 and result["best_name"] == "ref4"
+    assert result["distance"] == pytest.approx(0, abs=1e-5)
+    assert result["top"].tolist()[0] == 4 and len(result["top_distances"]) == 3
+    frame = cv2.imread(path)
+    assert loc.localize(frame)["best"] == 4
+    assert loc.localize(np.ascontiguousarray(frame[..., ::-1]), rgb=True)["best"] == 4
+    batch = loc.localize_batch(np.stack([cv2.imread(p) for p in image_paths(tiny_data)[:3]]))
+    assert [r["best"] for r in batch] == [0, 1, 2]
+    assert [r["best"] for r in loc.localize_descriptors(R[5:7].copy())] == [5, 6]
+    with pytest.raises(ValueError, match="frame: expected shape H x W x 3"):
+        loc.localize(np.zeros((1, 30, 40, 3), dtype=np.uint8))
+    other = vprfilter.Describer(tiny_data["prototxt"], layer="relu1",
+                                weights=tiny_data["weights"], cache=False)
+    with pytest.raises(vprfilter.Error, match="layer"):
+        vprfilter.Localizer(other, db)
