@@ -3,6 +3,9 @@
 # Each test runs oneDNN and OpenCV on one thread (OMP_NUM_THREADS=1, OPENCV_FOR_THREADS_NUM=1, set
 # per test in tests/CMakeLists.txt), two tests at a time, so
 # the 2 cores are not oversubscribed. Tests that need ../shared skip with a message if it is absent.
+# ctest also runs the Python suite (`python_pytest`: Debian's /usr/bin/python3 -m pytest
+# python/tests against the package in the build folder), the pip install into a fresh venv
+# (`python_pip_install`) and the install/find_package/pkg-config test (`install_find_package`).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$root/scripts/setup.sh"
