@@ -31,6 +31,16 @@ def test_describe_paths_equals_the_cli(cli, tiny_data, describer, tmp_path):
     np.testing.assert_array_equal(X, np.load(tmp_path / "d.npy"))
 
 
+def test_describer_properties(tiny_data, describer):
+    assert describer.layer == "relu2" and describer.model_name == "tiny"
+    assert describer.filter is None
+    assert describer.dim == describer.identity["dim"] > 0
+    assert describer.identity["layer"] == "relu2"
+    assert "32" in describer.preprocessing  # the prototxt's 32x32 input
+    assert describer.to_dict()["layer"] == "relu2"
+    assert repr(describer) == "Describer(model='tiny', layer='relu2', dim={})".format(describer.dim)
+
+
 def test_describe_arrays_bgr_and_rgb(tiny_data, describer):
     import cv2
     paths = image_paths(tiny_data)[:5]
