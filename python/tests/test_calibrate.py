@@ -49,6 +49,17 @@ def test_file_equals_the_cli_file(cli, tiny_data, tmp_path):
     assert f.filter_layer == "relu1" and f.removed_channels == written["removed_channels"]
 
 
+def test_without_out_returns_the_same_record(cli, tiny_data, tmp_path):
+    import glob
+    import tempfile
+    run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json"))
+    before = set(glob.glob(tempfile.gettempdir() + "/vprfilter-calibrate.*"))
+    record = py_calibrate(tiny_data)
+    assert without_timings(record) == without_timings(read_json(tmp_path / "cli.json"))
+    # The scratch folder the library wrote the file into is gone.
+    assert set(glob.glob(tempfile.gettempdir() + "/vprfilter-calibrate.*")) == before
+
+
 def test_other_options_equal_the_cli(cli, tiny_data, tmp_path):
     extra = ["--seed", "4", "--vote", "0.5", "--cap", "0.25", "--score", "reference",
              "--neg-range", "2:13", "--gt-tolerance", "1", "--size", "24x24", "--mean",
@@ -82,7 +93,7 @@ def test_errors(cli, tiny_data, tmp_path):
     assert str(caught.value) == cli_message
     with pytest.raises(vprfilter.Error, match="calib"):
         py_calibrate(tiny_data, calib=None)
-    with pytest.raises(vprfilter.Error, match="exclude each other"):
+    with pytest.raises(vprfilter.Error, match="exactly one"):
         py_calibrate(tiny_data, sets=str(tmp_path / "sets.csv"))
     with pytest.raises(vprfilter.Error, match="nolayer"):
         vprfilter.calibrate(tiny_data["prototxt"], "nolayer", "relu2", tiny_data["query"],
