@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install test (ctest `install_find_package`): installs the build folder into a temporary prefix,
 # then (1) configures, builds and runs tests/install/consumer with find_package(vprfilter CONFIG)
-# and vprfilter::vprfilter, (2) checks `pkg-config --cflags --libs vprfilter` against the prefix
+# and vprfilter::vprfilter, and builds examples/cpp the same way, (2) checks `pkg-config --cflags --libs vprfilter` against the prefix
 # and builds the same program with those flags, (3) checks the installed CLI runs and that the
 # library does not link OpenCV's dnn module. No Python involved.
 # Usage: install_test.sh SOURCE_DIR BUILD_DIR
@@ -39,6 +39,23 @@ cmake --build "$tmp/consumer" >"$tmp/consumer-build.log" || { cat "$tmp/consumer
 if ldd "$tmp/consumer/vprfilter_consumer" | grep 'libvprfilter' | grep -qv "$prefix"; then
   echo "FAIL: the consumer does not load the installed libvprfilter.so"; exit 1
 fi
+
+# (1b) The shipped C++ examples build the same way (running them needs models and data: here only
+# the usage message).
+for example in "$src"/examples/cpp; do
+  [ -f "$example/CMakeLists.txt" ] || continue
+  cmake -S "$example" -B "$tmp/example" -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$prefix" \
+        -DCMAKE_CXX_FLAGS=-Werror >"$tmp/example-configure.log" ||
+    { cat "$tmp/example-configure.log"; exit 1; }
+  cmake --build "$tmp/example" >"$tmp/example-build.log" || { cat "$tmp/example-build.log"; exit 1; }
+  status=0
+  "$tmp/example/calibrate_and_localize" >"$tmp/example-run.log" 2>&1 || status=$?
+  if [ "$status" -ne 2 ] || ! grep -q '^usage: ' "$tmp/example-run.log"; then
+    echo "FAIL: examples/cpp/calibrate_and_localize without arguments (exit $status):"
+    cat "$tmp/example-run.log"; exit 1
+  fi
+  echo "examples/cpp built against the install"
+done
 
 # (2) pkg-config.
 export PKG_CONFIG_PATH="$libdir/pkgconfig"
