@@ -111,7 +111,9 @@ PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query
 py::object Evaluate(const py::object& distances, const py::object& ground_truth,
                     const std::optional<int64_t>& window_arg,
                     const std::optional<std::string>& queries) {
-  Tensor all = Float32MatrixToTensor(distances, "distances", "queries x references");
+  // Read in place; only the evaluated rows are copied, once, into the Tensor MatchPlaces takes.
+  const auto all = RequireFloat32(distances, "distances", 2, "queries x references");
+  const int64_t num_queries = all.shape(0), num_references = all.shape(1);
   const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
   int64_t window = gt.default_window;
   if (window_arg) {
@@ -121,24 +123,26 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
   std::vector<int64_t> indices;
   if (queries) {
     indices = Expand(ParseIndexRange(*queries, "queries"));
-    if (indices.back() >= all.dim(0)) {
+    if (indices.back() >= num_queries) {
       throw Error("queries " + *queries + ": index " + std::to_string(indices.back()) +
-                  " is outside the " + std::to_string(all.dim(0)) + " queries (0.." +
-                  std::to_string(all.dim(0) - 1) + ")");
+                  " is outside the " + std::to_string(num_queries) + " queries (0.." +
+                  std::to_string(num_queries - 1) + ")");
     }
   } else {
-    indices.resize(static_cast<size_t>(all.dim(0)));
-    for (int64_t i = 0; i < all.dim(0); ++i) indices[i] = i;
+    indices.resize(static_cast<size_t>(num_queries));
+    for (int64_t i = 0; i < num_queries; ++i) indices[i] = i;
   }
-  gt.truth.CheckShape(all.dim(1), all.dim(0), gt.what);
+  gt.truth.CheckShape(num_references, num_queries, gt.what);
+  const float* data = all.data();
 
   nlohmann::json summary;
   {
     py::gil_scoped_release release;
     const GroundTruth selected = gt.truth.Select(indices);
-    Tensor rows({static_cast<int64_t>(indices.size()), all.dim(1)});
+    Tensor rows({static_cast<int64_t>(indices.size()), num_references});
     for (size_t i = 0; i < indices.size(); ++i) {
-      std::copy_n(all.data() + indices[i] * all.dim(1), all.dim(1), rows.data() + i * all.dim(1));
+      std::copy_n(data + indices[i] * num_references, num_references,
+                  rows.data() + i * num_references);
     }
     // Recall@20 needs the 20 nearest references of each query (as in `vprfilter evaluate`).
     const std::vector<QueryMatch> matches = MatchPlaces(rows, window, 20);
@@ -147,7 +151,8 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
                                {"window", window},
                                {"queries", queries ? *queries : "all"},
                                {"query_indices", indices}};
-    protocol["sources"] = {{"distances", "numpy array " + ShapeToString(all.shape())}};
+    protocol["sources"] = {
+        {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
     protocol["filter"] = nullptr;  // distances are evaluated as given
     summary = EvaluationSummary(report, protocol, indices);
   }

@@ -43,14 +43,6 @@ py::array_t<float, py::array::c_style> RequireFloat32(const py::handle& obj,
   return py::reinterpret_borrow<py::array_t<float, py::array::c_style>>(array);
 }
 
-Tensor Float32MatrixToTensor(const py::handle& obj, const std::string& argument,
-                             const std::string& what) {
-  const py::array_t<float, py::array::c_style> array = RequireFloat32(obj, argument, 2, what);
-  Tensor tensor({static_cast<int64_t>(array.shape(0)), static_cast<int64_t>(array.shape(1))});
-  std::copy_n(array.data(), tensor.size(), tensor.data());
-  return tensor;
-}
-
 py::array_t<float> TensorToNumpy(Tensor&& tensor) {
   auto owner = std::make_unique<Tensor>(std::move(tensor));
   std::vector<py::ssize_t> shape(owner->shape().begin(), owner->shape().end());

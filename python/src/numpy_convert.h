@@ -26,11 +26,6 @@ py::array_t<float, py::array::c_style> RequireFloat32(const py::handle& obj,
                                                       const std::string& argument, int ndim,
                                                       const std::string& what);
 
-// A 2-D float32 C-contiguous array copied into a library Tensor (the library's functions take
-// owning Tensors); the checks are those of RequireFloat32.
-Tensor Float32MatrixToTensor(const py::handle& obj, const std::string& argument,
-                             const std::string& what);
-
 // A float32 numpy array that owns `tensor`'s buffer (moved, never copied) through a capsule.
 py::array_t<float> TensorToNumpy(Tensor&& tensor);
 
