@@ -1,6 +1,5 @@
 #include "numpy_convert.h"
 
-#include <algorithm>
 #include <memory>
 
 #include "vprfilter/core/error.h"

@@ -24,7 +24,9 @@ def test_describe_paths_equals_the_cli(cli, tiny_data, describer, tmp_path):
     paths = image_paths(tiny_data)
     X = describer.describe(paths)
     assert X.dtype == np.float32 and X.shape == (14, describer.dim)
-    assert X.flags.c_contiguous and X.flags.owndata is False  # owns the C++ buffer via a capsule
+    # The array is the C++ buffer itself, kept alive by a capsule (no copy).
+    assert X.flags.c_contiguous and not X.flags.owndata
+    assert type(X.base).__name__ == "PyCapsule"
     run_cli(cli, "describe", "--model", tiny_data["prototxt"], "--weights", tiny_data["weights"],
             "--layer", "relu2", "--images", tiny_data["reference"], "--out", tmp_path / "d.npy",
             "--no-cache", "--quiet")
