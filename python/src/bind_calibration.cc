@@ -21,13 +21,55 @@ namespace {
 
 std::string OrEmpty(const std::optional<std::string>& value) { return value.value_or(""); }
 
-// CalibrateOptions::quiet (library progress lines on stderr) is being replaced by a progress
-// callback on another branch; this compiles with and without the field (without it, the library
-// prints nothing anyway).
-template <typename Options>
-void SetQuiet(Options& options, bool quiet) {
-  if constexpr (requires { options.quiet = quiet; }) options.quiet = quiet;
+const char* EventName(CalibrationProgress::Event event) {
+  switch (event) {
+    case CalibrationProgress::Event::kResumed:
+      return "resumed";
+    case CalibrationProgress::Event::kIteration:
+      return "iteration";
+    case CalibrationProgress::Event::kSetDone:
+      return "set_done";
+  }
+  return "iteration";
 }
+
+// A Python progress(event: dict) callable as the library's callback; the GIL is taken for each
+// call (the search runs with the GIL released). The last reference is dropped under the GIL.
+struct CalibrationProgressHolder {
+  std::shared_ptr<py::object> function;
+  explicit CalibrationProgressHolder(const py::object& progress) {
+    if (progress.is_none()) return;
+    if (!PyCallable_Check(progress.ptr())) {
+      throw py::type_error("progress: expected a callable progress(event: dict)");
+    }
+    function = std::make_shared<py::object>(progress);
+  }
+  ~CalibrationProgressHolder() {
+    if (function) {
+      py::gil_scoped_acquire gil;
+      function.reset();
+    }
+  }
+  CalibrationProgressCallback Callback() const {
+    if (!function) return {};
+    return [f = function](const CalibrationProgress& p) {
+      py::gil_scoped_acquire gil;
+      py::dict event;
+      event["event"] = EventName(p.event);
+      event["set"] = p.set;
+      event["sets"] = p.sets;
+      event["sets_done"] = p.sets_done;
+      event["query"] = p.query;
+      event["reference"] = p.reference;
+      event["iteration"] = p.iteration;
+      event["iterations"] = p.iterations;
+      event["seconds"] = p.seconds;
+      event["eta_seconds"] = p.eta_seconds;
+      event["maps_selected"] = p.maps_selected;
+      (*f)(event);
+    };
+  }
+};
 
 // Removes the temporary folder of a calibration without out= (the library always writes a file).
 struct TemporaryDir {
@@ -61,6 +103,8 @@ nlohmann::json RunCalibrate(CalibrateOptions options) {
 }  // namespace
 
 void BindCalibration(py::module_& m) {
+  // The defaults are the library's (one place for each).
+  static const CalibrateOptions kDefaults;
   m.def(
       "calibrate",
       [](const std::string& model, const std::string& filter_layer,
@@ -70,8 +114,8 @@ void BindCalibration(py::module_& m) {
          const std::optional<std::string>& neg_range, const std::optional<int64_t>& gt_tolerance,
          uint64_t seed, int64_t batch_size, double cap, const std::string& score, double vote,
          int64_t candidates_per_pass, const std::optional<std::string>& out,
-         const std::optional<std::string>& plots, bool resume, bool quiet, int threads,
-         const py::object& weights, const py::object& size, const py::object& mean,
+         const std::optional<std::string>& plots, bool resume, const py::object& progress,
+         int threads, const py::object& weights, const py::object& size, const py::object& mean,
          const py::object& channel_order, const py::object& scale, const py::object& std,
          const py::object& resize, const py::object& crop) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
@@ -99,7 +143,8 @@ void BindCalibration(py::module_& m) {
         o.out = OrEmpty(out);
         o.plots_dir = OrEmpty(plots);
         o.resume = resume;
-        SetQuiet(o, quiet);
+        const CalibrationProgressHolder holder(progress);
+        o.progress = holder.Callback();
         nlohmann::json record;
         {
           py::gil_scoped_release release;
@@ -109,22 +154,27 @@ void BindCalibration(py::module_& m) {
       },
       py::arg("model"), py::arg("filter_layer"), py::arg("extract_layer"), py::arg("query"),
       py::arg("reference"), py::kw_only(), py::arg("calib") = py::none(),
-      py::arg("pairs") = py::none(), py::arg("sets") = py::none(), py::arg("hard_offset") = 50,
-      py::arg("negatives") = 4, py::arg("neg_range") = py::none(),
-      py::arg("gt_tolerance") = py::none(), py::arg("seed") = 1, py::arg("batch_size") = 4,
-      py::arg("cap") = 0.5, py::arg("score") = "true", py::arg("vote") = 0.66,
-      py::arg("candidates_per_pass") = 32, py::arg("out") = py::none(),
-      py::arg("plots") = py::none(), py::arg("resume") = false, py::arg("quiet") = true,
-      py::arg("threads") = 0, py::arg("weights") = py::none(), py::arg("size") = py::none(),
-      py::arg("mean") = py::none(), py::arg("channel_order") = py::none(),
-      py::arg("scale") = py::none(), py::arg("std") = py::none(), py::arg("resize") = py::none(),
-      py::arg("crop") = py::none(),
+      py::arg("pairs") = py::none(), py::arg("sets") = py::none(),
+      py::arg("hard_offset") = kDefaults.sets.hard_offset,
+      py::arg("negatives") = kDefaults.sets.random_negatives, py::arg("neg_range") = py::none(),
+      py::arg("gt_tolerance") = py::none(), py::arg("seed") = kDefaults.sets.seed,
+      py::arg("batch_size") = kDefaults.search.batch_size, py::arg("cap") = kDefaults.search.cap,
+      py::arg("score") = ScoreModeName(kDefaults.search.score),
+      py::arg("vote") = kDefaults.vote_threshold,
+      py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
+      py::arg("out") = py::none(), py::arg("plots") = py::none(),
+      py::arg("resume") = kDefaults.resume, py::arg("progress") = py::none(),
+      py::arg("threads") = kDefaults.num_threads, py::arg("weights") = py::none(),
+      py::arg("size") = py::none(), py::arg("mean") = py::none(),
+      py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
+      py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
       R"doc(Calibrates a feature map filter, as `vprfilter calibrate` (same arguments, without the
 leading dashes and with '_' for '-'): the greedy triplet-loss search on every calibration set,
 then the vote (method.md sections 4-5). Returns the filter record as a dict (the filter file's
 JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
-during the run (resume=True continues from it). quiet=False prints the CLI's progress lines on
-stderr.)doc");
+during the run (resume=True continues from it). progress, if given, is called with a dict per
+greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), set, sets, sets_done,
+query, reference, iteration, iterations, seconds, eta_seconds, maps_selected.)doc");
 }
 
 }  // namespace vprfilter::python

@@ -86,14 +86,17 @@ def test_sets_csv_and_plots(cli, tiny_data, tmp_path):
 
 
 def test_errors(cli, tiny_data, tmp_path):
-    # Library messages come through unchanged (here: the hard negative past the folder's end).
+    # Library messages come through unchanged (here: the hard negative past the folder's end):
+    # they name the option field where the CLI, which maps fields to its flags, names the flag.
     with pytest.raises(vprfilter.Error) as caught:
         py_calibrate(tiny_data, calib="1:3:10", hard_offset=30)
     cli_message = cli_error(cli, *cli_args(tiny_data, tmp_path / "x.json", hard_offset=30))
-    assert str(caught.value) == cli_message
+    assert "CalibrationSetOptions::hard_offset" in str(caught.value)
+    assert str(caught.value).replace("CalibrationSetOptions::hard_offset",
+                                     "--hard-offset") == cli_message
     with pytest.raises(vprfilter.Error, match="calib"):
         py_calibrate(tiny_data, calib=None)
-    with pytest.raises(vprfilter.Error, match="exactly one"):
+    with pytest.raises(vprfilter.Error, match="exclude each other"):
         py_calibrate(tiny_data, sets=str(tmp_path / "sets.csv"))
     with pytest.raises(vprfilter.Error, match="nolayer"):
         vprfilter.calibrate(tiny_data["prototxt"], "nolayer", "relu2", tiny_data["query"],
@@ -121,3 +124,16 @@ def test_calibrate_releases_the_gil(tiny_data):
     duration = time.perf_counter() - start
     assert len(ticks) > 10, duration
     assert max(b - a for a, b in zip(ticks, ticks[1:])) < max(0.5 * duration, 0.05), duration
+
+
+def test_progress_callback(tiny_data, tmp_path):
+    events = []
+    py_calibrate(tiny_data, calib="1:3:4", out=str(tmp_path / "f.json"), progress=events.append)
+    kinds = [e["event"] for e in events]
+    assert kinds.count("set_done") == 2
+    assert "iteration" in kinds
+    first = next(e for e in events if e["event"] == "iteration")
+    assert first["set"] == 1 and first["sets"] == 2 and first["iteration"] == 1
+    assert first["iterations"] >= 1 and first["seconds"] >= 0
+    with pytest.raises(TypeError, match="progress"):
+        py_calibrate(tiny_data, calib="1:3:4", progress=3)

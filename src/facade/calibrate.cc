@@ -43,9 +43,10 @@ void CalibrateOptions::Check() const {
   }
   if (out.empty()) throw Error("CalibrateOptions::out (the filter file) is required");
   if (calib.empty() == sets_csv.empty()) {
-    throw Error(
-        "CalibrateOptions: give the calibration queries (calib) or explicit sets "
-        "(sets_csv), exactly one of them");
+    throw Error(calib.empty() ? "give the calibration queries CalibrateOptions::calib (S:T:E) or "
+                                "explicit sets CalibrateOptions::sets_csv"
+                              : "CalibrateOptions::calib and CalibrateOptions::sets_csv exclude "
+                                "each other");
   }
   if (!(vote_threshold >= 0 && vote_threshold <= 1)) {
     throw Error(
