@@ -15,8 +15,8 @@
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/place_matching.h"
 #include "vprfilter/evaluation/report.h"
+#include "vprfilter/facade/match_pipeline.h"
 #include "vprfilter/filtering/feature_map_filter.h"
-#include "vprfilter/matching/cosine_distance.h"
 #include "vprfilter/model/model_identity.h"
 #include "vprfilter/preprocessing/image_folder.h"
 #include "vprfilter/preprocessing/preprocessing.h"
@@ -161,12 +161,19 @@ class ExperimentRunner {
     if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
     const Tensor references = Describe(references_, d, "references");
     const Tensor queries = Describe(test_images_, d, "test queries");
-    const Tensor distances = CosineDistances(queries, references);
-    const std::vector<QueryMatch> matches = MatchPlaces(distances, c_.window, 20);
-    const EvaluationReport report = Evaluate(matches, truth_);
+    // The matching and evaluation step of `vprfilter match` (one path for both).
+    PlaceDatabase database(references.dim(1));
+    database.Add(references);
+    TopMatchOptions match;
+    match.top_n = 20;  // Recall@20
+    match.window = c_.window;
+    match.keep_distances = true;  // the row's report draws the distance matrix
+    const EvaluatedMatches evaluated =
+        MatchAndEvaluate(database, queries, match, &truth_, o_.cache.warning);
+    const EvaluationReport& report = *evaluated.evaluation;
     row.metrics = MetricsToJson(report);
     if (!filter.removed_channels.empty()) {
-      WriteRowReport(row, filter, report, distances, matches);
+      WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
     }
     if (o_.row_done) o_.row_done(row);
     return row;

@@ -10,3 +10,4 @@ target_link_libraries(gardens_point_parity_test PRIVATE OpenCV::videoio)
 target_compile_definitions(gardens_point_parity_test PRIVATE
   VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>" VPRFILTER_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(gardens_point_parity_test vprfilter_cli)
+vprfilter_add_test(facade/match_pipeline_test)
