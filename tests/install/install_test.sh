@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install test (ctest `install_find_package`): installs the build folder into a temporary prefix,
 # then (1) configures, builds and runs tests/install/consumer with find_package(vprfilter CONFIG)
-# and vprfilter::vprfilter, and builds examples/cpp the same way, (2) checks `pkg-config --cflags --libs vprfilter` against the prefix
+# and vprfilter::vprfilter, and builds and runs examples/cpp the same way, (2) checks `pkg-config --cflags --libs vprfilter` against the prefix
 # and builds the same program with those flags, (3) checks the installed CLI runs and that the
 # library does not link OpenCV's dnn module. No Python involved.
 # Usage: install_test.sh SOURCE_DIR BUILD_DIR
@@ -40,8 +40,7 @@ if ldd "$tmp/consumer/vprfilter_consumer" | grep 'libvprfilter' | grep -qv "$pre
   echo "FAIL: the consumer does not load the installed libvprfilter.so"; exit 1
 fi
 
-# (1b) The shipped C++ examples build the same way (running them needs models and data: here only
-# the usage message).
+# (1b) The shipped C++ examples build the same way and print their usage without arguments.
 for example in "$src"/examples/cpp; do
   [ -f "$example/CMakeLists.txt" ] || continue
   cmake -S "$example" -B "$tmp/example" -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$prefix" \
@@ -55,6 +54,28 @@ for example in "$src"/examples/cpp; do
     cat "$tmp/example-run.log"; exit 1
   fi
   echo "examples/cpp built against the install"
+  # (1c) ... and runs: calibrate -> database -> localize on Gardens Point when the shared data is
+  # there (same-layer filtering at fire9/concat: seconds, where fire3 -> fire9 takes minutes).
+  shared=${VPRFILTER_SHARED:-$src/../shared}
+  gp=$shared/data/GardensPointWalking
+  if [ -d "$gp/night_right" ] && [ -d "$shared/models/squeezenet_v1.0" ]; then
+    "$tmp/example/calibrate_and_localize" "$src/models/squeezenet_v1.0_caffe.json" fire9/concat \
+        fire9/concat "$gp/day_left" "$gp/night_right" 20:80:180 10 3 "$tmp/example-out" \
+        >"$tmp/example-gp.log" 2>&1 || { cat "$tmp/example-gp.log"; exit 1; }
+    cat "$tmp/example-gp.log"
+    grep -q '^calibrated: [0-9]* of 512 maps of fire9/concat removed' "$tmp/example-gp.log" ||
+      { echo "FAIL: the example did not calibrate"; exit 1; }
+    percent=$(sed -n 's/^localized 200 frames against 200 references: [0-9]* within 3 frames (\([0-9.]*\) %)$/\1/p' \
+              "$tmp/example-gp.log")
+    # SqueezeNet fire9/concat, night against day, +-3 frames: about 50 % (measured); far below
+    # that means the example is broken.
+    awk -v p="${percent:-0}" 'BEGIN { exit !(p >= 30) }' ||
+      { echo "FAIL: the example localized too few frames (${percent:-none} %)"; exit 1; }
+    [ -f "$tmp/example-out/filter.json" ] && [ -f "$tmp/example-out/references.vpr" ] ||
+      { echo "FAIL: the example's filter or database is missing"; exit 1; }
+  else
+    echo "examples/cpp not run on data: Gardens Point or SqueezeNet missing under $shared"
+  fi
 done
 
 # (2) pkg-config.
