@@ -11,5 +11,6 @@ void BindCore(py::module_& m);         // Error, version, filters, random Caffe 
 void BindEvaluation(py::module_& m);   // GroundTruth and its readers, evaluate
 void BindCalibration(py::module_& m);  // calibrate
 void BindFacade(py::module_& m);       // Describer, PlaceDatabase, Localizer
+void BindMatch(py::module_& m);        // match (the batch pipeline)
 
 }  // namespace vprfilter::python

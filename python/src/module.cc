@@ -13,4 +13,5 @@ PYBIND11_MODULE(_vprfilter, m) {
   vprfilter::python::BindEvaluation(m);
   vprfilter::python::BindCalibration(m);
   vprfilter::python::BindFacade(m);
+  vprfilter::python::BindMatch(m);
 }

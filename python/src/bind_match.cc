@@ -1,0 +1,158 @@
+// vprfilter.match: the `vprfilter match` command as a function, through the library's
+// RunMatchPipeline (include/vprfilter/facade/match_pipeline.h): the same arguments write the same
+// files, and the function also returns what it computed.
+
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <optional>
+
+#include "bindings.h"
+#include "model_source.h"
+#include "numpy_convert.h"
+#include "vprfilter/facade/match_pipeline.h"
+
+namespace vprfilter::python {
+namespace {
+
+// Exactly one ground-truth keyword, as the CLI's --gt-* flags.
+GroundTruthSource MakeGroundTruth(const std::optional<int64_t>& gt_tolerance,
+                                  const std::optional<std::string>& gt_matrix,
+                                  const std::optional<std::string>& gt_npy,
+                                  const std::optional<std::string>& gt_csv,
+                                  const std::optional<std::pair<std::string, std::string>>& gt_gps,
+                                  const std::optional<double>& radius) {
+  const int given = gt_tolerance.has_value() + gt_matrix.has_value() + gt_npy.has_value() +
+                    gt_csv.has_value() + gt_gps.has_value();
+  if (given > 1) {
+    throw py::value_error(
+        "give one ground truth: gt_tolerance, gt_matrix, gt_npy, gt_csv or gt_gps");
+  }
+  if (gt_gps.has_value() != radius.has_value()) {
+    throw py::value_error("gt_gps and radius go together");
+  }
+  GroundTruthSource source;
+  if (gt_tolerance) {
+    source.kind = GroundTruthKind::kFrameTolerance;
+    source.tolerance = *gt_tolerance;
+  } else if (gt_matrix) {
+    source.kind = GroundTruthKind::kMat;
+    // FILE.mat[:VAR], as the CLI: only a suffix after ".mat:" names the variable.
+    const size_t pos = gt_matrix->rfind(".mat:");
+    source.file = pos == std::string::npos ? *gt_matrix : gt_matrix->substr(0, pos + 4);
+    if (pos != std::string::npos) source.mat_variable = gt_matrix->substr(pos + 5);
+  } else if (gt_npy) {
+    source.kind = GroundTruthKind::kNpy;
+    source.file = *gt_npy;
+  } else if (gt_csv) {
+    source.kind = GroundTruthKind::kCsv;
+    source.file = *gt_csv;
+  } else if (gt_gps) {
+    source.kind = GroundTruthKind::kGps;
+    source.reference_csv = gt_gps->first;
+    source.query_csv = gt_gps->second;
+    source.radius_m = *radius;
+  }
+  return source;
+}
+
+}  // namespace
+
+void BindMatch(py::module_& m) {
+  static const MatchPipelineOptions kDefaults;
+  m.def(
+      "match",
+      [](const std::string& model, const std::string& layer, const std::string& reference,
+         const std::string& query, const std::string& out, const py::object& filter, bool force,
+         const std::optional<int64_t>& gt_tolerance, const std::optional<std::string>& gt_matrix,
+         const std::optional<std::string>& gt_npy, const std::optional<std::string>& gt_csv,
+         const std::optional<std::pair<std::string, std::string>>& gt_gps,
+         const std::optional<double>& radius, const std::optional<int64_t>& window,
+         const std::optional<std::string>& queries, int64_t top, bool top_only, bool report,
+         int batch_size, int threads, bool cache, const std::optional<std::string>& cache_dir,
+         const py::object& weights, const py::object& size, const py::object& mean,
+         const py::object& channel_order, const py::object& scale, const py::object& std,
+         const py::object& resize, const py::object& crop) {
+        MatchPipelineOptions o;
+        o.describer.model =
+            MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize, crop);
+        o.describer.layer = layer;
+        if (!filter.is_none()) {
+          if (py::isinstance<FeatureMapFilter>(filter)) {
+            o.describer.filter = filter.cast<FeatureMapFilter>();
+          } else {
+            o.describer.filter_path = py::str(filter).cast<std::string>();
+          }
+        }
+        o.describer.force = force;
+        o.describer.batch_size = batch_size;
+        o.describer.num_threads = threads;
+        o.describer.cache.enabled = cache;
+        if (cache_dir) o.describer.cache.dir = *cache_dir;
+        o.reference_dir = reference;
+        o.query_dir = query;
+        o.out_dir = out;
+        o.ground_truth = MakeGroundTruth(gt_tolerance, gt_matrix, gt_npy, gt_csv, gt_gps, radius);
+        o.window = window;
+        o.queries = queries.value_or("");
+        o.top = top;
+        o.top_only = top_only;
+        o.report = report;
+        const auto warn = [](const std::string& message) {
+          py::gil_scoped_acquire gil;
+          py::module_::import("warnings").attr("warn")(message);
+        };
+        o.warning = warn;
+        o.describer.warning = warn;
+        o.describer.cache.warning = warn;
+        MatchPipelineResult result;
+        {
+          py::gil_scoped_release release;
+          result = RunMatchPipeline(o);
+        }
+        const auto& matches = result.matches.matches;
+        const int64_t n = static_cast<int64_t>(matches.size());
+        const int64_t k = n > 0 ? static_cast<int64_t>(matches[0].top.size()) : 0;
+        py::array_t<int64_t> best(n), top_indices({n, k});
+        py::array_t<float> distance(n);
+        py::array_t<double> quality(n);
+        for (int64_t i = 0; i < n; ++i) {
+          best.mutable_at(i) = matches[i].best;
+          distance.mutable_at(i) = matches[i].distance;
+          quality.mutable_at(i) = matches[i].quality;
+          for (int64_t j = 0; j < k; ++j) top_indices.mutable_at(i, j) = matches[i].top[j];
+        }
+        py::dict out_dict;
+        out_dict["summary"] = JsonToPython(result.summary);
+        out_dict["query_indices"] = result.query_indices;
+        out_dict["best"] = best;
+        out_dict["distance"] = distance;
+        out_dict["quality"] = quality;
+        out_dict["top"] = top_indices;
+        out_dict["distances"] =
+            top_only ? py::object(py::none())
+                     : py::object(TensorToNumpy(std::move(result.matches.distances)));
+        return out_dict;
+      },
+      py::arg("model"), py::arg("layer"), py::arg("reference"), py::arg("query"), py::arg("out"),
+      py::kw_only(), py::arg("filter") = py::none(), py::arg("force") = kDefaults.describer.force,
+      py::arg("gt_tolerance") = py::none(), py::arg("gt_matrix") = py::none(),
+      py::arg("gt_npy") = py::none(), py::arg("gt_csv") = py::none(),
+      py::arg("gt_gps") = py::none(), py::arg("radius") = py::none(),
+      py::arg("window") = py::none(), py::arg("queries") = py::none(),
+      py::arg("top") = kDefaults.top, py::arg("top_only") = kDefaults.top_only,
+      py::arg("report") = kDefaults.report, py::arg("batch_size") = kDefaults.describer.batch_size,
+      py::arg("threads") = kDefaults.describer.num_threads,
+      py::arg("cache") = kDefaults.describer.cache.enabled, py::arg("cache_dir") = py::none(),
+      py::arg("weights") = py::none(), py::arg("size") = py::none(), py::arg("mean") = py::none(),
+      py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
+      py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
+      R"doc(Describes a reference and a query folder, matches every query and, with a ground truth,
+evaluates: `vprfilter match` as a function (the same arguments without the leading dashes, '_'
+for '-'; gt_gps is a (reference_csv, query_csv) pair). Writes the same files into `out` and
+returns a dict: summary (what summary.json holds), query_indices, best, distance, quality (one
+per evaluated query), top (queries x top nearest references) and distances (the queries x
+references matrix; None with top_only).)doc");
+}
+
+}  // namespace vprfilter::python
