@@ -6,6 +6,7 @@
 #include <fstream>
 #include <random>
 
+#include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
 #include "vprfilter/importers/caffe_importer.h"
 #include "vprfilter/network/random_weights.h"
@@ -53,6 +54,23 @@ TinyModelFiles WriteRandomCaffeModel(const std::filesystem::path& dir,
   FillRandomWeights(def, seed);
   WriteCaffeModel(def, files.weights);
   return files;
+}
+
+std::string ErrorMessageOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+Tensor RandomMatrix(int64_t n, int64_t d, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> normal;
+  Tensor t({n, d});
+  for (float& v : t.values()) v = normal(rng);
+  return t;
 }
 
 CommandResult RunCommand(const std::string& command) {

@@ -4,7 +4,10 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
+
+#include "vprfilter/core/tensor.h"
 
 namespace vprfilter::testing {
 
@@ -36,6 +39,12 @@ struct TinyModelFiles {
 };
 TinyModelFiles WriteRandomCaffeModel(const std::filesystem::path& dir,
                                      const std::string& prototxt_text, uint64_t seed);
+
+// The message of the vprfilter::Error that `f` throws, or "" when it throws none.
+std::string ErrorMessageOf(const std::function<void()>& f);
+
+// An n x d matrix of standard normal values (std::mt19937_64 with `seed`).
+Tensor RandomMatrix(int64_t n, int64_t d, uint64_t seed);
 
 // Runs a shell command, returning its exit status and stdout + stderr together.
 struct CommandResult {

@@ -19,23 +19,22 @@ namespace {
 // many distances (1 GiB of float32) we point out that top_only would not need it.
 constexpr int64_t kLargeMatrix = int64_t{1} << 28;
 
-std::vector<int64_t> QueryIndices(const std::string& queries, int64_t num_queries) {
-  if (queries.empty()) {
+}  // namespace
+
+std::vector<int64_t> SelectQueryIndices(const std::string& range, int64_t num_queries,
+                                        const std::string& what) {
+  if (range.empty()) {
     std::vector<int64_t> all(num_queries);
     for (int64_t i = 0; i < num_queries; ++i) all[i] = i;
     return all;
   }
-  std::vector<int64_t> indices = Expand(ParseIndexRange(queries, "MatchPipelineOptions::queries"));
+  std::vector<int64_t> indices = Expand(ParseIndexRange(range, what));
   if (indices.back() >= num_queries) {
-    throw Error(
-        fmt::format("MatchPipelineOptions::queries {}: index {} is outside the {} queries "
-                    "(0..{})",
-                    queries, indices.back(), num_queries, num_queries - 1));
+    throw Error(fmt::format("{} {}: index {} is outside the {} queries (0..{})", what, range,
+                            indices.back(), num_queries, num_queries - 1));
   }
   return indices;
 }
-
-}  // namespace
 
 void MatchPipelineOptions::Check() const {
   if (reference_dir.empty()) throw Error("MatchPipelineOptions::reference_dir is required");
@@ -73,7 +72,8 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   // query subset, layer, filter.
   result.reference_images = ListImages(o.reference_dir);
   const std::vector<std::string> all_queries = ListImages(o.query_dir);
-  result.query_indices = QueryIndices(o.queries, static_cast<int64_t>(all_queries.size()));
+  result.query_indices = SelectQueryIndices(o.queries, static_cast<int64_t>(all_queries.size()),
+                                            "MatchPipelineOptions::queries");
   for (const int64_t i : result.query_indices) result.query_images.push_back(all_queries[i]);
   const int64_t num_references = static_cast<int64_t>(result.reference_images.size());
   std::optional<GroundTruth> truth;

@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "facade_fixture.h"
+#include "test_support.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/filtering/feature_map_filter.h"
@@ -26,15 +27,6 @@ void ExpectBitwiseEqual(const Tensor& a, const Tensor& b) {
   for (int64_t i = 0; i < a.size(); ++i) {
     ASSERT_EQ(a.data()[i], b.data()[i]) << "element " << i;
   }
-}
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 TEST(DescriberTest, FilesEqualTheDescribeCommand) {
@@ -109,13 +101,15 @@ TEST(DescriberTest, FilterChecksNameTheProblem) {
   FacadeFixture fx;
   DescriberOptions o = fx.Options("relu1");
   o.filter = FeatureMapFilter{"relu2", {0}, nlohmann::json::object()};
-  EXPECT_NE(ErrorOf([&] { Describer d(o); }).find("comes after the extraction layer"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::ErrorMessageOf([&] { Describer d(o); }).find("comes after the extraction layer"),
+      std::string::npos);
   o = fx.Options();
   o.filter = FeatureMapFilter{"relu1", {8}, nlohmann::json::object()};  // relu1 has 8 maps
-  EXPECT_NE(ErrorOf([&] { Describer d(o); }).find("8"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { Describer d(o); }).find("8"), std::string::npos);
   o = fx.Options("no_such_layer");
-  EXPECT_NE(ErrorOf([&] { Describer d(o); }).find("no_such_layer"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { Describer d(o); }).find("no_such_layer"),
+            std::string::npos);
 
   // A filter that records other weights: an error, or with force a warning.
   const Describer plain(fx.Options());
@@ -125,7 +119,7 @@ TEST(DescriberTest, FilterChecksNameTheProblem) {
   other.extra["model"] = identity;
   o = fx.Options();
   o.filter = other;
-  EXPECT_NE(ErrorOf([&] { Describer d(o); }), "");
+  EXPECT_NE(testing::ErrorMessageOf([&] { Describer d(o); }), "");
   o.force = true;
   std::vector<std::string> warnings;
   o.warning = [&](const std::string& m) { warnings.push_back(m); };
@@ -136,26 +130,33 @@ TEST(DescriberTest, OptionErrorsNameTheField) {
   FacadeFixture fx(1);
   DescriberOptions o = fx.Options();
   o.batch_size = 0;
-  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("DescriberOptions::batch_size must be >= 1"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::ErrorMessageOf([&] { o.Check(); }).find("DescriberOptions::batch_size must be >= 1"),
+      std::string::npos);
   o = fx.Options();
   o.layer.clear();
-  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("DescriberOptions::layer"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { o.Check(); }).find("DescriberOptions::layer"),
+            std::string::npos);
   o = fx.Options();
   o.filter_path = "x.json";
   o.filter = FeatureMapFilter{};
-  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("not both"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { o.Check(); }).find("not both"), std::string::npos);
   o = fx.Options();
   o.num_threads = -1;
-  EXPECT_NE(ErrorOf([&] { Describer d(o); }).find("DescriberOptions::num_threads"),
+  EXPECT_NE(testing::ErrorMessageOf([&] { Describer d(o); }).find("DescriberOptions::num_threads"),
             std::string::npos);
   const Describer d(fx.Options());
-  EXPECT_NE(ErrorOf([&] { d.DescribePixels(nullptr, 0, 4, 4, PixelFormat::kBGR, nullptr); }), "");
-  EXPECT_NE(ErrorOf([&] { d.DescribeImages({cv::Mat()}); }).find("empty"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf(
+                [&] { d.DescribePixels(nullptr, 0, 4, 4, PixelFormat::kBGR, nullptr); }),
+            "");
+  EXPECT_NE(testing::ErrorMessageOf([&] { d.DescribeImages({cv::Mat()}); }).find("empty"),
+            std::string::npos);
   cv::Mat wrong(8, 8, CV_32FC3);
-  EXPECT_NE(ErrorOf([&] { d.DescribeImages({wrong}); }).find("8-bit"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { d.DescribeImages({wrong}); }).find("8-bit"),
+            std::string::npos);
   EXPECT_EQ(PixelFormatFromString(PixelFormatName(PixelFormat::kRGB)), PixelFormat::kRGB);
-  EXPECT_NE(ErrorOf([] { PixelFormatFromString("yuv"); }).find("yuv"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([] { PixelFormatFromString("yuv"); }).find("yuv"),
+            std::string::npos);
 }
 
 TEST(DescriberTest, ReopensFromItsJson) {
@@ -167,7 +168,7 @@ TEST(DescriberTest, ReopensFromItsJson) {
   const Describer second(again);
   EXPECT_EQ(first.identity().Difference(second.identity()), "");
   ExpectBitwiseEqual(first.DescribeFiles(fx.images), second.DescribeFiles(fx.images));
-  EXPECT_NE(ErrorOf([] {
+  EXPECT_NE(testing::ErrorMessageOf([] {
               Describer::OptionsFromJson(nlohmann::json::object(), "db.vpr");
             }).find("db.vpr"),
             std::string::npos);

@@ -8,24 +8,17 @@
 
 #include <random>
 
+#include "test_support.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/matching/cosine_distance.h"
 
 namespace vprfilter {
 namespace {
 
-Tensor RandomRows(int64_t n, int64_t d, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<float> normal;
-  Tensor t({n, d});
-  for (float& v : t.values()) v = normal(rng);
-  return t;
-}
-
 TEST(MatchAndEvaluateTest, EqualsTheFullMatrixPath) {
   const int64_t nr = 120, nq = 90, d = 32;
-  const Tensor references = RandomRows(nr, d, 1);
-  Tensor queries = RandomRows(nq, d, 2);
+  const Tensor references = testing::RandomMatrix(nr, d, 1);
+  Tensor queries = testing::RandomMatrix(nq, d, 2);
   // Queries near their own reference for most frames, so that the metrics are not trivial.
   for (int64_t q = 0; q < nq; ++q) {
     for (int64_t k = 0; k < d; ++k) {
@@ -56,7 +49,7 @@ TEST(MatchAndEvaluateTest, EqualsTheFullMatrixPath) {
 
 TEST(MatchAndEvaluateTest, WarnsAboutZeroNormDescriptors) {
   PlaceDatabase database(4);
-  database.Add(RandomRows(5, 4, 3));
+  database.Add(testing::RandomMatrix(5, 4, 3));
   const Tensor queries({2, 4});  // zeros
   std::vector<std::string> warnings;
   MatchAndEvaluate(database, queries, TopMatchOptions{}, nullptr,

@@ -18,17 +18,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-Tensor RandomRows(int64_t n, int64_t d, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<float> normal;
-  Tensor t({n, d});
-  for (float& v : t.values()) v = normal(rng);
-  return t;
-}
-
 // References with exact duplicates, so that ties must be broken by the lower index.
 Tensor ReferencesWithTies(int64_t n, int64_t d, uint64_t seed) {
-  Tensor t = RandomRows(n, d, seed);
+  Tensor t = testing::RandomMatrix(n, d, seed);
   for (int64_t i = 5; i < n; i += 7) {
     std::copy_n(t.data() + (i - 3) * d, d, t.data() + i * d);
   }
@@ -47,19 +39,10 @@ DescriptorIdentity SomeIdentity(int64_t dim) {
   return id;
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 TEST(PlaceDatabaseTest, SearchEqualsFullMatrixAndBlockedMatching) {
   const int64_t n = 300, d = 24, nq = 40, k = 7, window = 3;
   const Tensor references = ReferencesWithTies(n, d, 1);
-  Tensor queries = RandomRows(nq, d, 2);
+  Tensor queries = testing::RandomMatrix(nq, d, 2);
   // Some queries equal a duplicated reference: exact ties at distance 0.
   for (int64_t q = 0; q < nq; q += 5)
     std::copy_n(references.data() + 12 * d, d, queries.data() + q * d);
@@ -94,7 +77,8 @@ TEST(PlaceDatabaseTest, SearchEqualsFullMatrixAndBlockedMatching) {
 }
 
 TEST(PlaceDatabaseTest, MatchKeepsTheFullMatrixWhenAsked) {
-  const Tensor references = RandomRows(50, 8, 3), queries = RandomRows(6, 8, 4);
+  const Tensor references = testing::RandomMatrix(50, 8, 3),
+               queries = testing::RandomMatrix(6, 8, 4);
   PlaceDatabase db(8);
   db.Add(references);
   TopMatchOptions o;
@@ -111,8 +95,8 @@ TEST(PlaceDatabaseTest, SaveLoadRoundTrip) {
   testing::TempDir tmp;
   const int64_t d = 10;
   PlaceDatabase db(d, SomeIdentity(d));
-  db.Add(RandomRows(13, d, 5), {});
-  db.Add(RandomRows(2, d, 6), {"a.jpg", "b é.jpg"});
+  db.Add(testing::RandomMatrix(13, d, 5), {});
+  db.Add(testing::RandomMatrix(2, d, 6), {"a.jpg", "b é.jpg"});
   db.metadata()["images"] = "/data/refs";
   const std::string path = (tmp / "db.vpr").string();
   db.Save(path);
@@ -133,7 +117,7 @@ TEST(PlaceDatabaseTest, SaveLoadRoundTrip) {
 TEST(PlaceDatabaseTest, DamagedFilesAreRefused) {
   testing::TempDir tmp;
   PlaceDatabase db(4, SomeIdentity(4));
-  db.Add(RandomRows(9, 4, 7));
+  db.Add(testing::RandomMatrix(9, 4, 7));
   const std::string path = (tmp / "db.vpr").string();
   db.Save(path);
   std::string bytes;
@@ -147,33 +131,36 @@ TEST(PlaceDatabaseTest, DamagedFilesAreRefused) {
     return p;
   };
   const std::string truncated = write("truncated.vpr", bytes.substr(0, bytes.size() - 40));
-  EXPECT_NE(ErrorOf([&] { PlaceDatabase::Load(truncated); }).find("truncated"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { PlaceDatabase::Load(truncated); }).find("truncated"),
+            std::string::npos);
   std::string tampered_bytes = bytes;
   tampered_bytes[bytes.size() - 50] ^= 0x01;  // one bit of one descriptor
   const std::string tampered = write("tampered.vpr", tampered_bytes);
-  const std::string message = ErrorOf([&] { PlaceDatabase::Load(tampered); });
+  const std::string message = testing::ErrorMessageOf([&] { PlaceDatabase::Load(tampered); });
   EXPECT_NE(message.find("corrupt"), std::string::npos) << message;
   EXPECT_NE(message.find("tampered.vpr"), std::string::npos) << message;
   std::string wrong_magic = bytes;
   wrong_magic[0] = 'X';
-  EXPECT_NE(ErrorOf([&] {
+  EXPECT_NE(testing::ErrorMessageOf([&] {
               PlaceDatabase::Load(write("magic.vpr", wrong_magic));
             }).find("not a vprfilter place database"),
             std::string::npos);
   std::string version = bytes;
   version[8] = 9;
-  EXPECT_NE(
-      ErrorOf([&] { PlaceDatabase::Load(write("version.vpr", version)); }).find("format version 9"),
-      std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] {
+              PlaceDatabase::Load(write("version.vpr", version));
+            }).find("format version 9"),
+            std::string::npos);
   std::string huge_header = bytes;
   huge_header[23] = 0x7f;  // header length near 2^63: refused before allocating
-  EXPECT_NE(ErrorOf([&] {
+  EXPECT_NE(testing::ErrorMessageOf([&] {
               PlaceDatabase::Load(write("huge.vpr", huge_header));
             }).find("truncated or corrupt"),
             std::string::npos);
-  EXPECT_NE(
-      ErrorOf([&] { PlaceDatabase::Load((tmp / "missing.vpr").string()); }).find("does not exist"),
-      std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] {
+              PlaceDatabase::Load((tmp / "missing.vpr").string());
+            }).find("does not exist"),
+            std::string::npos);
 }
 
 TEST(PlaceDatabaseTest, ForeignIdentityIsAnError) {
@@ -181,36 +168,44 @@ TEST(PlaceDatabaseTest, ForeignIdentityIsAnError) {
   DescriptorIdentity other = SomeIdentity(4);
   EXPECT_NO_THROW(db.CheckCompatible(other, "db.vpr"));
   other.removed_channels = {1};
-  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("filter"),
+  EXPECT_NE(testing::ErrorMessageOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("filter"),
             std::string::npos);
   other = SomeIdentity(4);
   other.layer = "relu1";
-  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("layer"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("layer"),
+            std::string::npos);
   other = SomeIdentity(4);
   other.model_key = "weights:" + std::string(64, 'c');
-  EXPECT_NE(ErrorOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("model"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { db.CheckCompatible(other, "db.vpr"); }).find("model"),
+            std::string::npos);
 }
 
 TEST(PlaceDatabaseTest, BadInputNamesTheProblem) {
   PlaceDatabase db(3);
   const std::vector<float> rows = {1, 2, 3, 4, 5, 6};
-  EXPECT_NE(ErrorOf([&] { db.Add(rows.data(), 2, {"only one"}); }).find("1 names for 2"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::ErrorMessageOf([&] { db.Add(rows.data(), 2, {"only one"}); }).find("1 names for 2"),
+      std::string::npos);
   const std::vector<float> nan = {1, NAN, 3};
-  EXPECT_NE(ErrorOf([&] { db.Add(nan.data(), 1); }).find("not finite"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1); }).find("empty"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { db.Add(nan.data(), 1); }).find("not finite"),
+            std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([&] { db.Search(rows.data(), 1); }).find("empty"),
+            std::string::npos);
   db.Add(rows.data(), 2);
   PlaceSearchOptions o;
   o.k = 0;
-  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1, o); }).find("PlaceSearchOptions::k"),
-            std::string::npos);
+  EXPECT_NE(
+      testing::ErrorMessageOf([&] { db.Search(rows.data(), 1, o); }).find("PlaceSearchOptions::k"),
+      std::string::npos);
   o = PlaceSearchOptions{};
   o.window = -1;
-  EXPECT_NE(ErrorOf([&] { db.Search(rows.data(), 1, o); }).find("PlaceSearchOptions::window"),
+  EXPECT_NE(testing::ErrorMessageOf([&] {
+              db.Search(rows.data(), 1, o);
+            }).find("PlaceSearchOptions::window"),
             std::string::npos);
   // k larger than the database: all references.
   EXPECT_EQ(db.Search(rows.data(), 1).k, 2);
-  EXPECT_NE(ErrorOf([] { PlaceDatabase(0); }).find("dim"), std::string::npos);
+  EXPECT_NE(testing::ErrorMessageOf([] { PlaceDatabase(0); }).find("dim"), std::string::npos);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/facade/match_pipeline.h"
 
 namespace vprfilter::cli {
 namespace {
@@ -50,17 +51,7 @@ int64_t GroundTruthFlags::Window() const {
 }
 
 std::vector<int64_t> GroundTruthFlags::QueryIndices(int64_t num_queries) const {
-  if (queries.empty()) {
-    std::vector<int64_t> all(num_queries);
-    for (int64_t i = 0; i < num_queries; ++i) all[i] = i;
-    return all;
-  }
-  std::vector<int64_t> indices = Expand(ParseIndexRange(queries, "--queries"));
-  if (indices.back() >= num_queries) {
-    throw Error(fmt::format("--queries {}: index {} is outside the {} queries (0..{})", queries,
-                            indices.back(), num_queries, num_queries - 1));
-  }
-  return indices;
+  return SelectQueryIndices(queries, num_queries, "--queries");
 }
 
 GroundTruthSource GroundTruthFlags::ToSource() const {
