@@ -174,6 +174,12 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
   s.options = std::move(options);
   const DescriberOptions& o = s.options;
   s.model = LoadModel(o.model, NetworkOptions{o.num_threads});
+  const Shape input = s.model.network->input_shape();
+  const PreprocessOptions& p = s.model.preprocessing;
+  if (input[1] != p.height || input[2] != p.width) {
+    throw Error(fmt::format("preprocessing size {}x{} does not match the model input {}x{} (W x H)",
+                            p.width, p.height, input[2], input[1]));
+  }
   const Shape layer_shape = s.model.network->OutputShape(o.layer);  // Error naming the layer
   s.dim = DescriptorLength(layer_shape);
   if (!o.filter_path.empty()) s.filter = ReadFeatureMapFilter(o.filter_path);
