@@ -51,6 +51,17 @@ if(VPRFILTER_BUILD_TESTS)
     ENVIRONMENT
     "PYTHONPATH=${CMAKE_BINARY_DIR}/python;VPRFILTER_CLI=$<TARGET_FILE:vprfilter_cli>;OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1;XDG_CACHE_HOME=${CMAKE_BINARY_DIR}/test_cache"
     TIMEOUT 900)
+  # examples/python/calibrate_and_localize.py on Gardens Point (skipped, exit 77, without the
+  # shared data), its output checked by check_calibrate_and_localize.py.
+  add_test(NAME python_example
+           COMMAND ${Python_EXECUTABLE}
+                   ${PROJECT_SOURCE_DIR}/examples/python/check_calibrate_and_localize.py
+                   ${CMAKE_CURRENT_BINARY_DIR}/example_runs)
+  set_tests_properties(python_example PROPERTIES
+    ENVIRONMENT
+    "PYTHONPATH=${CMAKE_BINARY_DIR}/python;OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1;XDG_CACHE_HOME=${CMAKE_BINARY_DIR}/test_cache"
+    SKIP_RETURN_CODE 77
+    TIMEOUT 300)
   # pip install --no-build-isolation --no-index . into a fresh venv, reusing this build folder.
   add_test(NAME python_pip_install
            COMMAND ${PROJECT_SOURCE_DIR}/tests/install/pip_install_test.sh ${PROJECT_SOURCE_DIR}
