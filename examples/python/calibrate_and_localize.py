@@ -22,6 +22,12 @@ the filter layer and the extraction layer. Filtering at the extraction layer its
 under a second per set; the paper's early-layer pair (--filter-layer fire3/concat, extraction
 layer fire9/concat) takes about 80 s per calibration set on 2 cores.
 
+With the defaults (measured 2026-12-16) the calibration removes 257 of the 512 maps and recall@1
+goes from 0.555 without the filter to 0.510 with it (max F1 0.714 -> 0.675): a filter calibrated
+on three sets at the extraction layer itself does not help here; the script shows how the pieces
+fit together, not a tuned result. About 20 s with OMP_NUM_THREADS=1; a second run takes a few
+seconds, as the Describer caches the descriptors of image files ($XDG_CACHE_HOME/vprfilter).
+
 Exits 77 (with a message) when the data or the model is missing, 1 on a library error.
 """
 
