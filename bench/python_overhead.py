@@ -1,0 +1,169 @@
+#!/usr/bin/python3
+"""Python overhead of Describer.describe against the C++ call on the same images.
+
+Requirement: `Describer.describe` from Python vs the C++ call on the same 64 images, within 3 %.
+
+The C++ side is build/bench/describer_call_bench (bench/describer_call_bench.cc): the best-of-R
+seconds of one Describer::DescribePixels call on the first N images of a folder (natural order),
+decoded with cv::imread, resized to the first image's size, as one N x H x W x 3 uint8 BGR buffer.
+This script builds the same array with numpy (cv2.imread, cv2.resize), times d.describe(array)
+best of R in this process, and runs the C++ binary; the two sides alternate over --rounds rounds
+(the machine is shared and noisy: one run, interleaved, best of several) and the best time of
+each side is compared. The same is done for a list of image files (d.describe(paths) against
+Describer::DescribeFiles, decoding included, descriptor cache off on both sides).
+
+The descriptors are checked: the Python result equals a second d.describe of the same array, and
+equals the C++ binary's output (written as .npy) bit for bit.
+
+Needs Debian's Python (/usr/bin/python3) with python3-numpy and python3-opencv, and the vprfilter
+package; from the repository root after a build:
+  PYTHONPATH=build/python /usr/bin/python3 bench/python_overhead.py [--threads 2]
+Exits 0 when both overheads are within --limit percent, 1 otherwise, 77 without the data.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+import vprfilter
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("VPRFILTER_SHARED", ROOT.parent / "shared"))
+
+
+def natural_key(name):
+    """Sort key of the library's natural order (ListImages): digit runs by value, ASCII case-folded."""
+    return [(0, int(part), "") if part.isdigit() else (1, 0, part.lower())
+            for part in re.split(r"(\d+)", name)], name
+
+
+def list_images(folder):
+    names = [p.name for p in Path(folder).iterdir()
+             if p.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp")]
+    return [str(Path(folder) / n) for n in sorted(names, key=natural_key)]
+
+
+def load_pixels(paths):
+    """N x H x W x 3 uint8 BGR, every image resized to the first one's size (as the C++ side)."""
+    first = cv2.imread(paths[0])
+    height, width = first.shape[:2]
+    pixels = np.empty((len(paths), height, width, 3), dtype=np.uint8)
+    for i, path in enumerate(paths):
+        image = cv2.imread(path)
+        if image.shape[:2] != (height, width):
+            image = cv2.resize(image, (width, height))  # bilinear, as cv::resize's default
+        pixels[i] = image
+    return pixels
+
+
+def best_of(repeats, call):
+    """(best seconds, last result) of `repeats` calls."""
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = call()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def run_cpp(args, npy, mode):
+    command = [args.cpp_bench, args.model, args.layer, args.images, str(args.count),
+               str(args.repeats), str(args.threads), npy] + ([mode] if mode == "files" else [])
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit("error: {} failed ({}):\n{}".format(" ".join(command), done.returncode,
+                                                     done.stderr))
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def report(name, python_times, cpp_times, limit):
+    py_best, cpp_best = min(python_times), min(cpp_times)
+    overhead = 100.0 * (py_best / cpp_best - 1.0)
+    within = overhead <= limit
+    print("{}: Python {:.4f} s, C++ {:.4f} s (best of {} rounds), overhead {:+.2f} % -> {}".format(
+        name, py_best, cpp_best, len(python_times), overhead,
+        "within {:g} %".format(limit) if within else "ABOVE {:g} %".format(limit)))
+    print("  rounds, Python: {}".format(" ".join("{:.4f}".format(t) for t in python_times)))
+    print("  rounds, C++:    {}".format(" ".join("{:.4f}".format(t) for t in cpp_times)))
+    # Each round's two sides ran back to back: their ratio is less exposed to the machine's slow
+    # phases than the ratio of the two bests (printed for information; the verdict uses the bests).
+    ratios = sorted(p / c for p, c in zip(python_times, cpp_times))
+    print("  per-round overhead, median: {:+.2f} % (range {:+.2f} .. {:+.2f} %)".format(
+        100.0 * (float(np.median(ratios)) - 1.0), 100.0 * (ratios[0] - 1.0),
+        100.0 * (ratios[-1] - 1.0)))
+    return within
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=str(ROOT / "models" / "squeezenet_v1.0_caffe.json"))
+    parser.add_argument("--layer", default="fire9/concat")
+    parser.add_argument("--images", default=str(SHARED / "data" / "GardensPointWalking" /
+                                                "day_left"))
+    parser.add_argument("--count", type=int, default=64, help="images per call")
+    parser.add_argument("--repeats", type=int, default=5, help="calls per round (best is kept)")
+    parser.add_argument("--rounds", type=int, default=4, help="interleaved rounds per side")
+    parser.add_argument("--threads", type=int, default=0, help="forward threads, 0 = all cores")
+    parser.add_argument("--cpp-bench", default=str(ROOT / "build" / "bench" /
+                                                   "describer_call_bench"))
+    parser.add_argument("--no-files", action="store_true",
+                        help="skip the comparison on image files")
+    parser.add_argument("--limit", type=float, default=3.0, help="allowed overhead, percent")
+    args = parser.parse_args()
+    for path in (args.model, args.images):
+        if not Path(path).exists():
+            print("skipped: {} does not exist (set VPRFILTER_SHARED)".format(path),
+                  file=sys.stderr)
+            return 77
+    if not Path(args.cpp_bench).exists():
+        sys.exit("error: {} not found (cmake --build build --target describer_call_bench)"
+                 .format(args.cpp_bench))
+
+    paths = list_images(args.images)[:args.count]
+    pixels = load_pixels(paths)
+    d = vprfilter.Describer(args.model, layer=args.layer, threads=args.threads, cache=False)
+    print("{}, {}: {} images of {}x{} from {}, {} threads, best of {} calls x {} rounds".format(
+        d.model_name, args.layer, len(paths), pixels.shape[2], pixels.shape[1], args.images,
+        args.threads or "all", args.repeats, args.rounds))
+
+    ok = True
+    with tempfile.TemporaryDirectory(prefix="python_overhead.") as scratch:
+        for mode in ("array",) + (() if args.no_files else ("files",)):
+            call = (lambda: d.describe(pixels)) if mode == "array" else (lambda: d.describe(paths))
+            call()  # warm-up: oneDNN primitives are created on the first call
+            npy = str(Path(scratch) / "cpp_{}.npy".format(mode))
+            python_times, cpp_times, result = [], [], None
+            for r in range(args.rounds):
+                # Alternate which side goes first, so that a slow phase of the machine does not
+                # always fall on the same side.
+                order = ("py", "cpp") if r % 2 == 0 else ("cpp", "py")
+                for side in order:
+                    if side == "py":
+                        seconds, result = best_of(args.repeats, call)
+                        python_times.append(seconds)
+                    else:
+                        cpp_times.append(run_cpp(args, npy, mode))
+            again = call()
+            cpp = np.load(npy)
+            same_again = np.array_equal(result, again)
+            same_cpp = result.shape == cpp.shape and result.dtype == cpp.dtype and \
+                np.array_equal(result.view(np.uint32), cpp.view(np.uint32))
+            name = ("describe(uint8 array {}x{}x{}x3)".format(*pixels.shape[:3]) if mode == "array"
+                    else "describe(list of {} paths)".format(len(paths)))
+            ok &= report(name, python_times, cpp_times, args.limit)
+            print("  descriptors {}x{}: same as a second Python call: {}; bitwise equal to C++: {}"
+                  .format(result.shape[0], result.shape[1], same_again, same_cpp))
+            ok &= same_again and same_cpp
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
