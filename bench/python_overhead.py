@@ -23,7 +23,6 @@ Exits 0 when both overheads are within --limit percent, 1 otherwise, 77 without 
 
 import argparse
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -38,17 +37,6 @@ import vprfilter
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("VPRFILTER_SHARED", ROOT.parent / "shared"))
 
-
-def natural_key(name):
-    """Sort key of the library's natural order (ListImages): digit runs by value, ASCII case-folded."""
-    return [(0, int(part), "") if part.isdigit() else (1, 0, part.lower())
-            for part in re.split(r"(\d+)", name)], name
-
-
-def list_images(folder):
-    names = [p.name for p in Path(folder).iterdir()
-             if p.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp")]
-    return [str(Path(folder) / n) for n in sorted(names, key=natural_key)]
 
 
 def load_pixels(paths):
@@ -127,7 +115,7 @@ def main():
         sys.exit("error: {} not found (cmake --build build --target describer_call_bench)"
                  .format(args.cpp_bench))
 
-    paths = list_images(args.images)[:args.count]
+    paths = vprfilter.list_images(args.images)[:args.count]
     pixels = load_pixels(paths)
     d = vprfilter.Describer(args.model, layer=args.layer, threads=args.threads, cache=False)
     print("{}, {}: {} images of {}x{} from {}, {} threads, best of {} calls x {} rounds".format(

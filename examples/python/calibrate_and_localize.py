@@ -33,7 +33,6 @@ Exits 77 (with a message) when the data or the model is missing, 1 on a library 
 
 import argparse
 import os
-import re
 import sys
 import time
 from pathlib import Path
@@ -48,18 +47,6 @@ SHARED = Path(os.environ.get("VPRFILTER_SHARED", ROOT.parent / "shared"))
 GARDENS_POINT = SHARED / "data" / "GardensPointWalking"
 SKIP = 77  # "skipped" for ctest (SKIP_RETURN_CODE)
 
-
-def natural_key(name):
-    """Sort key of the library's natural order (ListImages): digit runs by value, ASCII case-folded."""
-    return [(0, int(part), "") if part.isdigit() else (1, 0, part.lower())
-            for part in re.split(r"(\d+)", name)], name
-
-
-def list_images(folder):
-    """The image files of `folder` in the order the library reads a folder."""
-    names = [p.name for p in Path(folder).iterdir()
-             if p.suffix.lower() in (".jpg", ".jpeg", ".png", ".bmp")]
-    return [str(Path(folder) / n) for n in sorted(names, key=natural_key)]
 
 
 def cosine_distances(queries, references):
@@ -121,7 +108,7 @@ def main():
     # 2. A place database of the reference traverse, described with the filter, saved and loaded.
     describer = vprfilter.Describer(args.model, layer=args.extract_layer,
                                     filter=str(out / "filter.json"))
-    references = list_images(args.reference)
+    references = vprfilter.list_images(args.reference)
     reference_descriptors = describer.describe(references)  # float32, N x dim
     database = vprfilter.PlaceDatabase(reference_descriptors, names=references,
                                        describer=describer)
@@ -132,7 +119,7 @@ def main():
 
     # 3. Localize every query frame, one at a time, as a robot would.
     localizer = vprfilter.Localizer(describer, database, top_k=3, window=args.tolerance)
-    queries = list_images(args.query)
+    queries = vprfilter.list_images(args.query)
     correct = 0
     for i, path in enumerate(queries):
         frame = cv2.imread(path)  # uint8, H x W x 3, BGR

@@ -6,6 +6,7 @@
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/importers/caffe_importer.h"
 #include "vprfilter/network/random_weights.h"
+#include "vprfilter/preprocessing/image_folder.h"
 
 namespace vprfilter::python {
 
@@ -54,6 +55,11 @@ void BindCore(py::module_& m) {
   m.def("load_filter", &ReadFeatureMapFilter, py::arg("path"),
         "Reads a filter file (docs/filter_format.md); vprfilter.Error naming the file and field "
         "when it is malformed.");
+
+  m.def("list_images", &ListImages, py::arg("folder"),
+        "The image files (.jpg .jpeg .png .bmp) of a folder as full paths, in the natural order "
+        "in which every command reads a folder (Image2 before Image10); vprfilter.Error for a "
+        "missing or empty folder.");
 
   m.def(
       "write_random_caffe_model",

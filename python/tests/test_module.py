@@ -38,3 +38,15 @@ def test_shape_error_message_equals_the_cli_one(cli, tmp_path):
         vprfilter.evaluate(np.zeros((3, 4), dtype=np.float32),
                            vprfilter.read_npy_ground_truth(str(gt)))
     assert str(caught.value) == cli_message
+
+
+def test_list_images_natural_order(tmp_path):
+    for name in ("Image10.jpg", "image2.png", "Image1.bmp", "notes.txt"):
+        (tmp_path / name).write_bytes(b"")
+    assert [p.split("/")[-1] for p in vprfilter.list_images(str(tmp_path))] == [
+        "Image1.bmp", "image2.png", "Image10.jpg"]
+    with pytest.raises(vprfilter.Error, match="does not exist"):
+        vprfilter.list_images(str(tmp_path / "missing"))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(vprfilter.Error, match="no image"):
+        vprfilter.list_images(str(tmp_path / "empty"))
