@@ -99,7 +99,9 @@ class Describer {
   const DescriptorIdentity& identity() const;
 
   // N x D descriptors of image files, in order (decoded with OpenCV; uses the cache). `progress`
-  // receives the number of images done after every batch.
+  // receives the number of images done after every batch. Bitwise what `vprfilter describe`
+  // writes with the same batch size; another batch size may change the last bits, because oneDNN
+  // picks its kernels per batch size (so may the order of the float sums).
   Tensor DescribeFiles(const std::vector<std::string>& paths,
                        const ProgressCallback& progress = {}) const;
   // N x D descriptors of decoded 8-bit images (1, 3 or 4 channels; 3-channel images in `format`).
