@@ -1,5 +1,8 @@
 #include "vprfilter/evaluation/ground_truth_source.h"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
@@ -105,6 +108,22 @@ nlohmann::json GroundTruthSource::ToJson() const {
               {"radius_m", radius_m}};
   }
   return nullptr;
+}
+
+GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
+                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
+                                     const WarningCallback& warning) {
+  GroundTruth selected = source.Load(num_references, num_queries).Select(query_indices);
+  const std::vector<int64_t> without = selected.QueriesWithoutMatch();
+  if (!without.empty()) {
+    std::vector<int64_t> original;
+    for (const int64_t i : without) original.push_back(query_indices[i]);
+    Warn(warning, fmt::format("{} of {} queries have no true match (query {}): they stay in the "
+                              "paper PR (as FP or FN) and are left out of the Recall@N "
+                              "denominator",
+                              original.size(), query_indices.size(), fmt::join(original, " ")));
+  }
+  return selected;
 }
 
 int64_t DefaultQualityWindow(const GroundTruthSource& source) {

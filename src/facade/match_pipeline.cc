@@ -3,7 +3,6 @@
 #include <filesystem>
 
 #include <fmt/format.h>
-#include <fmt/ranges.h>
 
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
@@ -78,18 +77,9 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   const int64_t num_references = static_cast<int64_t>(result.reference_images.size());
   std::optional<GroundTruth> truth;
   if (o.ground_truth.kind != GroundTruthKind::kNone) {
-    truth = o.ground_truth.Load(num_references, static_cast<int64_t>(all_queries.size()))
-                .Select(result.query_indices);
-    const std::vector<int64_t> without = truth->QueriesWithoutMatch();
-    if (!without.empty()) {
-      std::vector<int64_t> original;
-      for (const int64_t i : without) original.push_back(result.query_indices[i]);
-      Warn(o.warning,
-           fmt::format("{} of {} queries have no true match (query {}): they stay in "
-                       "the paper PR (as FP or FN) and are left out of the Recall@N "
-                       "denominator",
-                       original.size(), result.query_indices.size(), fmt::join(original, " ")));
-    }
+    truth = LoadEvaluatedGroundTruth(o.ground_truth, num_references,
+                                     static_cast<int64_t>(all_queries.size()), result.query_indices,
+                                     o.warning);
   }
   const Describer describer(o.describer);
   if (std::filesystem::exists(o.out_dir) && !std::filesystem::is_directory(o.out_dir)) {

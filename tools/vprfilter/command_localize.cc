@@ -85,11 +85,7 @@ void RunLocalize(const LocalizeFlags& f) {
   if (f.out != "-" && std::filesystem::is_directory(f.out)) {
     throw Error("--out " + f.out + ": is a folder, expected a file (or - for stdout)");
   }
-  if (f.options.top_k < 1)
-    throw Error("--top must be >= 1, got " + std::to_string(f.options.top_k));
-  if (!(f.options.min_quality >= 0 && f.options.min_quality <= 1)) {
-    throw Error("--min-quality must be in [0, 1], got " + std::to_string(f.options.min_quality));
-  }
+  f.options.Check();  // its fields name the flags (main.cc)
   // Everything that can fail is checked before the first line is written.
   std::vector<std::string> images;
   std::optional<cv::VideoCapture> video;
@@ -107,8 +103,11 @@ void RunLocalize(const LocalizeFlags& f) {
 
   LineSink sink(f.out);
   int64_t frames = 0, failed = 0, accepted = 0;
-  const auto emit = [&](nlohmann::ordered_json line, const cv::Mat& frame) {
+  // `read_error`: why the frame could not be read, if it could not.
+  const auto emit = [&](nlohmann::ordered_json line, const cv::Mat& frame,
+                        const std::string& read_error) {
     try {
+      if (!read_error.empty()) throw Error(read_error);
       if (frame.empty()) throw Error("the frame could not be decoded");
       line.update(LocalizationJson(localizer->Localize(frame), database));
       accepted += line["accepted"].get<bool>();
@@ -125,17 +124,13 @@ void RunLocalize(const LocalizeFlags& f) {
       nlohmann::ordered_json line = {
           {"frame", i}, {"file", std::filesystem::path(images[i]).filename().string()}};
       cv::Mat frame;
+      std::string read_error;
       try {
         frame = ReadImage(images[i]);
       } catch (const std::exception& e) {
-        line["error"] = e.what();
-        sink.Write(line);
-        ++frames;
-        ++failed;
-        progress.Update(i + 1);
-        continue;
+        read_error = e.what();
       }
-      emit(line, frame);
+      emit(line, frame, read_error);
       progress.Update(i + 1);
     }
   } else {
@@ -146,7 +141,7 @@ void RunLocalize(const LocalizeFlags& f) {
       const double time_s = video->get(cv::CAP_PROP_POS_MSEC) / 1000.0;
       cv::Mat frame;
       video->retrieve(frame);
-      emit(nlohmann::ordered_json{{"frame", frames}, {"time_s", time_s}}, frame);
+      emit(nlohmann::ordered_json{{"frame", frames}, {"time_s", time_s}}, frame, "");
       if (count > 0) progress.Update(std::min<size_t>(frames, static_cast<size_t>(count)));
     }
   }

@@ -27,16 +27,12 @@ struct MatchFlags {
 };
 
 void RunMatch(const MatchFlags& f) {
-  if (f.options.top < 1) throw Error("--top must be >= 1, got " + std::to_string(f.options.top));
   f.truth.Validate();
   MatchPipelineOptions o = f.options;
   o.describer = f.describer.ToOptions();
   o.ground_truth = f.truth.ToSource();
   o.window = f.truth.Window();
   o.queries = f.truth.queries;
-  if (o.report && o.ground_truth.kind == GroundTruthKind::kNone) {
-    throw Error("--report needs a ground truth (--gt-tolerance, --gt-matrix, ...)");
-  }
   o.warning = PrintWarning;
   std::map<std::string, std::unique_ptr<ProgressReporter>> reporters;
   o.progress = [&](const std::string& stage, size_t done, size_t total) {

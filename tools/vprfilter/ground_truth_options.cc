@@ -1,7 +1,6 @@
 #include "ground_truth_options.h"
 
-#include <fmt/format.h>
-#include <fmt/ranges.h>
+#include "option_binding.h"
 
 #include <tuple>
 
@@ -82,17 +81,7 @@ std::optional<GroundTruth> GroundTruthFlags::Load(int64_t num_references, int64_
                                                   const std::vector<int64_t>& query_indices) const {
   const GroundTruthSource source = ToSource();
   if (source.kind == GroundTruthKind::kNone) return std::nullopt;
-  GroundTruth selected = source.Load(num_references, num_queries).Select(query_indices);
-  const std::vector<int64_t> without = selected.QueriesWithoutMatch();
-  if (!without.empty()) {
-    std::vector<int64_t> original;
-    for (const int64_t i : without) original.push_back(query_indices[i]);
-    fmt::print(stderr,
-               "warning: {} of {} queries have no true match (query {}): they stay in the paper "
-               "PR (as FP or FN) and are left out of the Recall@N denominator\n",
-               original.size(), query_indices.size(), fmt::join(original, " "));
-  }
-  return selected;
+  return LoadEvaluatedGroundTruth(source, num_references, num_queries, query_indices, PrintWarning);
 }
 
 nlohmann::json GroundTruthFlags::ProtocolJson(const std::vector<int64_t>& query_indices) const {

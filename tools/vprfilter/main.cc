@@ -47,7 +47,25 @@ int main(int argc, char** argv) {
            {"--window", "TopMatchOptions::window"},
            {"--window", "MatchPlaces(window)"},
            {"--radius", "GroundTruth::FromGps(radius_m)"},
-           {"--gt-tolerance", "GroundTruth::FromFrameTolerance(tolerance)"}}) {
+           {"--gt-tolerance", "GroundTruth::FromFrameTolerance(tolerance)"},
+           // The facade's options (describe, match, build-database, localize).
+           {"--model", "DescriberOptions::model.model"},
+           {"--layer", "DescriberOptions::layer"},
+           {"--filter", "DescriberOptions::filter_path"},
+           {"--batch", "DescriberOptions::batch_size"},
+           {"--threads", "DescriberOptions::num_threads"},
+           {"--reference", "MatchPipelineOptions::reference_dir"},
+           {"--query", "MatchPipelineOptions::query_dir"},
+           {"--out", "MatchPipelineOptions::out_dir"},
+           {"--top", "MatchPipelineOptions::top"},
+           {"--window", "MatchPipelineOptions::window"},
+           {"--queries", "MatchPipelineOptions::queries"},
+           {"--report", "MatchPipelineOptions::report"},
+           {"--gt-tolerance", "GroundTruthSource::tolerance"},
+           {"--radius", "GroundTruthSource::radius_m"},
+           {"--top", "LocalizerOptions::top_k"},
+           {"--min-quality", "LocalizerOptions::min_quality"},
+           {"--window", "LocalizerOptions::window"}}) {
     vprfilter::cli::BindFlagEverywhere(flag, field);
   }
   // Messages of a command name its own flags.

@@ -5,9 +5,11 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/evaluation/ground_truth.h"
 
 namespace vprfilter {
@@ -37,6 +39,13 @@ struct GroundTruthSource {
   // {"source": ..., plus the kind's fields}, or null for kNone.
   nlohmann::json ToJson() const;
 };
+
+// source.Load(num_references, num_queries) restricted to `query_indices` (GroundTruth::Select),
+// warning (naming their original indices) about evaluated queries without any true match: they
+// change what the metrics mean (method.md §7).
+GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
+                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
+                                     const WarningCallback& warning);
 
 // The quality window in reference frames when none is given: the frame tolerance, else 10 (the
 // authors' value).
