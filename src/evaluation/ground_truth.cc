@@ -83,6 +83,36 @@ GroundTruth GroundTruth::Select(const std::vector<int64_t>& query_indices) const
   return subset;
 }
 
+GroundTruth GroundTruth::SelectReferences(const std::vector<int64_t>& reference_indices) const {
+  std::vector<int64_t> renumbered(num_references_, -1);
+  for (size_t i = 0; i < reference_indices.size(); ++i) {
+    const int64_t r = reference_indices[i];
+    if (r < 0 || r >= num_references_) {
+      throw Error("GroundTruth::SelectReferences: reference " + std::to_string(r) +
+                  " is not in 0.." + std::to_string(num_references_ - 1));
+    }
+    if (renumbered[r] >= 0) {
+      throw Error("GroundTruth::SelectReferences: reference " + std::to_string(r) +
+                  " is listed twice");
+    }
+    renumbered[r] = static_cast<int64_t>(i);
+  }
+  GroundTruth subset;
+  subset.num_references_ = static_cast<int64_t>(reference_indices.size());
+  subset.offsets_.reserve(offsets_.size());
+  for (int64_t q = 0; q < num_queries(); ++q) {
+    const size_t first = subset.references_.size();
+    for (const int64_t r : Matches(q)) {
+      if (renumbered[r] >= 0) subset.references_.push_back(renumbered[r]);
+    }
+    // Kept sorted: the listed order need not be ascending.
+    std::sort(subset.references_.begin() + static_cast<std::ptrdiff_t>(first),
+              subset.references_.end());
+    subset.offsets_.push_back(static_cast<int64_t>(subset.references_.size()));
+  }
+  return subset;
+}
+
 std::string GroundTruth::ShapeString() const {
   return std::to_string(num_references_) + " references x " + std::to_string(num_queries()) +
          " queries";

@@ -34,43 +34,45 @@ class ExperimentRunner {
     model_key_ = ModelIdentityKey(IdentifyModel(model_));
     queries_ = ListImages(c.query_dir);
     references_ = ListImages(c.reference_dir);
-    const std::set<int64_t> calibration(c.calibration_queries.begin(), c.calibration_queries.end());
-    for (int64_t q = 0; q < static_cast<int64_t>(queries_.size()); ++q) {
-      if (calibration.count(q)) continue;
-      test_.push_back(q);
-      test_images_.push_back(queries_[q]);
-    }
+    test_set_ = SelectExperimentTestSet(c, queries_, references_);
+    for (int64_t q : test_set_.queries) test_images_.push_back(queries_[q]);
+    for (int64_t r : test_set_.references) test_reference_images_.push_back(references_[r]);
     truth_ = GroundTruth::FromFrameTolerance(static_cast<int64_t>(references_.size()),
                                              static_cast<int64_t>(queries_.size()), c.gt_tolerance)
-                 .Select(test_);
+                 .Select(test_set_.queries)
+                 .SelectReferences(test_set_.references);
     CalibrationSetOptions so;
     so.queries = c.calibration_queries;
     so.hard_offset = c.hard_offset;
     so.random_negatives = c.negatives;
     so.seed = c.seed;
     so.gt_tolerance = c.gt_tolerance;
+    so.negative_range = c.negative_range;
     sets_ = BuildCalibrationSets(so, static_cast<int64_t>(queries_.size()),
                                  static_cast<int64_t>(references_.size()));
     fs::create_directories(fs::path(o.out_dir) / "filters");
   }
+
+  const ExperimentTestSet& test_set() const { return test_set_; }
 
   std::vector<ExperimentRow> Run() {
     std::vector<ExperimentRow> rows;
     for (const std::string& e : c_.extraction_layers) {
       rows.push_back(Row(e, ExperimentRowKind::kNone, FeatureMapFilter{}, 0));
       if (c_.same_layer) {
-        const std::string path = Calibrate(e, e);
+        const std::string path = Calibrate(e, e, SetsFor(e, e));
         rows.push_back(
-            Row(e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), sets_.size()));
+            Row(e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), SetsFor(e, e)));
       }
       for (const std::string& f : c_.filter_layers) {
         if (!model_.network->ComesBefore(f, e)) continue;
-        const std::string path = Calibrate(f, e);
+        const size_t sets = SetsFor(f, e);
+        const std::string path = Calibrate(f, e, sets);
         const FeatureMapFilter filter = ReadFeatureMapFilter(path);
-        rows.push_back(Row(e, ExperimentRowKind::kEarly, filter, sets_.size()));
+        rows.push_back(Row(e, ExperimentRowKind::kEarly, filter, sets));
         if (c_.random_control) {
           const FeatureMapFilter random = MakeRandomFilter(filter, path, {c_.random_seed, {}});
-          rows.push_back(Row(e, ExperimentRowKind::kRandom, random, sets_.size()));
+          rows.push_back(Row(e, ExperimentRowKind::kRandom, random, sets));
         }
       }
       CalibrationCountSweep(e, rows);
@@ -82,16 +84,22 @@ class ExperimentRunner {
   // The calibration-count sweep for E reuses the per-set selections of E's first early-layer
   // filter (E itself when none comes before it): the search on each set is independent of the
   // others, only the vote over the first n sets changes.
+  // With a headline pair, only the headline is swept.
   void CalibrationCountSweep(const std::string& e, std::vector<ExperimentRow>& rows) {
     if (c_.calibration_counts.empty()) return;
     std::string f = e;
-    for (const std::string& candidate : c_.filter_layers) {
-      if (model_.network->ComesBefore(candidate, e)) {
-        f = candidate;
-        break;
+    if (!c_.headline_extraction_layer.empty()) {
+      if (e != c_.headline_extraction_layer) return;
+      f = c_.headline_filter_layer;
+    } else {
+      for (const std::string& candidate : c_.filter_layers) {
+        if (model_.network->ComesBefore(candidate, e)) {
+          f = candidate;
+          break;
+        }
       }
     }
-    const std::string path = Calibrate(f, e);
+    const std::string path = Calibrate(f, e, sets_.size());
     const std::vector<SetResult> all = SetResultsFromJson(ReadJsonObject(path, "filter"));
     const int64_t channels = model_.network->OutputShape(f).at(1);
     for (int64_t n : c_.calibration_counts) {
@@ -103,38 +111,55 @@ class ExperimentRunner {
     }
   }
 
-  json CalibrationOptions(const std::string& f, const std::string& e) const {
-    return {{"experiment", c_.name},
-            {"filter_layer", f},
-            {"extract_layer", e},
-            {"calibration_queries", c_.calibration_queries},
-            {"hard_offset", c_.hard_offset},
-            {"negatives", c_.negatives},
-            {"seed", c_.seed},
-            {"batch_size", c_.batch_size},
-            {"cap", c_.cap},
-            {"vote", c_.vote},
-            {"gt_tolerance", c_.gt_tolerance},
-            {"preprocessing", model_.preprocessing.Describe()}};
+  // All sets for the headline pair (and for every pair without `grid_sets`), else the first
+  // grid_sets: the sets are built in order from one generator, so the first n are exactly the
+  // sets a run with the first n calibration queries builds.
+  size_t SetsFor(const std::string& f, const std::string& e) const {
+    const bool headline = f == c_.headline_filter_layer && e == c_.headline_extraction_layer;
+    return headline || c_.grid_sets == 0 ? sets_.size() : static_cast<size_t>(c_.grid_sets);
   }
 
-  // The filter file for F -> E: reused when an earlier run wrote it with the same options.
-  std::string Calibrate(const std::string& f, const std::string& e) {
+  json CalibrationOptions(const std::string& f, const std::string& e, size_t sets) const {
+    const std::vector<int64_t> queries(c_.calibration_queries.begin(),
+                                       c_.calibration_queries.begin() + sets);
+    json options = {{"experiment", c_.name},
+                    {"filter_layer", f},
+                    {"extract_layer", e},
+                    {"calibration_queries", queries},
+                    {"hard_offset", c_.hard_offset},
+                    {"negatives", c_.negatives},
+                    {"seed", c_.seed},
+                    {"batch_size", c_.batch_size},
+                    {"cap", c_.cap},
+                    {"vote", c_.vote},
+                    {"gt_tolerance", c_.gt_tolerance},
+                    {"preprocessing", model_.preprocessing.Describe()}};
+    // Only when set, so that filters calibrated before the key existed are still reused.
+    if (c_.negative_range) {
+      const IndexRange& n = *c_.negative_range;
+      options["negative_range"] = fmt::format("{}:{}:{}", n.start, n.step, n.end);
+    }
+    return options;
+  }
+
+  // The filter file for F -> E from the first `sets` sets: reused when an earlier run wrote it
+  // with the same options.
+  std::string Calibrate(const std::string& f, const std::string& e, size_t sets) {
     const std::string path =
         (fs::path(o_.out_dir) / "filters" / (FileSafe(e) + "__" + FileSafe(f) + ".json")).string();
-    json options = CalibrationOptions(f, e);
+    json options = CalibrationOptions(f, e, sets);
     if (fs::exists(path)) {
       json recorded = ReadJsonObject(path, "filter").value("options", json::object());
       recorded.erase("strategy");
       if (recorded == options) return path;
     }
-    if (o_.calibration_started) o_.calibration_started({f, e, sets_.size()});
+    if (o_.calibration_started) o_.calibration_started({f, e, sets});
     CalibrationRunOptions run;
     run.search.filter_layer = f;
     run.search.extract_layer = e;
     run.search.batch_size = c_.batch_size;
     run.search.cap = c_.cap;
-    run.sets = sets_;
+    run.sets.assign(sets_.begin(), sets_.begin() + static_cast<std::ptrdiff_t>(sets));
     run.query_images = queries_;
     run.reference_images = references_;
     run.vote_threshold = c_.vote;
@@ -159,7 +184,7 @@ class ExperimentRunner {
     row.calibration_sets = static_cast<int64_t>(sets);
     DescribeOptions d{e, static_cast<int>(c_.describe_batch), {}};
     if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
-    const Tensor references = Describe(references_, d, "references");
+    const Tensor references = Describe(test_reference_images_, d, "references");
     const Tensor queries = Describe(test_images_, d, "test queries");
     // The matching and evaluation step of `vprfilter match` (one path for both).
     PlaceDatabase database(references.dim(1));
@@ -214,7 +239,7 @@ class ExperimentRunner {
     inputs.matches = &matches;
     inputs.truth = &truth_;
     inputs.query_images = test_images_;
-    inputs.reference_images = references_;
+    inputs.reference_images = test_reference_images_;
     WriteReport((fs::path(o_.out_dir) / "reports" /
                  (FileSafe(row.extraction_layer) + "__" + ToString(row.kind) + "_" +
                   FileSafe(row.filter_layer)))
@@ -247,8 +272,9 @@ class ExperimentRunner {
   const ExperimentOptions& o_;
   Model model_;
   std::string model_key_;
-  std::vector<std::string> queries_, references_, test_images_;
-  std::vector<int64_t> test_;
+  std::vector<std::string> queries_, references_;
+  ExperimentTestSet test_set_;
+  std::vector<std::string> test_images_, test_reference_images_;
   GroundTruth truth_;
   std::vector<CalibrationSet> sets_;
 };
@@ -259,8 +285,9 @@ ExperimentResult RunExperiment(const ExperimentConfig& config, const ExperimentO
   if (options.out_dir.empty()) throw Error("ExperimentOptions::out_dir is required");
   ExperimentRunner runner(config, options);
   ExperimentResult result;
+  result.test_set = runner.test_set();
   result.rows = runner.Run();
-  result.files = WriteExperimentOutputs(config, result.rows, options.out_dir);
+  result.files = WriteExperimentOutputs(config, result.test_set, result.rows, options.out_dir);
   return result;
 }
 

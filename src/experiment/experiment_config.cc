@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <filesystem>
 #include <set>
 
@@ -77,9 +78,49 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.random_control = r.Get<bool>(doc, "random_control", "", c.random_control);
   c.random_seed = r.Get<uint64_t>(doc, "random_seed", "", c.random_seed);
   c.describe_batch = r.Get<int64_t>(doc, "describe_batch", "", c.describe_batch);
+  for (const auto& [key, range] : {std::pair{"test_queries", &c.test_queries},
+                                   std::pair{"test_references", &c.test_references}}) {
+    const std::string text = r.Get<std::string>(doc, key, "", "");
+    if (!text.empty()) *range = ParseIndexRange(text, r.where() + ": key '" + key + "'");
+  }
+  c.exclude_dark_below = r.Get<double>(doc, "exclude_dark_below", "", c.exclude_dark_below);
+  if (!(c.exclude_dark_below >= 0 && c.exclude_dark_below <= 255)) {
+    throw Error(r.where() + ": 'exclude_dark_below' must be a grey level in 0..255");
+  }
+  c.exclude_duplicates = r.Get<bool>(doc, "exclude_duplicates", "", c.exclude_duplicates);
+  const json headline = r.Get<json>(doc, "headline", "", json::object());
+  if (!headline.empty()) {
+    c.headline_filter_layer = r.Get<std::string>(headline, "filter_layer", "headline.", "", true);
+    c.headline_extraction_layer =
+        r.Get<std::string>(headline, "extraction_layer", "headline.", "", true);
+    r.RejectUnknown(headline, "headline.");
+    const auto& e = c.extraction_layers;
+    const auto& f = c.filter_layers;
+    if (std::find(e.begin(), e.end(), c.headline_extraction_layer) == e.end()) {
+      throw Error(r.where() + ": 'headline.extraction_layer' " + c.headline_extraction_layer +
+                  " is not one of 'extraction_layers'");
+    }
+    const bool same = c.headline_filter_layer == c.headline_extraction_layer;
+    if (same ? !c.same_layer : std::find(f.begin(), f.end(), c.headline_filter_layer) == f.end()) {
+      throw Error(r.where() + ": 'headline.filter_layer' " + c.headline_filter_layer +
+                  " is not one of 'filter_layers' (or the extraction layer with 'same_layer')");
+    }
+  }
   const json calibration = r.Get<json>(doc, "calibration", "", json::object(), true);
-  c.calibration_queries =
-      r.Get<std::vector<int64_t>>(calibration, "queries", "calibration.", {}, true);
+  // A list of indices, or a range "S:T:E" for the long lists of the Nordland protocol.
+  const json queries = r.Get<json>(calibration, "queries", "calibration.", json(), true);
+  if (queries.is_string()) {
+    c.calibration_queries =
+        Expand(ParseIndexRange(queries.get<std::string>(), r.where() + ": 'calibration.queries'"));
+  } else {
+    c.calibration_queries = r.Get<std::vector<int64_t>>(calibration, "queries", "calibration.", {});
+  }
+  const std::string negative_range =
+      r.Get<std::string>(calibration, "negative_range", "calibration.", "");
+  if (!negative_range.empty()) {
+    c.negative_range =
+        ParseIndexRange(negative_range, r.where() + ": 'calibration.negative_range'");
+  }
   // The defaults are ExperimentConfig's own, which are the library options' defaults.
   c.hard_offset = r.Get<int64_t>(calibration, "hard_offset", "calibration.", c.hard_offset);
   c.negatives = r.Get<int64_t>(calibration, "negatives", "calibration.", c.negatives);
@@ -87,10 +128,19 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.batch_size = r.Get<int64_t>(calibration, "batch_size", "calibration.", c.batch_size);
   c.cap = r.Get<double>(calibration, "cap", "calibration.", c.cap);
   c.vote = r.Get<double>(calibration, "vote", "calibration.", c.vote);
+  c.grid_sets = r.Get<int64_t>(calibration, "grid_sets", "calibration.", c.grid_sets);
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");
   if (c.calibration_queries.empty()) throw Error(r.where() + ": 'calibration.queries' is empty");
+  const auto num_sets = static_cast<int64_t>(c.calibration_queries.size());
+  if (c.grid_sets < 0 || c.grid_sets > num_sets) {
+    throw Error(r.where() + ": 'calibration.grid_sets' " + std::to_string(c.grid_sets) +
+                " is not in 0.." + std::to_string(num_sets) + " (0 = all)");
+  }
+  if (c.grid_sets != 0 && c.headline_filter_layer.empty()) {
+    throw Error(r.where() + ": 'calibration.grid_sets' needs a 'headline' pair (it gets all sets)");
+  }
   for (int64_t n : c.calibration_counts) {
     if (n < 1 || n > static_cast<int64_t>(c.calibration_queries.size())) {
       throw Error(r.where() + ": calibration count " + std::to_string(n) + " is not in 1.." +

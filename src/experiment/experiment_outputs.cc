@@ -29,6 +29,25 @@ std::string Number(const json& value) {
   return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
 }
 
+// "180 test queries (20 dropped: 17 dark, 3 duplicate) against 200 references".
+std::string DescribeTestSet(const ExperimentTestSet& t) {
+  std::string dropped;
+  if (!t.excluded_dark.empty() || !t.excluded_duplicate.empty()) {
+    dropped = fmt::format(" ({} dropped: {} dark, {} duplicate)",
+                          t.excluded_dark.size() + t.excluded_duplicate.size(),
+                          t.excluded_dark.size(), t.excluded_duplicate.size());
+  }
+  return fmt::format("{} test queries{} against {} references", t.queries.size(), dropped,
+                     t.references.size());
+}
+
+json TestSetJson(const ExperimentTestSet& t) {
+  return {{"queries", t.queries},
+          {"references", t.references},
+          {"excluded_dark", t.excluded_dark},
+          {"excluded_duplicate", t.excluded_duplicate}};
+}
+
 }  // namespace
 
 std::string SetCount(int64_t sets) { return fmt::format("{} set{}", sets, sets == 1 ? "" : "s"); }
@@ -75,15 +94,15 @@ std::string FileSafe(std::string name) {
 }
 
 std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
+                                                const ExperimentTestSet& test_set,
                                                 const std::vector<ExperimentRow>& rows,
                                                 const std::string& out_dir) {
   const std::filesystem::path dir(out_dir);
   std::string md = fmt::format(
-      "# {}\n\nreference {}, query {}, frame tolerance {}, window {}, test queries: all but the "
-      "{} calibration queries. Metrics as in docs/metrics.md.\n\n| extraction layer | "
-      "configuration | maps removed |",
+      "# {}\n\nreference {}, query {}, frame tolerance {}, window {}, {} calibration queries; "
+      "{}. Metrics as in docs/metrics.md.\n\n| extraction layer | configuration | maps removed |",
       config.name, config.reference_dir, config.query_dir, config.gt_tolerance, config.window,
-      config.calibration_queries.size());
+      config.calibration_queries.size(), DescribeTestSet(test_set));
   std::string csv = "extraction_layer,kind,filter_layer,maps_removed,calibration_sets";
   for (const auto& [key, header] : kColumns) {
     md += fmt::format(" {} |", header);
@@ -118,6 +137,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   WriteFileAtomically((dir / "results.json").string(), json{{"experiment", config.name},
                                                             {"config", config.config_path},
                                                             {"tool_version", ToolkitVersion()},
+                                                            {"test_set", TestSetJson(test_set)},
                                                             {"rows", all}}
                                                            .dump(2));
   std::vector<std::string> written = {"results.md", "results.csv", "results.json"};

@@ -17,6 +17,7 @@ std::string FileSafe(std::string name);
 
 // Writes the tables and charts into out_dir; returns the file names written (relative to out_dir).
 std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
+                                                const ExperimentTestSet& test_set,
                                                 const std::vector<ExperimentRow>& rows,
                                                 const std::string& out_dir);
 

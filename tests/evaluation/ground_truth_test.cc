@@ -72,6 +72,20 @@ TEST(GroundTruth, SelectKeepsTheListedQueriesInOrder) {
   EXPECT_THROW(truth.Select({10}), Error);
 }
 
+TEST(GroundTruth, SelectReferencesRenumbersAndDropsTheUnlisted) {
+  // References 3..6 of a 10 x 10 band with tolerance 1, listed out of order.
+  const auto truth = GroundTruth::FromFrameTolerance(10, 10, 1);
+  const auto subset = truth.SelectReferences({5, 3, 4, 6});
+  EXPECT_EQ(subset.num_references(), 4);
+  EXPECT_EQ(subset.num_queries(), 10);
+  EXPECT_THAT(MatchList(subset, 0), ElementsAre());         // its references 0, 1 are not listed
+  EXPECT_THAT(MatchList(subset, 2), ElementsAre(1));        // reference 3
+  EXPECT_THAT(MatchList(subset, 4), ElementsAre(0, 1, 2));  // references 5, 3, 4 -> sorted
+  EXPECT_THAT(MatchList(subset, 7), ElementsAre(3));        // reference 6
+  EXPECT_THAT(ErrorOf([&] { truth.SelectReferences({10}); }), HasSubstr("reference 10"));
+  EXPECT_THAT(ErrorOf([&] { truth.SelectReferences({2, 2}); }), HasSubstr("listed twice"));
+}
+
 TEST(GroundTruth, ShapeMismatchStatesBothShapes) {
   const auto truth = GroundTruth::FromFrameTolerance(4, 3, 0);
   EXPECT_NO_THROW(truth.CheckShape(4, 3, "--ground-truth gt.mat"));

@@ -169,6 +169,100 @@ TEST_F(ExperimentTest, SweepsAndChartsEveryExtractionLayer) {
   EXPECT_TRUE(fs::exists(tmp_ / "out" / "filters/relu1__relu1.json"));
 }
 
+// Test ranges, and the explicit dark and duplicate exclusions (never silent: they are listed).
+TEST_F(ExperimentTest, SelectsTheTestSetAndListsWhatItDrops) {
+  const cv::Mat black(30, 40, CV_8UC3, cv::Scalar::all(3));
+  cv::imwrite((tmp_ / "query" / "img12.png").string(), black);      // a dark query
+  cv::imwrite((tmp_ / "reference" / "img13.png").string(), black);  // a dark aligned reference
+  fs::copy_file(tmp_ / "reference" / "img4.png", tmp_ / "reference" / "img5.png",
+                fs::copy_options::overwrite_existing);  // references 4 and 5 are one file
+  WriteConfig(R"(, "test_queries": "3:15", "test_references": "1:15",
+                  "exclude_dark_below": 10, "exclude_duplicates": true)");
+  const ExperimentConfig config = ReadExperimentConfig(config_);
+  EXPECT_THROW(SelectExperimentTestSet(config, {}, {}), Error);  // 3:15 is past empty folders
+  // The calibration queries 6 and 10 lie in 3:15: an explicit range must avoid them.
+  try {
+    RunExperiment(config, Options());
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("'test_queries' includes calibration query 6"));
+  }
+  WriteConfig(R"(, "test_queries": "3:5", "test_references": "1:15",
+                  "exclude_dark_below": 10, "exclude_duplicates": true)");
+  std::vector<std::string> queries, references;
+  for (int i = 0; i < 16; ++i) {
+    queries.push_back((tmp_ / "query" / fmt::format("img{}.png", i)).string());
+    references.push_back((tmp_ / "reference" / fmt::format("img{}.png", i)).string());
+  }
+  ExperimentTestSet set =
+      SelectExperimentTestSet(ReadExperimentConfig(config_), queries, references);
+  EXPECT_THAT(set.queries, ::testing::ElementsAre(3));
+  EXPECT_THAT(set.excluded_duplicate, ::testing::ElementsAre(4, 5));
+  EXPECT_EQ(set.references.size(), 15u);
+  WriteConfig(R"(, "test_references": "1:15", "exclude_dark_below": 10)");
+  set = SelectExperimentTestSet(ReadExperimentConfig(config_), queries, references);
+  EXPECT_THAT(set.excluded_dark, ::testing::ElementsAre(12, 13));
+  EXPECT_THAT(set.queries, ::testing::ElementsAre(0, 1, 3, 4, 5, 7, 8, 9, 11, 14, 15));
+  // End to end: 11 test queries against references 1..15 (query 0's true references 0, 1 -> 1).
+  const ExperimentResult result = RunExperiment(ReadExperimentConfig(config_), Options());
+  EXPECT_EQ(result.rows[0].metrics.value("num_queries", 0), 11);
+  EXPECT_EQ(result.rows[0].metrics.value("num_references", 0), 15);
+  std::ifstream md(tmp_ / "out" / "results.md");
+  const std::string table((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(table, HasSubstr("11 test queries (2 dropped: 2 dark, 0 duplicate) against 15"));
+  // A dark calibration query is an error naming the file.
+  cv::imwrite((tmp_ / "query" / "img6.png").string(), black);
+  try {
+    RunExperiment(ReadExperimentConfig(config_), Options());
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("calibration query 6 uses"));
+    EXPECT_THAT(e.what(), HasSubstr("img6.png"));
+  }
+}
+
+// The headline pair gets all sets and the sweep; the rest of the grid the first grid_sets.
+TEST_F(ExperimentTest, HeadlinePairGetsAllSetsTheGridTheFirstOnes) {
+  WriteConfig(R"(, "extraction_layers": ["relu1", "relu2"], "random_control": false,
+                  "headline": {"filter_layer": "relu1", "extraction_layer": "relu2"},
+                  "calibration": {"queries": [2, 6, 10], "hard_offset": 3, "negatives": 2,
+                                  "batch_size": 2, "grid_sets": 1})");
+  ExperimentOptions options = Options();
+  std::vector<std::string> started;
+  options.calibration_started = [&](const CalibrationStart& s) {
+    started.push_back(s.filter_layer + " -> " + s.extract_layer + " " + std::to_string(s.sets));
+  };
+  const ExperimentResult result = RunExperiment(ReadExperimentConfig(config_), options);
+  EXPECT_THAT(started,
+              ::testing::ElementsAre("relu1 -> relu1 1", "relu2 -> relu2 1", "relu1 -> relu2 3"));
+  std::vector<std::string> rows;
+  for (const auto& r : result.rows) {
+    rows.push_back(fmt::format("{} {} {} {}", r.extraction_layer, ToString(r.kind), r.filter_layer,
+                               r.calibration_sets));
+  }
+  EXPECT_THAT(rows, ::testing::ElementsAre("relu1 none  0", "relu1 same-layer relu1 1",
+                                           "relu2 none  0", "relu2 same-layer relu2 1",
+                                           "relu2 early relu1 3", "relu2 calibration-count relu1 1",
+                                           "relu2 calibration-count relu1 3"));
+  const auto headline = [&](const std::string& extra) {
+    WriteConfig(extra);
+    try {
+      ReadExperimentConfig(config_);
+      return std::string("no error");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+  };
+  EXPECT_THAT(headline(R"(, "headline": {"filter_layer": "relu1", "extraction_layer": "conv9"})"),
+              HasSubstr("'headline.extraction_layer' conv9"));
+  EXPECT_THAT(headline(R"(, "headline": {"filter_layer": "relu1"})"),
+              HasSubstr("'headline.extraction_layer' is required"));
+  EXPECT_THAT(headline(R"(, "calibration": {"queries": [2], "grid_sets": 1})"),
+              HasSubstr("needs a 'headline' pair"));
+  EXPECT_THAT(headline(R"(, "test_queries": "5:2")"), HasSubstr("'test_queries'"));
+  EXPECT_THAT(headline(R"(, "exclude_dark_below": 300)"), HasSubstr("'exclude_dark_below'"));
+}
+
 TEST(ExperimentChartTest, DrawsGroupsAndMissingValues) {
   testing::TempDir tmp;
   const BarChart chart{

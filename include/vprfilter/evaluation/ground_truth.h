@@ -41,6 +41,10 @@ class GroundTruth {
   // The relation restricted to the listed queries, in that order (query i of the result is query
   // query_indices[i] of this one). Error for an index outside 0..num_queries-1.
   GroundTruth Select(const std::vector<int64_t>& query_indices) const;
+  // The relation restricted to the listed references, renumbered in that order (reference i of
+  // the result is reference reference_indices[i] of this one); true references not listed are
+  // dropped. Error for an index outside 0..num_references-1 or listed twice.
+  GroundTruth SelectReferences(const std::vector<int64_t>& reference_indices) const;
 
   // "4151 references x 4151 queries".
   std::string ShapeString() const;

@@ -2,6 +2,7 @@
 
 #include <cstddef>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,11 @@ struct ExperimentConfig {
   int64_t gt_tolerance = 0;                  // "gt_tolerance": frame-aligned ground truth
   int64_t window = -1;                       // "window": quality window (default: the tolerance)
   std::vector<int64_t> calibration_queries;  // "calibration.queries" (excluded from the test)
+  // "calibration.grid_sets": the first n calibration sets calibrate every pair except the
+  // headline pair, which uses all of them (0 = all sets for every pair).
+  int64_t grid_sets = 0;
+  // "calibration.negative_range": reference frames the random negatives come from (default all).
+  std::optional<IndexRange> negative_range;
   // "calibration.*": defaults of the library's calibration options.
   int64_t hard_offset = CalibrationSetOptions{}.hard_offset;
   int64_t negatives = CalibrationSetOptions{}.random_negatives;
@@ -38,6 +44,19 @@ struct ExperimentConfig {
   bool random_control = true;                  // "random_control": a random filter per early one
   uint64_t random_seed = 1;                    // "random_seed"
   int64_t describe_batch = DescribeOptions{}.batch_size;  // "describe_batch"
+  // "headline": {"filter_layer", "extraction_layer"}: the pair calibrated on all sets and swept
+  // by `calibration_counts` (empty: every pair uses all sets, the sweep runs per extraction layer).
+  std::string headline_filter_layer, headline_extraction_layer;
+  // The test set (docs/experiment.md, "Test set"). "test_queries" / "test_references": index
+  // ranges "S:T:E" of the query and reference folders (absent: every query but the calibration
+  // queries, every reference); the test queries must not include a calibration query.
+  std::optional<IndexRange> test_queries, test_references;
+  // "exclude_dark_below": drop test queries whose image or frame-aligned reference has a mean grey
+  // level (0..255) below this (0 = keep all); a dark calibration query or reference is an error.
+  double exclude_dark_below = 0;
+  // "exclude_duplicates": drop test queries whose file or frame-aligned reference file is
+  // byte-identical to another frame of its traverse (such frames name no single place).
+  bool exclude_duplicates = false;
 };
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
@@ -96,7 +115,23 @@ struct ExperimentOptions {
   std::function<void(const ExperimentRow&)> row_done;  // a row is measured (rows in order)
 };
 
+// The frames the grid is tested on, and why candidates were dropped (indices into the folders).
+struct ExperimentTestSet {
+  std::vector<int64_t> queries;             // ascending
+  std::vector<int64_t> references;          // the test database, ascending
+  std::vector<int64_t> excluded_dark;       // candidate test queries dropped by exclude_dark_below
+  std::vector<int64_t> excluded_duplicate;  // ... by exclude_duplicates (and not dark)
+};
+
+// The test set `config` selects from folders of `num_queries` and `num_references` images with
+// these files (the mean grey levels and contents are read only when an exclusion asks for them).
+// Errors name the config key.
+ExperimentTestSet SelectExperimentTestSet(const ExperimentConfig& config,
+                                          const std::vector<std::string>& query_images,
+                                          const std::vector<std::string>& reference_images);
+
 struct ExperimentResult {
+  ExperimentTestSet test_set;
   std::vector<ExperimentRow> rows;  // per extraction layer: grid rows, then its sweep
   std::vector<std::string> files;   // tables and charts written, relative to out_dir
 };
