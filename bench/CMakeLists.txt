@@ -30,3 +30,7 @@ target_compile_options(localize_bench PRIVATE ${VPRFILTER_WARNINGS})
 add_executable(describer_call_bench describer_call_bench.cc)
 target_link_libraries(describer_call_bench PRIVATE vprfilter_bench_support)
 target_compile_options(describer_call_bench PRIVATE ${VPRFILTER_WARNINGS})
+
+add_executable(sequence_bench sequence_bench.cc)
+target_link_libraries(sequence_bench PRIVATE vprfilter)
+target_compile_options(sequence_bench PRIVATE ${VPRFILTER_WARNINGS})

@@ -16,6 +16,8 @@ target_sources(vprfilter_cli PRIVATE vprfilter/command_random_filter.cc
                                      vprfilter/command_import_filter.cc)
 # Matching and evaluation: shared ground-truth flags and output files.
 target_sources(vprfilter_cli PRIVATE vprfilter/command_match.cc vprfilter/ground_truth_options.cc)
+# Sequence matching (SeqSLAM) and its flags, shared with match and localize.
+target_sources(vprfilter_cli PRIVATE vprfilter/command_sequence.cc vprfilter/sequence_options.cc)
 # Online use of a calibrated filter: place databases and localisation of frames or a video. Only
 # the CLI reads video, so only it links OpenCV's videoio.
 find_package(OpenCVModules REQUIRED COMPONENTS videoio)

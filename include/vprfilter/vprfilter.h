@@ -6,6 +6,7 @@
 //   PlaceDatabase  reference descriptors with names; exact search; save/load
 //   Localizer      Describer + PlaceDatabase: online localisation of single frames
 //   RunMatchPipeline, CalibrateFilter, Evaluate: the batch jobs of the CLI
+//   MatchSequences, SequenceMatcher: sequence matching (SeqSLAM) on any distance matrix
 // The method is in docs/method.md, the file formats in docs/formats.md.
 
 #include "vprfilter/calibration/calibrated_filter.h"
@@ -22,3 +23,5 @@
 #include "vprfilter/facade/match_pipeline.h"
 #include "vprfilter/facade/place_database.h"
 #include "vprfilter/filtering/feature_map_filter.h"
+#include "vprfilter/sequence/seqslam.h"
+#include "vprfilter/sequence/sequence_matcher.h"

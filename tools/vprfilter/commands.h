@@ -17,5 +17,6 @@ void RegisterRandomFilter(CLI::App& app);
 void RegisterImportFilter(CLI::App& app);
 void RegisterBuildDatabase(CLI::App& app);
 void RegisterLocalize(CLI::App& app);
+void RegisterSequence(CLI::App& app);
 
 }  // namespace vprfilter::cli

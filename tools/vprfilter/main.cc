@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   vprfilter::cli::RegisterExperiment(app);
   vprfilter::cli::RegisterEvaluate(app);
   vprfilter::cli::RegisterMatch(app);
+  vprfilter::cli::RegisterSequence(app);
   vprfilter::cli::RegisterRandomFilter(app);
   vprfilter::cli::RegisterImportFilter(app);
   vprfilter::cli::RegisterBuildDatabase(app);

@@ -1,0 +1,1 @@
+target_sources(vprfilter PRIVATE seqslam.cc sequence_matcher.cc trajectory_search.cc)

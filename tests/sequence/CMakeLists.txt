@@ -1,0 +1,2 @@
+vprfilter_add_test(sequence/seqslam_test)
+vprfilter_add_test(sequence/sequence_matcher_test)
