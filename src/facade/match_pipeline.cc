@@ -1,6 +1,7 @@
 #include "vprfilter/facade/match_pipeline.h"
 
 #include <filesystem>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -48,7 +49,22 @@ void MatchPipelineOptions::Check() const {
   }
   if (!queries.empty()) ParseIndexRange(queries, "MatchPipelineOptions::queries");
   ground_truth.Check();
-  describer.Check();
+  if (descriptor == DescriptorKind::kCnn) {
+    describer.Check();
+    return;
+  }
+  pixels.Check();
+  const char* given = !describer.model.model.empty() ? "DescriberOptions::model.model"
+                      : !describer.layer.empty()     ? "DescriberOptions::layer"
+                      : !describer.filter_path.empty() || describer.filter
+                          ? "DescriberOptions::filter_path"
+                          : nullptr;
+  if (given != nullptr) {
+    throw Error(
+        fmt::format("MatchPipelineOptions::descriptor {} uses no model, layer or filter, "
+                    "but {} is given",
+                    ToString(descriptor), given));
+  }
 }
 
 EvaluatedMatches MatchAndEvaluate(const PlaceDatabase& database, const Tensor& queries,
@@ -81,18 +97,22 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
                                      static_cast<int64_t>(all_queries.size()), result.query_indices,
                                      o.warning);
   }
-  const Describer describer(o.describer);
+  const bool pixels = o.descriptor == DescriptorKind::kSeqSlamPixels;
+  std::optional<Describer> describer;
+  if (!pixels) describer.emplace(o.describer);
   if (std::filesystem::exists(o.out_dir) && !std::filesystem::is_directory(o.out_dir)) {
     throw Error("MatchPipelineOptions::out_dir " + o.out_dir + ": exists and is not a directory");
   }
 
   const auto describe = [&](const std::vector<std::string>& images, const std::string& stage) {
-    return describer.DescribeFiles(images, [&](size_t done) {
+    const auto progress = [&](size_t done) {
       if (o.progress) o.progress(stage, done, images.size());
-    });
+    };
+    if (pixels) return DescribePixelFiles(images, o.pixels, progress, o.describer.num_threads);
+    return describer->DescribeFiles(images, progress);
   };
   // Not saved, so it needs no identity (which would hash the model files).
-  PlaceDatabase database(describer.dim());
+  PlaceDatabase database(pixels ? PixelDescriptorLength(o.pixels) : describer->dim());
   database.Add(describe(result.reference_images, "describe references"), result.reference_images);
   const Tensor queries = describe(result.query_images, "describe queries");
 
@@ -101,6 +121,7 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   match.top_n = std::max<int64_t>(o.top, 20);
   match.window = o.window ? *o.window : DefaultQualityWindow(o.ground_truth);
   match.keep_distances = !o.top_only;
+  match.distance = DistanceFor(o.descriptor);
   if (!o.top_only && queries.dim(0) * database.size() > kLargeMatrix) {
     Warn(o.warning, fmt::format("keeping the {} x {} distance matrix for distances.npy; top-only "
                                 "matching would hold one block of {} references at a time",
@@ -118,14 +139,21 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   WriteMatchesCsv((dir / "matches.csv").string(), result.matches.matches, result.query_indices,
                   truth ? &*truth : nullptr, o.top);
   nlohmann::json protocol = {{"ground_truth", o.ground_truth.ToJson()},
+                             {"descriptor", ToString(o.descriptor)},
+                             {"distance", ToString(match.distance)},
                              {"window", match.window},
                              {"queries", o.queries.empty() ? "all" : o.queries},
                              {"query_indices", result.query_indices}};
-  protocol["sources"] = {{"reference", o.reference_dir},
-                         {"query", o.query_dir},
-                         {"layer", o.describer.layer},
-                         {"model", describer.model_name()},
-                         {"model_files", describer.model_files()}};
+  protocol["sources"] = {{"reference", o.reference_dir}, {"query", o.query_dir}};
+  if (pixels) {
+    protocol["pixels"] = {{"width", o.pixels.width},
+                          {"height", o.pixels.height},
+                          {"patch_size", o.pixels.patch_size}};
+  } else {
+    protocol["sources"]["layer"] = o.describer.layer;
+    protocol["sources"]["model"] = describer->model_name();
+    protocol["sources"]["model_files"] = describer->model_files();
+  }
   protocol["filter"] = o.describer.filter_path.empty() ? nlohmann::json(nullptr)
                                                        : nlohmann::json(o.describer.filter_path);
   if (truth) {
@@ -133,8 +161,8 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
     WriteEvaluationFiles(o.out_dir, result.summary, *result.evaluation);
     if (o.report) {
       ReportInputs inputs;
-      inputs.title = "vprfilter match: " + o.query_dir + " against " + o.reference_dir + " at " +
-                     o.describer.layer;
+      inputs.title = "vprfilter match: " + o.query_dir + " against " + o.reference_dir +
+                     (pixels ? " with " + o.pixels.Describe() : " at " + o.describer.layer);
       inputs.summary = result.summary;
       inputs.metrics = &*result.evaluation;
       inputs.distances = o.top_only ? nullptr : &result.matches.distances;

@@ -84,6 +84,7 @@ PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_querie
   match.top_n = options.k;
   match.window = options.window;
   match.block_size = options.block_size;
+  match.distance = options.distance;
   const TopMatchResult matches = Match(q, match);
   PlaceSearchResult result;
   result.num_queries = num_queries;

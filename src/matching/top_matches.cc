@@ -53,7 +53,14 @@ ReferenceNorms ComputeReferenceNorms(const Tensor& references) {
 
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
                                  const TopMatchOptions& options) {
-  return BlockedTopMatches(queries, references, ComputeReferenceNorms(references), options);
+  // SAD needs no norms: an empty set of the right size.
+  ReferenceNorms norms;
+  if (options.distance == DistanceKind::kCosine) {
+    norms = ComputeReferenceNorms(references);
+  } else if (references.rank() == 2) {
+    norms.inverse.assign(references.dim(0), 0.0f);
+  }
+  return BlockedTopMatches(queries, references, norms, options);
 }
 
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
@@ -76,13 +83,15 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
   if (nr == 0 && nq > 0) throw Error("matching: there are no references");
 
   TopMatchResult result;
-  const std::vector<float> inv_q = InverseRowNorms(queries, result.zero_norm_count);
+  const bool cosine = options.distance == DistanceKind::kCosine;
+  const std::vector<float> inv_q =
+      cosine ? InverseRowNorms(queries, result.zero_norm_count) : std::vector<float>();
   if (static_cast<int64_t>(norms.inverse.size()) != nr) {
     throw Error("matching: " + std::to_string(norms.inverse.size()) + " reference norms for " +
                 std::to_string(nr) + " references");
   }
   const std::vector<float>& inv_r = norms.inverse;
-  result.zero_norm_count += norms.zero_norm_count;
+  if (cosine) result.zero_norm_count += norms.zero_norm_count;
   const int64_t keep = std::min(nr, std::max(options.top_n, 2 * options.window + 2));
   const int64_t block = std::min(options.block_size, std::max<int64_t>(nr, 1));
   if (options.keep_distances) result.distances = Tensor({nq, nr});
@@ -95,8 +104,12 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
     // Either straight into the full matrix (leading dimension R) or into the reused block.
     float* out = options.keep_distances ? result.distances.data() + start : scratch.data();
     const int64_t ld = options.keep_distances ? nr : block;
-    if (nq > 0 && dnnl_sgemm('N', 'T', nq, cols, d, 1.0f, queries.data(), d,
-                             references.data() + start * d, d, 0.0f, out, ld) != dnnl_success) {
+    if (!cosine) {
+      if (nq > 0)
+        SadDistanceBlock(queries.data(), nq, references.data() + start * d, cols, d, out, ld);
+    } else if (nq > 0 &&
+               dnnl_sgemm('N', 'T', nq, cols, d, 1.0f, queries.data(), d,
+                          references.data() + start * d, d, 0.0f, out, ld) != dnnl_success) {
       throw Error("matrix product for the cosine distances failed");
     }
     int64_t bad = -1;  // first non-finite entry (query * R + reference), checked after the loop
@@ -105,7 +118,7 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references
       float* row = out + q * ld;
       QueryState& s = states[q];
       for (int64_t j = 0; j < cols; ++j) {
-        const float dist = 1.0f - row[j] * inv_q[q] * inv_r[start + j];
+        const float dist = cosine ? 1.0f - row[j] * inv_q[q] * inv_r[start + j] : row[j];
         row[j] = dist;
         if (!std::isfinite(dist)) {
 #pragma omp critical(vprfilter_top_matches_bad)

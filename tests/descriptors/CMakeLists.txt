@@ -1,2 +1,3 @@
 vprfilter_add_test(descriptors/descriptor_test)
 vprfilter_add_test(descriptors/descriptor_cache_test)
+vprfilter_add_test(descriptors/pixel_descriptor_test)

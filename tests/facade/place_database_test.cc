@@ -12,6 +12,7 @@
 #include "vprfilter/core/error.h"
 #include "vprfilter/evaluation/place_matching.h"
 #include "vprfilter/matching/cosine_distance.h"
+#include "vprfilter/matching/distance.h"
 
 namespace vprfilter {
 namespace {
@@ -88,6 +89,25 @@ TEST(PlaceDatabaseTest, MatchKeepsTheFullMatrixWhenAsked) {
   ASSERT_EQ(r.distances.shape(), expected.shape());
   for (int64_t i = 0; i < expected.size(); ++i) {
     EXPECT_NEAR(r.distances.data()[i], expected.data()[i], 1e-6);
+  }
+}
+
+// seqslam-pixels databases are searched by SAD (PlaceSearchOptions::distance).
+TEST(PlaceDatabaseTest, SadSearch) {
+  const Tensor references = testing::RandomMatrix(40, 12, 8),
+               queries = testing::RandomMatrix(3, 12, 9);
+  PlaceDatabase db(12);
+  db.Add(references);
+  PlaceSearchOptions o;
+  o.k = 4;
+  o.distance = DistanceKind::kSad;
+  const PlaceSearchResult r = db.Search(queries.data(), 3, o);
+  const std::vector<QueryMatch> expected =
+      MatchPlaces(SadDistances(queries, references), o.window, 4);
+  for (int64_t q = 0; q < 3; ++q) {
+    EXPECT_EQ(std::vector<int64_t>(r.indices.begin() + q * 4, r.indices.begin() + q * 4 + 4),
+              expected[q].top);
+    EXPECT_DOUBLE_EQ(r.quality[q], expected[q].quality);
   }
 }
 

@@ -1,2 +1,3 @@
 vprfilter_add_test(matching/cosine_distance_test)
 vprfilter_add_test(matching/top_matches_test)
+vprfilter_add_test(matching/distance_test)

@@ -12,6 +12,9 @@
 
 #include "test_support.h"
 #include "vprfilter/core/npy.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
+#include "vprfilter/matching/distance.h"
+#include "vprfilter/preprocessing/image_folder.h"
 
 namespace vprfilter {
 namespace {
@@ -214,6 +217,82 @@ TEST_F(MatchEvaluateTest, BadFlagsFailAndWriteNothing) {
                 r.output.find("--") != std::string::npos)
         << args << "\n"
         << r.output;
+    ExpectNoOutput();
+  }
+}
+
+// --descriptor seqslam-pixels: no model; SAD distances of the library's pixel descriptors, the
+// same metrics from describe + evaluate --distance sad, and the protocol names both.
+TEST_F(MatchEvaluateTest, SeqSlamPixelsNeedNoModelAndUseSad) {
+  const std::string folders = " --reference " + (tmp_ / "ref").string() + " --query " +
+                              (tmp_ / "query").string() + " --quiet ";
+  const Result r = RunCli("match --descriptor seqslam-pixels" + folders +
+                          "--gt-tolerance 1 --out " + out_.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const Tensor refs = DescribePixelFiles(ListImages((tmp_ / "ref").string()), {});
+  const Tensor queries = DescribePixelFiles(ListImages((tmp_ / "query").string()), {});
+  EXPECT_EQ(refs.shape(), (Shape{kImages, 64 * 32}));
+  EXPECT_EQ(ReadNpy((out_ / "distances.npy").string()).values(),
+            SadDistances(queries, refs).values());
+  const nlohmann::json summary = ReadJson(out_ / "summary.json");
+  EXPECT_EQ(summary["protocol"]["descriptor"], "seqslam-pixels");
+  EXPECT_EQ(summary["protocol"]["distance"], "sad");
+  EXPECT_EQ(summary["protocol"]["pixels"],
+            nlohmann::json({{"width", 64}, {"height", 32}, {"patch_size", 8}}));
+  EXPECT_EQ(summary["recall_at_1"], 1.0);  // queries are their references plus a little noise
+
+  const std::string q = (tmp_ / "q.npy").string(), ref = (tmp_ / "r.npy").string();
+  for (const auto& [folder, file] : {std::pair{"query", q}, std::pair{"ref", ref}}) {
+    const Result d = RunCli("describe --descriptor seqslam-pixels --images " +
+                            (tmp_ / folder).string() + " --out " + file + " --quiet");
+    ASSERT_EQ(d.exit_code, 0) << d.output;
+  }
+  EXPECT_EQ(ReadNpy(ref).values(), refs.values());
+  const fs::path b = tmp_ / "b";
+  const Result e = RunCli("evaluate --query-desc " + q + " --reference-desc " + ref +
+                          " --distance sad --gt-tolerance 1 --out " + b.string());
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  const nlohmann::json sb = ReadJson(b / "summary.json");
+  EXPECT_EQ(sb["protocol"]["distance"], "sad");
+  for (const char* key : kMetricKeys) EXPECT_EQ(sb[key], summary[key]) << key;
+
+  // Smaller pixels and patches are options; the default descriptor stays the CNN one.
+  const Result small = RunCli("match --descriptor seqslam-pixels --pixel-size 16x8 --patch-size 4" +
+                              folders + "--out " + (tmp_ / "small").string());
+  ASSERT_EQ(small.exit_code, 0) << small.output;
+  EXPECT_EQ(ReadJson(tmp_ / "small" / "summary.json")["protocol"]["pixels"]["patch_size"], 4);
+  fs::remove_all(out_);
+  ASSERT_EQ(RunCli(Match("--gt-tolerance 1")).exit_code, 0);
+  const nlohmann::json cnn = ReadJson(out_ / "summary.json");
+  EXPECT_EQ(cnn["protocol"]["descriptor"], "cnn");
+  EXPECT_EQ(cnn["protocol"]["distance"], "cosine");
+}
+
+TEST_F(MatchEvaluateTest, SeqSlamPixelsBadFlags) {
+  const std::string folders = " --reference " + (tmp_ / "ref").string() + " --query " +
+                              (tmp_ / "query").string() + " --out " + out_.string();
+  const std::string model = " --model " + prototxt_ + " --weights " + weights_;
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"match --descriptor seqslam-pixels" + model + folders,
+            "--descriptor seqslam-pixels uses no model, layer or filter, but --model is given"},
+           {"match --descriptor seqslam-pixels --layer relu2" + folders, "but --layer is given"},
+           {"match" + folders, "--model (the model file) is required"},
+           {"match" + model + folders, "--layer (the extraction layer) is required"},
+           {"match --patch-size 4" + model + " --layer relu2" + folders,
+            "--pixel-size and --patch-size need --descriptor seqslam-pixels"},
+           {"match --descriptor seqslam-pixels --patch-size 1" + folders,
+            "--patch-size must be >= 2, got 1"},
+           {"match --descriptor seqslam-pixels --pixel-size 64" + folders,
+            "--pixel-size 64: expected WxH"},
+           {"match --descriptor sift" + folders, "--descriptor"},
+           {"evaluate --distances " + (tmp_ / "d.npy").string() +
+                " --distance sad --gt-tolerance 0 --out " + out_.string(),
+            "--distance applies to --query-desc and --reference-desc"},
+       }) {
+    WriteNpy((tmp_ / "d.npy").string(), Tensor({3, 4}, 0.5f));
+    const Result r = RunCli(args);
+    EXPECT_NE(r.exit_code, 0) << args;
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << "\n" << r.output;
     ExpectNoOutput();
   }
 }

@@ -1,5 +1,5 @@
 // vprfilter describe: a folder of images -> one .npy of descriptors (method.md §2), through the
-// library's Describer.
+// library's Describer, or SeqSLAM's raw-pixel descriptors (--descriptor seqslam-pixels).
 
 #include <fmt/format.h>
 
@@ -9,6 +9,7 @@
 #include "progress_output.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/preprocessing/image_folder.h"
 
@@ -17,6 +18,7 @@ namespace {
 
 struct DescribeFlags {
   DescriberFlags describer;
+  PixelFlags pixels;
   std::string images, out;
   bool quiet = false;
 };
@@ -26,10 +28,22 @@ void RunDescribe(const DescribeFlags& f) {
     throw Error("--out " + f.out + ": expected a .npy file name");
   }
   const std::vector<std::string> images = ListImages(f.images);
-  const Describer describer(f.describer.ToOptions());
-  ProgressReporter progress("describe " + describer.layer(), images.size(), f.quiet);
-  const Tensor descriptors =
-      describer.DescribeFiles(images, [&](size_t done) { progress.Update(done); });
+  Tensor descriptors;
+  if (f.pixels.Kind() == DescriptorKind::kSeqSlamPixels) {
+    const PixelDescriptorOptions pixels = f.pixels.ToOptions();
+    const DescriberOptions& unused = f.describer.options;
+    if (!f.describer.model.model.empty() || !unused.layer.empty() || !unused.filter_path.empty()) {
+      throw Error("--descriptor seqslam-pixels uses no --model, --layer or --filter");
+    }
+    ProgressReporter progress("describe " + pixels.Describe(), images.size(), f.quiet);
+    descriptors = DescribePixelFiles(
+        images, pixels, [&](size_t done) { progress.Update(done); }, f.describer.model.threads);
+  } else {
+    f.pixels.ToOptions();  // --pixel-size / --patch-size without seqslam-pixels: an error
+    const Describer describer(f.describer.ToOptions());
+    ProgressReporter progress("describe " + describer.layer(), images.size(), f.quiet);
+    descriptors = describer.DescribeFiles(images, [&](size_t done) { progress.Update(done); });
+  }
   WriteNpy(f.out, descriptors);
   if (!f.quiet) {
     fmt::print(stderr, "wrote {} descriptors of length {} to {}\n", descriptors.dim(0),
@@ -43,7 +57,9 @@ void RegisterDescribe(CLI::App& app) {
   auto* command = app.add_subcommand(
       "describe", "Describe the images of a folder at one layer (method.md §2) into a .npy");
   auto f = std::make_shared<DescribeFlags>();
-  AddDescriberFlags(*command, f->describer);
+  // Neither --model nor --layer for --descriptor seqslam-pixels; the library names what is missing.
+  AddDescriberFlags(*command, f->describer, false, false);
+  AddPixelFlags(*command, f->pixels);
   command
       ->add_option("--images", f->images,
                    "Folder of .jpg/.jpeg/.png/.bmp images, taken in natural sort order")

@@ -16,6 +16,7 @@ namespace {
 
 struct EvaluateFlags {
   std::string distances, query_desc, reference_desc, out;
+  std::string distance;  // empty: cosine
   GroundTruthFlags truth;
 };
 
@@ -44,6 +45,11 @@ void RunEvaluate(const EvaluateFlags& f) {
   }
   f.truth.Validate();
   const int64_t window = f.truth.Window();
+  if (from_distances && !f.distance.empty()) {
+    throw Error("--distance applies to --query-desc and --reference-desc, not to --distances");
+  }
+  const DistanceKind distance =
+      f.distance.empty() ? TopMatchOptions{}.distance : DistanceKindFromString(f.distance);
 
   // Recall@20 needs the 20 nearest references of each query.
   constexpr int64_t kTop = 20;
@@ -74,6 +80,7 @@ void RunEvaluate(const EvaluateFlags& f) {
     TopMatchOptions options;
     options.top_n = kTop;
     options.window = window;
+    options.distance = distance;
     // Blocked, so evaluating against 100,000 references never holds the full matrix.
     TopMatchResult result = BlockedTopMatches(SelectRows(queries, indices), references, options);
     if (result.zero_norm_count > 0) {
@@ -83,9 +90,12 @@ void RunEvaluate(const EvaluateFlags& f) {
     matches = std::move(result.matches);
     sources = {{"query_descriptors", f.query_desc}, {"reference_descriptors", f.reference_desc}};
   }
+  // A distance matrix is evaluated as given: its distance is whatever produced it.
+  const std::string distance_name = from_distances ? "given" : ToString(distance);
   const EvaluationReport report = Evaluate(matches, *truth);
   nlohmann::json protocol = f.truth.ProtocolJson(indices);
   protocol["sources"] = sources;
+  protocol["distance"] = distance_name;
   protocol["filter"] = nullptr;  // descriptors are evaluated as given
   fmt::print("{}", FormatMetrics(report));
   if (!f.out.empty()) {
@@ -106,6 +116,12 @@ void RegisterEvaluate(CLI::App& app) {
                       "Distance matrix .npy, queries x references (as `match` writes it)");
   command->add_option("--query-desc", f->query_desc, "Query descriptors .npy (Q x D)");
   command->add_option("--reference-desc", f->reference_desc, "Reference descriptors .npy (R x D)");
+  command
+      ->add_option("--distance", f->distance,
+                   "Distance of the descriptor files: cosine (CNN descriptors) or sad "
+                   "(seqslam-pixels; docs/seqslam_pixels.md)")
+      ->check(CLI::IsMember({ToString(DistanceKind::kCosine), ToString(DistanceKind::kSad)}))
+      ->default_str(ToString(TopMatchOptions{}.distance));
   AddGroundTruthFlags(*command, f->truth);
   command->add_option("--out", f->out,
                       "Output folder: summary.json, pr_paper.csv, pr_standard.csv (default: "

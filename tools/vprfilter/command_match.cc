@@ -21,6 +21,7 @@ namespace {
 
 struct MatchFlags {
   DescriberFlags describer;
+  PixelFlags pixels;
   GroundTruthFlags truth;
   MatchPipelineOptions options;  // folders, out, top, top_only, report bound directly
   bool quiet = false;
@@ -29,6 +30,8 @@ struct MatchFlags {
 void RunMatch(const MatchFlags& f) {
   f.truth.Validate();
   MatchPipelineOptions o = f.options;
+  o.descriptor = f.pixels.Kind();
+  o.pixels = f.pixels.ToOptions();
   o.describer = f.describer.ToOptions();
   o.ground_truth = f.truth.ToSource();
   o.window = f.truth.Window();
@@ -56,7 +59,10 @@ void RegisterMatch(CLI::App& app) {
       "Describe a reference and a query folder, match each query (docs/method.md §6) and "
       "evaluate with a ground truth (docs/method.md §7)");
   auto f = std::make_shared<MatchFlags>();
-  AddDescriberFlags(*command, f->describer);
+  // Neither --model nor --layer for --descriptor seqslam-pixels; the library names what is missing.
+  AddDescriberFlags(*command, f->describer, false, false);
+  AddPixelFlags(*command, f->pixels);
+  BindFlag(*command, "--descriptor", "MatchPipelineOptions::descriptor");
   command
       ->add_option("--reference", f->options.reference_dir,
                    "Reference image folder (natural sort order)")

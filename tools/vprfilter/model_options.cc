@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <sstream>
 
+#include <fmt/format.h>
+
 #include "option_binding.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/filtering/feature_map_filter.h"
@@ -33,12 +35,15 @@ std::vector<float> ParseFloats(const std::string& text, const std::string& flag,
 
 }  // namespace
 
-void AddModelFlags(CLI::App& command, ModelFlags& flags) {
-  command
-      .add_option("--model", flags.model,
-                  "Model card (.json, see models/), ONNX model (.onnx) or Caffe "
-                  "deploy.prototxt")
-      ->required();
+void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
+  auto* model = command.add_option("--model", flags.model,
+                                   "Model card (.json, see models/), ONNX model (.onnx) or Caffe "
+                                   "deploy.prototxt");
+  if (model_required) {
+    model->required();
+  } else {
+    model->description(model->get_description() + " (required for --descriptor cnn)");
+  }
   command.add_option("--weights", flags.weights,
                      "Caffe .caffemodel (for a .prototxt, or to override a card's weights)");
   command.add_option("--size", flags.size, "Network input size WxH (default: from the model)");
@@ -57,11 +62,16 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags) {
                      "Threads for the forward pass (default: all cores)");
 }
 
-void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required) {
-  AddModelFlags(command, flags.model);
+void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required,
+                       bool model_required) {
+  AddModelFlags(command, flags.model, model_required);
   auto* layer = command.add_option("--layer", flags.options.layer,
                                    "Extraction layer name (see `vprfilter info`)");
-  if (layer_required) layer->required();
+  if (layer_required) {
+    layer->required();
+  } else if (!model_required) {
+    layer->description(layer->get_description() + " (required for --descriptor cnn)");
+  }
   command.add_option("--filter", flags.options.filter_path,
                      "Feature-map filter JSON applied while describing");
   command.add_flag("--force", flags.options.force,
@@ -71,6 +81,50 @@ void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_requ
   command.add_option("--cache-dir", flags.cache_dir,
                      "Descriptor cache folder (default ${XDG_CACHE_HOME:-$HOME/.cache}/vprfilter)");
   command.add_flag("--no-cache", flags.no_cache, "Neither read nor write the descriptor cache");
+}
+
+void AddPixelFlags(CLI::App& command, PixelFlags& flags) {
+  const PixelDescriptorOptions defaults;
+  command
+      .add_option("--descriptor", flags.descriptor,
+                  "cnn: the --layer descriptor of --model (cosine distance); seqslam-pixels: "
+                  "SeqSLAM's patch-normalised pixels (SAD; no model, see docs/seqslam_pixels.md)")
+      ->check(
+          CLI::IsMember({ToString(DescriptorKind::kCnn), ToString(DescriptorKind::kSeqSlamPixels)}))
+      ->capture_default_str();
+  command
+      .add_option("--pixel-size", flags.size,
+                  "seqslam-pixels: downsampled size WxH (MATLAB imresize, lanczos3)")
+      ->default_str(fmt::format("{}x{}", defaults.width, defaults.height));
+  flags.patch_size_option = AddBoundOption(command, "--patch-size", flags.options.patch_size,
+                                           "PixelDescriptorOptions::patch_size",
+                                           "seqslam-pixels: side of the normalised square patches");
+  BindFlag(command, "--pixel-size", "PixelDescriptorOptions::width");
+  BindFlag(command, "--pixel-size", "PixelDescriptorOptions::height");
+}
+
+DescriptorKind PixelFlags::Kind() const { return DescriptorKindFromString(descriptor); }
+
+PixelDescriptorOptions PixelFlags::ToOptions() const {
+  PixelDescriptorOptions o = options;
+  if (!size.empty()) {
+    const size_t x = size.find('x');
+    try {
+      if (x == std::string::npos) throw std::invalid_argument(size);
+      size_t used_w = 0, used_h = 0;
+      o.width = std::stoi(size.substr(0, x), &used_w);
+      o.height = std::stoi(size.substr(x + 1), &used_h);
+      if (used_w != x || used_h != size.size() - x - 1) throw std::invalid_argument(size);
+    } catch (const std::exception&) {
+      throw Error("--pixel-size " + size + ": expected WxH, e.g. 64x32");
+    }
+  }
+  const bool patch_given = patch_size_option != nullptr && patch_size_option->count() > 0;
+  if (Kind() == DescriptorKind::kCnn && (!size.empty() || patch_given)) {
+    throw Error("--pixel-size and --patch-size need --descriptor seqslam-pixels");
+  }
+  o.Check();
+  return o;
 }
 
 DescriberOptions DescriberFlags::ToOptions() const {

@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 
 #include "vprfilter/core/callbacks.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/model/model.h"
 
@@ -23,7 +24,9 @@ struct ModelFlags {
   ModelSource ToSource() const;
 };
 
-void AddModelFlags(CLI::App& command, ModelFlags& flags);
+// `model_required`: false where --model is not needed for every run (--descriptor
+// seqslam-pixels); the library then reports a missing model.
+void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required = true);
 
 // The flags of every command that describes images: model, --layer, --filter, --force, --batch,
 // the cache, --threads; bound to a DescriberOptions whose defaults they show.
@@ -37,7 +40,23 @@ struct DescriberFlags {
   DescriberOptions ToOptions() const;
 };
 
-// `layer_required`: false where the layer can come from elsewhere (a database).
-void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required = true);
+// `layer_required`: false where the layer can come from elsewhere (a database) or is not needed
+// (seqslam-pixels); `model_required` as for AddModelFlags.
+void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required = true,
+                       bool model_required = true);
+
+// --descriptor cnn|seqslam-pixels, --pixel-size WxH, --patch-size N (describe, match): SeqSLAM's
+// raw-pixel descriptors instead of a CNN layer.
+struct PixelFlags {
+  std::string descriptor = ToString(DescriptorKind::kCnn);
+  std::string size;                          // WxH; empty: PixelDescriptorOptions' default
+  PixelDescriptorOptions options;            // patch_size bound directly
+  CLI::Option* patch_size_option = nullptr;  // to tell a given --patch-size from the default
+
+  DescriptorKind Kind() const;
+  // The options with --pixel-size folded in; Error naming the flag.
+  PixelDescriptorOptions ToOptions() const;
+};
+void AddPixelFlags(CLI::App& command, PixelFlags& flags);
 
 }  // namespace vprfilter::cli

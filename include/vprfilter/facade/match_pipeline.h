@@ -14,6 +14,7 @@
 
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/callbacks.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/facade/describer.h"
@@ -27,7 +28,11 @@ using StageProgressCallback =
     std::function<void(const std::string& stage, size_t done, size_t total)>;
 
 struct MatchPipelineOptions {
-  DescriberOptions describer;      // model, layer, filter, batch size, threads, cache
+  // cnn: the describer's layer, compared by cosine distance; seqslam-pixels: SeqSLAM's
+  // normalised pixels (`pixels`), compared by SAD, with no model, layer or filter.
+  DescriptorKind descriptor = DescriptorKind::kCnn;
+  DescriberOptions describer;      // cnn: model, layer, filter, batch size, threads, cache
+  PixelDescriptorOptions pixels;   // seqslam-pixels: size and patch size
   std::string reference_dir;       // reference image folder (natural sort order; required)
   std::string query_dir;           // query image folder (natural sort order; required)
   std::string out_dir;             // output folder (required; created after every check passed)
@@ -43,8 +48,8 @@ struct MatchPipelineOptions {
   StageProgressCallback progress;
   WarningCallback warning;  // e.g. queries without a true match, zero-norm descriptors
 
-  // Error naming the field for missing folders, top < 1, a negative window, or report without a
-  // ground truth.
+  // Error naming the field for missing folders, top < 1, a negative window, report without a
+  // ground truth, or a model, layer or filter given with seqslam-pixels.
   void Check() const;
 };
 

@@ -1,9 +1,10 @@
 #pragma once
 
 // PlaceDatabase: the reference descriptors of a map, one name per reference, and the identity
-// (model, preprocessing, layer, filter) they were computed with. Exact cosine search by blocked
-// matrix products; the results are exactly those of `vprfilter match` (method.md §6), ties
-// included. Saved to a versioned, checksummed file (docs/formats.md, "Place database").
+// (model, preprocessing, layer, filter) they were computed with. Exact search by blocked
+// matrix products (cosine distance; SAD for seqslam-pixels descriptors, TopMatchOptions::distance);
+// the results are exactly those of `vprfilter match` (method.md §6), ties included. Saved to a
+// versioned, checksummed file (docs/formats.md, "Place database").
 
 #include <cstdint>
 #include <string>
@@ -24,6 +25,8 @@ struct PlaceSearchOptions {
   int64_t window = 10;
   // References per matrix-product block (memory: queries x block_size floats).
   int64_t block_size = kDefaultReferenceBlock;
+  // cosine (CNN descriptors) or sad (seqslam-pixels descriptors).
+  DistanceKind distance = DistanceKind::kCosine;
 
   // Error naming the field for k < 1, window < 0 or block_size < 1.
   void Check() const;
@@ -33,7 +36,7 @@ struct PlaceSearchOptions {
 struct PlaceSearchResult {
   int64_t num_queries = 0;
   int64_t k = 0;                 // min(PlaceSearchOptions::k, database size)
-  std::vector<float> distances;  // num_queries x k cosine distances, nearest first
+  std::vector<float> distances;  // num_queries x k distances, nearest first
   std::vector<int64_t> indices;  // num_queries x k reference indices (ties: lower index first)
   std::vector<double> quality;   // num_queries: the paper's quality of the best match
   int64_t zero_norm_count = 0;   // zero-norm query or reference descriptors met

@@ -1,7 +1,8 @@
 #pragma once
 
-// Matching that scales to large reference sets (method.md §6, issue item 8): the cosine distances
-// are computed for one block of references at a time (one oneDNN sgemm per block) and each query
+// Matching that scales to large reference sets (method.md §6, issue item 8): the distances are
+// computed for one block of references at a time (cosine: one oneDNN sgemm per block; SAD: the
+// SadDistanceBlock kernel) and each query
 // keeps only the candidates it needs, so only one Q x block distance block is ever held unless the
 // full matrix is asked for. We use blocked sgemm rather than FAISS: it is exact, needs no extra
 // dependency, and for a few hundred queries the product is compute-bound either way.
@@ -11,6 +12,7 @@
 
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/evaluation/place_matching.h"
+#include "vprfilter/matching/distance.h"
 
 namespace vprfilter {
 
@@ -24,16 +26,19 @@ struct TopMatchOptions {
   int64_t window = 0;  // quality exclusion window, reference frames (method.md §6)
   int64_t block_size = kDefaultReferenceBlock;
   bool keep_distances = false;  // also return the full Q x R matrix (costs Q x R floats)
+  // How queries and references are compared: cosine for CNN descriptors (the default), sad for
+  // seqslam-pixels (DistanceFor).
+  DistanceKind distance = DistanceKind::kCosine;
 };
 
 struct TopMatchResult {
-  // Exactly what MatchPlaces(CosineDistances(queries, references), window, top_n) returns: the
+  // Exactly what MatchPlaces(Distances(distance, queries, references), window, top_n) returns: the
   // quality needs only the minimum and maximum distance and the smallest distance outside the
   // window, and the latter is always among the 2 * window + 2 nearest references, so each query
   // keeps max(top_n, 2 * window + 2) candidates.
   std::vector<QueryMatch> matches;
   Tensor distances;             // Q x R when keep_distances, else empty
-  int64_t zero_norm_count = 0;  // zero-norm descriptors (distance 1 to everything)
+  int64_t zero_norm_count = 0;  // zero-norm descriptors (cosine: distance 1 to everything)
 };
 
 // Q x D queries against R x D references. Error for mismatched shapes, no references, a negative
@@ -49,7 +54,8 @@ struct ReferenceNorms {
 };
 ReferenceNorms ComputeReferenceNorms(const Tensor& references);
 
-// The same with precomputed norms (which must belong to `references`): bit-identical results.
+// The same with precomputed norms (which must belong to `references`; SAD does not use them):
+// bit-identical results.
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
                                  const ReferenceNorms& norms, const TopMatchOptions& options);
 
