@@ -56,6 +56,7 @@ struct CalibrationProgressHolder {
       py::gil_scoped_acquire gil;
       py::dict event;
       event["event"] = EventName(p.event);
+      event["joint"] = p.joint;
       event["set"] = p.set;
       event["sets"] = p.sets;
       event["sets_done"] = p.sets_done;
@@ -113,6 +114,7 @@ void BindCalibration(py::module_& m) {
          const std::optional<std::string>& sets, int64_t hard_offset, int64_t negatives,
          const std::optional<std::string>& neg_range, const std::optional<int64_t>& gt_tolerance,
          uint64_t seed, int64_t batch_size, double cap, const std::string& score, double vote,
+         const std::string& objective, const std::string& aggregate, const std::string& cut,
          int64_t candidates_per_pass, const std::optional<std::string>& out,
          const std::optional<std::string>& plots, bool resume, const py::object& progress,
          int threads, const py::object& weights, const py::object& size, const py::object& mean,
@@ -130,6 +132,9 @@ void BindCalibration(py::module_& m) {
         o.search.batch_size = batch_size;
         o.search.cap = cap;
         o.search.score = ParseScoreMode(score);
+        o.search.objective = SearchObjectiveFromString(objective);
+        o.aggregate = AggregationModeFromString(aggregate);
+        o.cut = CutModeFromString(cut);
         o.search.candidates_per_pass = candidates_per_pass;
         o.calib = OrEmpty(calib);
         o.sets_csv = OrEmpty(sets);
@@ -161,6 +166,9 @@ void BindCalibration(py::module_& m) {
       py::arg("batch_size") = kDefaults.search.batch_size, py::arg("cap") = kDefaults.search.cap,
       py::arg("score") = ScoreModeName(kDefaults.search.score),
       py::arg("vote") = kDefaults.vote_threshold,
+      py::arg("objective") = ToString(kDefaults.search.objective),
+      py::arg("aggregate") = ToString(kDefaults.aggregate),
+      py::arg("cut") = ToString(kDefaults.cut),
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
       py::arg("out") = py::none(), py::arg("plots") = py::none(),
       py::arg("resume") = kDefaults.resume, py::arg("progress") = py::none(),
@@ -170,11 +178,13 @@ void BindCalibration(py::module_& m) {
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
       R"doc(Calibrates a feature map filter, as `vprfilter calibrate` (same arguments, without the
 leading dashes and with '_' for '-'): the greedy triplet-loss search on every calibration set,
-then the vote (method.md sections 4-5). Returns the filter record as a dict (the filter file's
+then the vote (method.md sections 4-5; objective='cosine', aggregate='joint' and cut='validated'
+are the variants of docs/calibration.md). Returns the filter record as a dict (the filter file's
 JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
 during the run (resume=True continues from it). progress, if given, is called with a dict per
-greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), set, sets, sets_done,
-query, reference, iteration, iterations, seconds, eta_seconds, maps_selected.)doc");
+greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), joint (True for the
+one search of aggregate='joint': set is then 0), set, sets, sets_done, query, reference,
+iteration, iterations, seconds, eta_seconds, maps_selected.)doc");
 }
 
 }  // namespace vprfilter::python

@@ -50,16 +50,19 @@ IterationRecord IterationFromJson(const json& doc, const std::string& where) {
   return record;
 }
 
-SetResult SetResultFromJson(const json& doc, const std::string& where) {
+// `with_indices`: a calibration set's result; otherwise the joint search's (no set).
+SetResult SetResultFromJson(const json& doc, const std::string& where, bool with_indices) {
   if (!doc.is_object()) throw Error(where + " must be an object");
   SetResult result;
-  const std::vector<int64_t> indices = IntegerArray(doc, "indices", where);
-  if (indices.size() < 3) {
-    throw Error(where + ": \"indices\" must hold query, reference and at least one negative");
+  if (with_indices) {
+    const std::vector<int64_t> indices = IntegerArray(doc, "indices", where);
+    if (indices.size() < 3) {
+      throw Error(where + ": \"indices\" must hold query, reference and at least one negative");
+    }
+    result.set.query = indices[0];
+    result.set.reference = indices[1];
+    result.set.negatives.assign(indices.begin() + 2, indices.end());
   }
-  result.set.query = indices[0];
-  result.set.reference = indices[1];
-  result.set.negatives.assign(indices.begin() + 2, indices.end());
   result.objective_unfiltered = NumberField(doc, "objective_unfiltered", where);
   result.selected_channels = IntegerArray(doc, "selected_channels", where);
   result.best_iteration =
@@ -68,14 +71,30 @@ SetResult SetResultFromJson(const json& doc, const std::string& where) {
   const json& curve = Field(doc, "curve", where);
   if (!curve.is_array()) throw Error(where + ": \"curve\" must be an array");
   for (size_t k = 0; k < curve.size(); ++k) {
-    result.curve.push_back(
-        IterationFromJson(curve[k], where + ": \"curve\"[" + std::to_string(k) + "]"));
+    const std::string at = where + ": \"curve\"[" + std::to_string(k) + "]";
+    result.curve.push_back(IterationFromJson(curve[k], at));
+    if (curve[k].contains("validation_objective")) {
+      result.validation.push_back(NumberField(curve[k], "validation_objective", at));
+    }
+  }
+  if (!result.validation.empty() && result.validation.size() != result.curve.size()) {
+    throw Error(where +
+                ": \"validation_objective\" must be in every record of \"curve\" or in "
+                "none");
   }
   if (!result.curve.empty() &&
       (result.best_iteration < 0 ||
        result.best_iteration >= static_cast<int64_t>(result.curve.size()))) {
     throw Error(where + ": \"best_iteration\" " + std::to_string(result.best_iteration) +
                 " is not an iteration of \"curve\"");
+  }
+  if (doc.contains("removal_order")) {
+    result.removal_order = IntegerArray(doc, "removal_order", where);
+  }
+  if (doc.contains("own_best_iteration")) {
+    result.own_best_iteration =
+        IntegerField(doc.at("own_best_iteration"), where + ": \"own_best_iteration\"");
+    result.validation_seconds = NumberField(doc, "validation_seconds", where);
   }
   return result;
 }
@@ -86,19 +105,39 @@ json SetResultToJson(const SetResult& result) {
   std::vector<int64_t> indices = {result.set.query, result.set.reference};
   indices.insert(indices.end(), result.set.negatives.begin(), result.set.negatives.end());
   json curve = json::array();
-  for (const IterationRecord& r : result.curve) {
-    curve.push_back({{"num_removed", r.num_removed},
-                     {"objective", r.objective},
-                     {"positive_distance", r.positive_distance},
-                     {"negative_distance", r.negative_distance},
-                     {"best_single", r.best_single}});
+  for (size_t k = 0; k < result.curve.size(); ++k) {
+    const IterationRecord& r = result.curve[k];
+    json record = {{"num_removed", r.num_removed},
+                   {"objective", r.objective},
+                   {"positive_distance", r.positive_distance},
+                   {"negative_distance", r.negative_distance},
+                   {"best_single", r.best_single}};
+    if (k < result.validation.size()) record["validation_objective"] = result.validation[k];
+    curve.push_back(std::move(record));
   }
-  return {{"indices", indices},
-          {"objective_unfiltered", result.objective_unfiltered},
-          {"selected_channels", result.selected_channels},
-          {"best_iteration", result.best_iteration},
-          {"seconds", result.seconds},
-          {"curve", curve}};
+  json doc = {{"indices", indices},
+              {"objective_unfiltered", result.objective_unfiltered},
+              {"selected_channels", result.selected_channels},
+              {"best_iteration", result.best_iteration},
+              {"seconds", result.seconds},
+              {"curve", curve}};
+  // Only what the paper's options do not produce, so that their files stay as they were.
+  if (!result.removal_order.empty()) doc["removal_order"] = result.removal_order;
+  if (result.own_best_iteration >= 0) {
+    doc["own_best_iteration"] = result.own_best_iteration;
+    doc["validation_seconds"] = result.validation_seconds;
+  }
+  return doc;
+}
+
+json JointResultToJson(const SetResult& joint) {
+  json doc = SetResultToJson(joint);
+  doc.erase("indices");
+  return doc;
+}
+
+SetResult JointResultFromJson(const json& doc, const std::string& where) {
+  return SetResultFromJson(doc, where, false);
 }
 
 json CalibrationToJson(const CalibrationRecord& record) {
@@ -117,6 +156,7 @@ json CalibrationToJson(const CalibrationRecord& record) {
               {"tool_version",
                record.tool_version.empty() ? std::string(ToolkitVersion()) : record.tool_version}};
   if (!record.model.files.empty()) doc["model"] = ModelIdentityToJson(record.model);
+  if (record.joint) doc["joint"] = JointResultToJson(*record.joint);
   return doc;
 }
 
@@ -144,7 +184,7 @@ std::vector<SetResult> SetResultsFromJson(const json& doc, const std::string& wh
   if (!sets->is_array()) throw Error(where + ": \"sets\" must be an array of set objects");
   std::vector<SetResult> results;
   for (size_t i = 0; i < sets->size(); ++i) {
-    results.push_back(SetResultFromJson((*sets)[i], where + ": set " + std::to_string(i)));
+    results.push_back(SetResultFromJson((*sets)[i], where + ": set " + std::to_string(i), true));
   }
   return results;
 }

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 
@@ -31,23 +32,27 @@ json SetIndices(const std::vector<CalibrationSet>& sets) {
   return all;
 }
 
-// What must be equal for a checkpoint to be continued.
-json RunIdentity(const CalibrationRunOptions& options, const std::string& weights_sha) {
-  return {{"options", options.options},
-          {"sets", SetIndices(options.sets)},
-          {"weights_sha256", weights_sha}};
+// What must be equal for a checkpoint to be continued. `recorded`: the options with the modes
+// (RecordCalibrationModes), so that a run with another objective, aggregation or cut never
+// continues this one's checkpoint, whatever its caller records.
+json RunIdentity(const json& recorded, const CalibrationRunOptions& options,
+                 const std::string& weights_sha) {
+  return {
+      {"options", recorded}, {"sets", SetIndices(options.sets)}, {"weights_sha256", weights_sha}};
 }
 
+// `joint`: the joint search's state (aggregate joint), whose `sets` are its per-set records.
 void WriteCheckpoint(const std::string& path, const json& identity,
-                     const std::vector<SetResult>& done) {
+                     const std::vector<SetResult>& done, const SetResult* joint = nullptr) {
   json results = json::array();
   for (const auto& r : done) results.push_back(SetResultToJson(r));
-  WriteFileAtomically(
-      path, json{{"format", kCheckpointFormat}, {"run", identity}, {"sets", results}}.dump(1));
+  json doc{{"format", kCheckpointFormat}, {"run", identity}, {"sets", results}};
+  if (joint) doc["joint"] = JointResultToJson(*joint);
+  WriteFileAtomically(path, doc.dump(1));
 }
 
-std::vector<SetResult> ReadCheckpoint(const std::string& path, const json& identity) {
-  const json doc = ReadJsonObject(path, "calibration checkpoint");
+json ReadCheckpoint(const std::string& path, const json& identity) {
+  json doc = ReadJsonObject(path, "calibration checkpoint");
   if (doc.value("format", "") != kCheckpointFormat || !doc.contains("sets")) {
     throw Error("calibration checkpoint " + path + " is not a vprfilter checkpoint");
   }
@@ -56,7 +61,7 @@ std::vector<SetResult> ReadCheckpoint(const std::string& path, const json& ident
                 " was written by a run with other options, "
                 "calibration sets or weights; delete it or repeat that run's options");
   }
-  return SetResultsFromJson(doc.at("sets"), "calibration checkpoint " + path);
+  return doc;
 }
 
 Tensor SetImages(const CalibrationRunOptions& options, const CalibrationSet& set,
@@ -71,7 +76,9 @@ Tensor SetImages(const CalibrationRunOptions& options, const CalibrationSet& set
 
 std::string CheckpointPathFor(const std::string& out) { return out + ".checkpoint.json"; }
 
-CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& options) {
+namespace {
+
+void CheckRunOptions(const CalibrationRunOptions& options) {
   if (options.sets.empty()) throw Error("CalibrationRunOptions::sets is empty");
   // Checked before the search, which takes minutes, rather than at the vote after it.
   if (!(options.vote_threshold >= 0 && options.vote_threshold <= 1)) {
@@ -79,16 +86,170 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
         "CalibrationRunOptions::vote_threshold must be a fraction of the sets in [0, 1], got {}",
         options.vote_threshold));
   }
+  if (options.cut == CutMode::kValidated) {
+    if (options.aggregate != AggregationMode::kVote) {
+      throw Error(
+          "CalibrationRunOptions::cut 'validated' cuts the per-set searches of "
+          "CalibrationRunOptions::aggregate 'vote'; the joint search has no per-set cut");
+    }
+    if (options.sets.size() < 2) {
+      throw Error(
+          "CalibrationRunOptions::cut 'validated' validates each set on the other sets and "
+          "needs at least 2 calibration sets, got 1");
+    }
+  }
+}
+
+// The record's common part, from the sets' results.
+CalibrationRecord MakeRecord(const ModelIdentity& identity, const CalibrationRunOptions& options,
+                             const FilterSearch& search, const json& recorded,
+                             std::vector<SetResult> sets) {
+  CalibrationRecord record;
+  record.model = identity;
+  record.filter_layer = options.search.filter_layer;
+  record.extract_layer = options.search.extract_layer;
+  record.channels = search.channels();
+  record.votes = CountVotes(sets, record.channels);
+  record.sets = std::move(sets);
+  record.options = recorded;
+  record.options["strategy"] = SearchStrategyName(search.strategy());
+  record.seed = options.seed;
+  record.tool_version = ToolkitVersion();
+  return record;
+}
+
+// Aggregate joint: one search over all sets, checkpointed after every iteration.
+CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptions& options,
+                                         const ModelIdentity& identity, const json& recorded,
+                                         const json& run_identity, FilterSearch& search,
+                                         bool from_checkpoint, Clock::time_point start) {
+  const size_t total = options.sets.size();
+  std::vector<Tensor> images;
+  for (const CalibrationSet& set : options.sets) {
+    images.push_back(SetImages(options, set, model.preprocessing));
+  }
+  JointSearchResult state;
+  JointSearchHooks hooks;
+  if (from_checkpoint) {
+    const json doc = ReadCheckpoint(options.checkpoint_path, run_identity);
+    const std::string where = "calibration checkpoint " + options.checkpoint_path;
+    if (!doc.contains("joint")) throw Error(where + ": missing \"joint\"");
+    state.joint = JointResultFromJson(doc.at("joint"), where + ": joint");
+    state.sets = SetResultsFromJson(doc.at("sets"), where);
+    for (SetResult& r : state.sets) r.removal_order = state.joint.removal_order;
+    hooks.resume = &state;
+    if (options.progress) {
+      CalibrationProgress p;
+      p.event = CalibrationProgress::Event::kResumed;
+      p.joint = true;
+      p.sets = total;
+      p.iteration = static_cast<int64_t>(state.joint.curve.size());
+      p.iterations = search.iterations();
+      p.checkpoint_path = options.checkpoint_path;
+      options.progress(p);
+    }
+  }
+  // The per-set records hold the joint's removal order once, under "joint".
+  auto without_order = [](std::vector<SetResult> sets) {
+    for (SetResult& r : sets) r.removal_order.clear();
+    return sets;
+  };
+  if (!options.checkpoint_path.empty()) {
+    hooks.checkpoint = [&](const JointSearchResult& so_far) {
+      WriteCheckpoint(options.checkpoint_path, run_identity, without_order(so_far.sets),
+                      &so_far.joint);
+    };
+  }
+  const auto search_start = Clock::now();
+  auto iteration_start = search_start;
+  const int64_t resumed_at = hooks.resume ? static_cast<int64_t>(state.joint.curve.size()) : 0;
+  hooks.progress = [&](int64_t k, int64_t iterations) {
+    if (!options.progress) return;
+    const auto now = Clock::now();
+    CalibrationProgress p;
+    p.event = CalibrationProgress::Event::kIteration;
+    p.joint = true;
+    p.sets = total;
+    p.iteration = k;
+    p.iterations = iterations;
+    p.seconds = std::chrono::duration<double>(now - iteration_start).count();
+    const double searched = std::chrono::duration<double>(now - search_start).count();
+    p.eta_seconds = searched / static_cast<double>(k - resumed_at) * (iterations - k);
+    iteration_start = now;
+    options.progress(p);
+  };
+  hooks.stop_after = options.stop_after;
+  JointSearchResult result = search.RunJoint(images, options.sets, hooks);
+  if (static_cast<int64_t>(result.joint.curve.size()) < search.iterations()) {
+    return CalibrationRunResult{false, {}};
+  }
+  CalibrationRunResult out;
+  out.complete = true;
+  out.record =
+      MakeRecord(identity, options, search, recorded, without_order(std::move(result.sets)));
+  // The joint selection is the filter: no vote.
+  out.record.removed_channels = result.joint.selected_channels;
+  std::sort(out.record.removed_channels.begin(), out.record.removed_channels.end());
+  out.record.joint = std::move(result.joint);
+  out.record.timings = {
+      {"total_seconds", std::chrono::duration<double>(Clock::now() - start).count()},
+      {"search_seconds", out.record.joint->seconds},
+      {"mean_seconds_per_set", out.record.joint->seconds / static_cast<double>(total)}};
+  return out;
+}
+
+}  // namespace
+
+void RecordCalibrationModes(json& options, SearchObjective objective, AggregationMode aggregate,
+                            CutMode cut) {
+  if (objective != SearchObjective::kEuclidean) options["objective"] = ToString(objective);
+  if (aggregate != AggregationMode::kVote) options["aggregate"] = ToString(aggregate);
+  if (cut != CutMode::kOwn) options["cut"] = ToString(cut);
+}
+
+const char* ToString(AggregationMode mode) {
+  return mode == AggregationMode::kJoint ? "joint" : "vote";
+}
+
+AggregationMode AggregationModeFromString(const std::string& text) {
+  if (text == "vote") return AggregationMode::kVote;
+  if (text == "joint") return AggregationMode::kJoint;
+  throw Error("CalibrationRunOptions::aggregate '" + text + "': expected 'vote' or 'joint'");
+}
+
+const char* ToString(CutMode mode) { return mode == CutMode::kValidated ? "validated" : "own"; }
+
+CutMode CutModeFromString(const std::string& text) {
+  if (text == "own") return CutMode::kOwn;
+  if (text == "validated") return CutMode::kValidated;
+  throw Error("CalibrationRunOptions::cut '" + text + "': expected 'own' or 'validated'");
+}
+
+CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& options) {
+  CheckRunOptions(options);
   const auto start = Clock::now();
   const ModelIdentity identity = IdentifyModel(model);
-  const json run_identity = RunIdentity(options, WeightsSha256(identity));
+  json recorded = options.options;
+  RecordCalibrationModes(recorded, options.search.objective, options.aggregate, options.cut);
+  const json run_identity = RunIdentity(recorded, options, WeightsSha256(identity));
   FilterSearch search(*model.network, options.search);
 
-  std::vector<SetResult> done;
   const bool have_checkpoint =
       !options.checkpoint_path.empty() && std::filesystem::exists(options.checkpoint_path);
+  if (have_checkpoint && !options.resume) {
+    throw Error("a checkpoint of an interrupted calibration exists: " + options.checkpoint_path +
+                "; continue it with CalibrationRunOptions::resume, or delete it");
+  }
+  if (options.aggregate == AggregationMode::kJoint) {
+    if (options.stop_after == 0) return CalibrationRunResult{false, {}};
+    return RunJointCalibration(model, options, identity, recorded, run_identity, search,
+                               options.resume && have_checkpoint, start);
+  }
+
+  std::vector<SetResult> done;
   if (options.resume && have_checkpoint) {
-    done = ReadCheckpoint(options.checkpoint_path, run_identity);
+    const json doc = ReadCheckpoint(options.checkpoint_path, run_identity);
+    done = SetResultsFromJson(doc.at("sets"), "calibration checkpoint " + options.checkpoint_path);
     if (options.progress) {
       CalibrationProgress p;
       p.event = CalibrationProgress::Event::kResumed;
@@ -97,12 +258,16 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
       p.checkpoint_path = options.checkpoint_path;
       options.progress(p);
     }
-  } else if (have_checkpoint) {
-    throw Error("a checkpoint of an interrupted calibration exists: " + options.checkpoint_path +
-                "; continue it with CalibrationRunOptions::resume, or delete it");
   }
 
   const size_t total = options.sets.size();
+  // Cut validated: every set's F activations, for validating the others' removal orders.
+  std::vector<Tensor> activations;
+  if (options.cut == CutMode::kValidated && done.size() < total) {
+    for (const CalibrationSet& set : options.sets) {
+      activations.push_back(search.FilterActivations(SetImages(options, set, model.preprocessing)));
+    }
+  }
   const auto sets_start = Clock::now();
   int64_t run_here = 0;
   for (size_t i = done.size(); i < total; ++i) {
@@ -131,6 +296,18 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
       iteration_start = now;
       options.progress(p);
     });
+    if (options.cut == CutMode::kValidated) {
+      const auto validation_start = Clock::now();
+      std::vector<const Tensor*> others;
+      for (size_t m = 0; m < total; ++m) {
+        if (m != i) others.push_back(&activations[m]);
+      }
+      ApplyValidatedCut(result, search.ValidationCurve(result, others));
+      result.validation_seconds =
+          std::chrono::duration<double>(Clock::now() - validation_start).count();
+    } else {
+      result.removal_order.clear();  // the selection is the search's own: files stay as they were
+    }
     done.push_back(std::move(result));
     ++run_here;
     if (!options.checkpoint_path.empty()) {
@@ -147,25 +324,20 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
 
   CalibrationRunResult out;
   out.complete = true;
+  out.record = MakeRecord(identity, options, search, recorded, std::move(done));
   CalibrationRecord& record = out.record;
-  record.model = identity;
-  record.filter_layer = options.search.filter_layer;
-  record.extract_layer = options.search.extract_layer;
-  record.channels = search.channels();
-  record.votes = CountVotes(done, record.channels);
-  record.removed_channels =
-      ChannelsAboveVote(record.votes, static_cast<int64_t>(done.size()), options.vote_threshold);
-  record.sets = std::move(done);
-  record.options = options.options;
-  record.options["strategy"] = SearchStrategyName(search.strategy());
-  record.seed = options.seed;
-  double search_seconds = 0;
-  for (const auto& s : record.sets) search_seconds += s.seconds;
+  record.removed_channels = ChannelsAboveVote(
+      record.votes, static_cast<int64_t>(record.sets.size()), options.vote_threshold);
+  double search_seconds = 0, validation_seconds = 0;
+  for (const auto& s : record.sets) {
+    search_seconds += s.seconds;
+    validation_seconds += s.validation_seconds;
+  }
   record.timings = {
       {"total_seconds", std::chrono::duration<double>(Clock::now() - start).count()},
       {"search_seconds", search_seconds},
       {"mean_seconds_per_set", search_seconds / static_cast<double>(record.sets.size())}};
-  record.tool_version = ToolkitVersion();
+  if (options.cut == CutMode::kValidated) record.timings["validation_seconds"] = validation_seconds;
   return out;
 }
 

@@ -35,12 +35,14 @@ std::vector<std::vector<int64_t>> CandidatePasses(const std::vector<int64_t>& ca
   return passes;
 }
 
-void StackedObjectives(const Tensor& extract_output, int64_t images, int64_t count,
-                       std::vector<double>& scores) {
+void StackedObjectives(SearchObjective objective, const Tensor& extract_output, int64_t images,
+                       int64_t count, std::vector<double>& scores) {
   const Tensor descriptors = ComputeDescriptors(extract_output);
   const int64_t length = descriptors.dim(1);
   for (int64_t g = 0; g < count; ++g) {
-    scores.push_back(Objective(descriptors.data() + g * images * length, images, length).objective);
+    scores.push_back(
+        TripletObjective(objective, descriptors.data() + g * images * length, images, length)
+            .objective);
   }
 }
 
@@ -64,7 +66,7 @@ class NaiveEvaluator : public CandidateEvaluator {
     const Tensor out = context_.network->Forward(context_.images, {context_.extract_layer},
                                                  {{context_.filter_layer, removed}})[0];
     const Tensor d = ComputeDescriptors(out);
-    return Objective(d.data(), d.dim(0), d.dim(1));
+    return TripletObjective(context_.objective, d.data(), d.dim(0), d.dim(1));
   }
 
  private:
@@ -74,26 +76,45 @@ class NaiveEvaluator : public CandidateEvaluator {
 
 // --- same layer --------------------------------------------------------------------------------
 
-// With F = E a removed channel contributes zeros to every descriptor, so each squared distance is
-// a sum of per-channel terms and J(R + {j}) follows from the unfiltered descriptors.
+// With F = E a removed channel contributes zeros to every descriptor, so each squared distance
+// (kEuclidean), squared norm and dot product (kCosine) is a sum of per-channel terms, and
+// J(R + {j}) follows from the unfiltered descriptors.
 class SameLayerEvaluator : public CandidateEvaluator {
  public:
-  explicit SameLayerEvaluator(const SetContext& context) {
+  explicit SameLayerEvaluator(const SetContext& context) : objective_(context.objective) {
     const Tensor out = context.network->Forward(context.images, {context.extract_layer})[0];
     const Tensor d = ComputeDescriptors(out);
     rows_ = d.dim(0);
     channels_ = out.dim(1);
     const int64_t per_channel = d.dim(1) / channels_;
-    // terms_[p][c]: channel c's part of the squared distance of pair p (0: q-r, p >= 1: r-n_p).
-    terms_.assign(rows_ - 1, std::vector<double>(channels_, 0.0));
-    for (int64_t p = 0; p < rows_ - 1; ++p) {
-      const float* a = d.data() + (p == 0 ? 0 : 1) * d.dim(1);
-      const float* b = d.data() + (p == 0 ? 1 : p + 1) * d.dim(1);
+    // Pair p: 0 = q-r, p >= 1 = r-n_p.
+    auto row = [&](int64_t p, bool first) {
+      return d.data() + (first ? (p == 0 ? 0 : 1) : (p == 0 ? 1 : p + 1)) * d.dim(1);
+    };
+    // Channel c's part of sum_e f(a_e, b_e).
+    auto channel_sums = [&](const float* a, const float* b, bool squared_difference) {
+      std::vector<double> sums(channels_, 0.0);
       for (int64_t c = 0; c < channels_; ++c) {
         for (int64_t e = c * per_channel; e < (c + 1) * per_channel; ++e) {
           const double diff = static_cast<double>(a[e]) - b[e];
-          terms_[p][c] += diff * diff;
+          sums[c] += squared_difference ? diff * diff : static_cast<double>(a[e]) * b[e];
         }
+      }
+      return sums;
+    };
+    // terms_[t][c]: kEuclidean: t = pair p, the squared distance; kCosine: t < rows the squared
+    // norm of row t, then t = rows + p the dot product of pair p.
+    if (objective_ == SearchObjective::kEuclidean) {
+      for (int64_t p = 0; p < rows_ - 1; ++p) {
+        terms_.push_back(channel_sums(row(p, true), row(p, false), true));
+      }
+    } else {
+      for (int64_t r = 0; r < rows_; ++r) {
+        const float* x = d.data() + r * d.dim(1);
+        terms_.push_back(channel_sums(x, x, false));
+      }
+      for (int64_t p = 0; p < rows_ - 1; ++p) {
+        terms_.push_back(channel_sums(row(p, true), row(p, false), false));
       }
     }
   }
@@ -102,7 +123,7 @@ class SameLayerEvaluator : public CandidateEvaluator {
     scores.clear();
     for (int64_t j : candidates) {
       std::vector<double> sums = base_;
-      for (size_t p = 0; p < sums.size(); ++p) sums[p] -= terms_[p][j];
+      for (size_t t = 0; t < sums.size(); ++t) sums[t] -= terms_[t][j];
       scores.push_back(FromSums(sums).objective);
     }
   }
@@ -115,22 +136,30 @@ class SameLayerEvaluator : public CandidateEvaluator {
     std::vector<bool> gone(channels_, false);
     for (int64_t c : removed) gone[c] = true;
     std::vector<double> sums(terms_.size(), 0.0);
-    for (size_t p = 0; p < terms_.size(); ++p) {
+    for (size_t t = 0; t < terms_.size(); ++t) {
       for (int64_t c = 0; c < channels_; ++c) {
-        if (!gone[c]) sums[p] += terms_[p][c];
+        if (!gone[c]) sums[t] += terms_[t][c];
       }
     }
     return sums;
   }
-  static ObjectiveTerms FromSums(const std::vector<double>& sums) {
+  ObjectiveTerms FromSums(const std::vector<double>& sums) const {
+    const int64_t pairs = rows_ - 1;
+    auto distance = [&](int64_t p) {
+      if (objective_ == SearchObjective::kEuclidean) return std::sqrt(std::max(0.0, sums[p]));
+      const int64_t a = p == 0 ? 0 : 1, b = p == 0 ? 1 : p + 1;
+      // A candidate's subtraction can leave a tiny negative norm where the true one is 0.
+      return CosineTripletDistance(std::max(0.0, sums[a]), std::max(0.0, sums[b]), sums[rows_ + p]);
+    };
     ObjectiveTerms t;
-    t.positive = std::sqrt(std::max(0.0, sums[0]));
-    for (size_t p = 1; p < sums.size(); ++p) t.negative += std::sqrt(std::max(0.0, sums[p]));
-    t.negative /= static_cast<double>(sums.size() - 1);
+    t.positive = distance(0);
+    for (int64_t p = 1; p < pairs; ++p) t.negative += distance(p);
+    t.negative /= static_cast<double>(pairs - 1);
     t.objective = t.negative - t.positive;
     return t;
   }
 
+  SearchObjective objective_;
   int64_t rows_ = 0, channels_ = 0;
   std::vector<std::vector<double>> terms_;
   std::vector<double> base_;
@@ -141,8 +170,9 @@ class SameLayerEvaluator : public CandidateEvaluator {
 class TailEvaluator : public StackedEvaluator {
  public:
   TailEvaluator(const NetworkDef& def, const std::string& filter_layer,
-                const std::string& extract_layer, int64_t candidates_per_pass)
-      : extract_layer_(extract_layer), per_pass_(candidates_per_pass) {
+                const std::string& extract_layer, int64_t candidates_per_pass,
+                SearchObjective objective)
+      : extract_layer_(extract_layer), per_pass_(candidates_per_pass), objective_(objective) {
     Shape single = def.input_shape;
     single[0] = 1;
     const std::vector<Shape> shapes = InferShapes(def, single);
@@ -150,6 +180,7 @@ class TailEvaluator : public StackedEvaluator {
         Subnetwork(def, filter_layer, shapes.at(def.FindLayer(filter_layer) + 1), extract_layer));
   }
   void StartSet(const Tensor& activations) override { activations_ = activations; }
+  Network& Tail() override { return *tail_; }
   void SetBase(const std::vector<int64_t>& removed) override { base_ = removed; }
   void Evaluate(const std::vector<int64_t>& candidates, std::vector<double>& scores) override {
     scores.clear();
@@ -164,7 +195,7 @@ class TailEvaluator : public StackedEvaluator {
       }
       const Tensor out = tail_->Forward(batch, {extract_layer_})[0];
       std::vector<double> pass_scores;
-      StackedObjectives(out, n, static_cast<int64_t>(pass.size()), pass_scores);
+      StackedObjectives(objective_, out, n, static_cast<int64_t>(pass.size()), pass_scores);
       scores.insert(scores.end(), pass_scores.begin(), pass_scores.end());
     }
     scores.resize(candidates.size());  // drop the padding of the last pass
@@ -173,12 +204,13 @@ class TailEvaluator : public StackedEvaluator {
     Tensor batch(activations_.shape());
     CopyWithZeroedChannels(activations_, removed, -1, batch.data());
     const Tensor d = ComputeDescriptors(tail_->Forward(batch, {extract_layer_})[0]);
-    return Objective(d.data(), d.dim(0), d.dim(1));
+    return TripletObjective(objective_, d.data(), d.dim(0), d.dim(1));
   }
 
  private:
   std::string extract_layer_;
   int64_t per_pass_;
+  SearchObjective objective_;
   std::unique_ptr<Network> tail_;
   Tensor activations_;
   std::vector<int64_t> base_;
@@ -197,8 +229,10 @@ std::unique_ptr<CandidateEvaluator> MakeSameLayerEvaluator(const SetContext& con
 std::unique_ptr<StackedEvaluator> MakeTailEvaluator(const NetworkDef& def,
                                                     const std::string& filter_layer,
                                                     const std::string& extract_layer,
-                                                    int64_t candidates_per_pass) {
-  return std::make_unique<TailEvaluator>(def, filter_layer, extract_layer, candidates_per_pass);
+                                                    int64_t candidates_per_pass,
+                                                    SearchObjective objective) {
+  return std::make_unique<TailEvaluator>(def, filter_layer, extract_layer, candidates_per_pass,
+                                         objective);
 }
 
 }  // namespace vprfilter::internal

@@ -15,6 +15,7 @@ struct SetContext {
   Network* network = nullptr;  // the whole model
   std::string filter_layer, extract_layer;
   Tensor images;  // (K + 2) x 3 x H x W
+  SearchObjective objective = SearchObjective::kEuclidean;
 };
 
 // Whole network per candidate (the reference for exactness).
@@ -27,17 +28,18 @@ class StackedEvaluator : public CandidateEvaluator {
  public:
   // Activations of the filter layer for a new set.
   virtual void StartSet(const Tensor& filter_activations) = 0;
+  // The layers from F to E (for evaluating one selection on many sets at once).
+  virtual Network& Tail() = 0;
 };
 std::unique_ptr<StackedEvaluator> MakeTailEvaluator(const NetworkDef& def,
                                                     const std::string& filter_layer,
                                                     const std::string& extract_layer,
-                                                    int64_t candidates_per_pass);
+                                                    int64_t candidates_per_pass,
+                                                    SearchObjective objective);
 // Null if the structure between F and E does not allow it; `reason` then says why.
-std::unique_ptr<StackedEvaluator> MakeIncrementalEvaluator(const NetworkDef& def,
-                                                           const std::string& filter_layer,
-                                                           const std::string& extract_layer,
-                                                           int64_t candidates_per_pass,
-                                                           std::string& reason);
+std::unique_ptr<StackedEvaluator> MakeIncrementalEvaluator(
+    const NetworkDef& def, const std::string& filter_layer, const std::string& extract_layer,
+    int64_t candidates_per_pass, SearchObjective objective, std::string& reason);
 
 // Copies `activations` (n x C x ...) into `out` (n x C x ...) with the channels in `removed` and
 // the extra channel `extra` (if >= 0) set to zero.
@@ -51,7 +53,7 @@ std::vector<std::vector<int64_t>> CandidatePasses(const std::vector<int64_t>& ca
 
 // Objectives of `passes` candidates from the extraction-layer output of a stacked batch
 // (candidate g's images at rows g * n .. g * n + n - 1).
-void StackedObjectives(const Tensor& extract_output, int64_t images, int64_t count,
-                       std::vector<double>& scores);
+void StackedObjectives(SearchObjective objective, const Tensor& extract_output, int64_t images,
+                       int64_t count, std::vector<double>& scores);
 
 }  // namespace vprfilter::internal

@@ -1,9 +1,13 @@
 #include "vprfilter/calibration/filter_search.h"
 
+#include <algorithm>
+
 #include "candidate_evaluators.h"
 #include "core/omp_threads.h"
 #include "greedy_search.h"
+#include "joint_search.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/descriptors/descriptor.h"
 
 namespace vprfilter {
 
@@ -15,6 +19,16 @@ ScoreMode ParseScoreMode(const std::string& text) {
 
 const char* ScoreModeName(ScoreMode mode) {
   return mode == ScoreMode::kReference ? "reference" : "true";
+}
+
+const char* ToString(SearchObjective objective) {
+  return objective == SearchObjective::kCosine ? "cosine" : "euclidean";
+}
+
+SearchObjective SearchObjectiveFromString(const std::string& text) {
+  if (text == "euclidean") return SearchObjective::kEuclidean;
+  if (text == "cosine") return SearchObjective::kCosine;
+  throw Error("SearchOptions::objective '" + text + "': expected 'euclidean' or 'cosine'");
 }
 
 const char* SearchStrategyName(SearchStrategy strategy) {
@@ -30,6 +44,18 @@ const char* SearchStrategyName(SearchStrategy strategy) {
 }
 
 namespace {
+
+internal::GreedyHooks ProgressOnly(const IterationCallback& progress) {
+  internal::GreedyHooks hooks;
+  hooks.progress = progress;
+  return hooks;
+}
+
+void CheckSetImages(const Tensor& images) {
+  if (images.rank() != 4 || images.dim(0) < 3) {
+    throw Error("a calibration set needs a query, a reference and at least one negative image");
+  }
+}
 
 void ValidateLayers(const Network& network, const SearchOptions& options) {
   if (!network.HasLayer(options.filter_layer)) {
@@ -54,6 +80,22 @@ void ValidateLayers(const Network& network, const SearchOptions& options) {
 }
 
 }  // namespace
+
+void ApplyValidatedCut(SetResult& result, const std::vector<double>& validation) {
+  if (validation.size() != result.curve.size()) {
+    throw Error("the validated cut needs one value per greedy iteration: " +
+                std::to_string(validation.size()) + " for " + std::to_string(result.curve.size()));
+  }
+  result.validation = validation;
+  result.own_best_iteration = result.best_iteration;
+  result.best_iteration = internal::BestIteration(validation);
+  const int64_t length = result.curve[result.best_iteration].num_removed;
+  if (static_cast<int64_t>(result.removal_order.size()) < length) {
+    throw Error("the validated cut needs the whole removal order of the set's search");
+  }
+  result.selected_channels.assign(result.removal_order.begin(),
+                                  result.removal_order.begin() + length);
+}
 
 struct FilterSearch::Impl {
   Network* network = nullptr;
@@ -83,13 +125,14 @@ FilterSearch::FilterSearch(Network& network, SearchOptions options)
   std::string reason;
   impl_->stacked =
       internal::MakeIncrementalEvaluator(network.def(), options.filter_layer, options.extract_layer,
-                                         options.candidates_per_pass, reason);
+                                         options.candidates_per_pass, options.objective, reason);
   if (impl_->stacked) {
     impl_->strategy = SearchStrategy::kIncremental;
   } else {
     impl_->strategy = SearchStrategy::kTail;
-    impl_->stacked = internal::MakeTailEvaluator(
-        network.def(), options.filter_layer, options.extract_layer, options.candidates_per_pass);
+    impl_->stacked =
+        internal::MakeTailEvaluator(network.def(), options.filter_layer, options.extract_layer,
+                                    options.candidates_per_pass, options.objective);
   }
 }
 
@@ -101,33 +144,163 @@ int64_t FilterSearch::iterations() const { return impl_->iterations; }
 
 SetResult FilterSearch::Run(const Tensor& images, const CalibrationSet& set,
                             const IterationCallback& progress) {
-  if (images.rank() != 4 || images.dim(0) < 3) {
-    throw Error("a calibration set needs a query, a reference and at least one negative image");
-  }
+  CheckSetImages(images);
   const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
   SetResult result;
   if (impl_->stacked) {
     impl_->stacked->StartSet(impl_->network->Forward(images, {impl_->options.filter_layer})[0]);
-    result = internal::GreedySearch(*impl_->stacked, impl_->channels, impl_->options, progress);
+    result = internal::GreedySearch(*impl_->stacked, impl_->channels, impl_->options,
+                                    ProgressOnly(progress));
   } else {
     internal::SetContext context{impl_->network, impl_->options.filter_layer,
-                                 impl_->options.extract_layer, images};
+                                 impl_->options.extract_layer, images, impl_->options.objective};
     auto evaluator = internal::MakeSameLayerEvaluator(context);
-    result = internal::GreedySearch(*evaluator, impl_->channels, impl_->options, progress);
+    result =
+        internal::GreedySearch(*evaluator, impl_->channels, impl_->options, ProgressOnly(progress));
   }
   result.set = set;
   return result;
 }
 
+JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
+                                         const std::vector<CalibrationSet>& sets,
+                                         const JointSearchHooks& hooks) {
+  if (images.size() != sets.size()) {
+    throw Error("the joint search needs the images of every set: " + std::to_string(images.size()) +
+                " image batches for " + std::to_string(sets.size()) + " sets");
+  }
+  const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
+  if (impl_->stacked) {
+    std::vector<Tensor> activations;
+    for (const Tensor& batch : images) activations.push_back(FilterActivations(batch));
+    // One evaluator (and its plans) for all sets: switched to set i when another used it last.
+    size_t current = sets.size();
+    auto select = [&](size_t i) -> internal::CandidateEvaluator& {
+      if (current != i) impl_->stacked->StartSet(activations[i]);
+      current = i;
+      return *impl_->stacked;
+    };
+    return internal::JointGreedySearch(select, impl_->channels, impl_->options, sets, hooks);
+  }
+  std::vector<std::unique_ptr<internal::CandidateEvaluator>> evaluators;
+  for (const Tensor& batch : images) {
+    CheckSetImages(batch);
+    evaluators.push_back(internal::MakeSameLayerEvaluator(
+        {impl_->network, impl_->options.filter_layer, impl_->options.extract_layer, batch,
+         impl_->options.objective}));
+  }
+  return internal::JointGreedySearch(
+      [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; }, impl_->channels,
+      impl_->options, sets, hooks);
+}
+
+Tensor FilterSearch::FilterActivations(const Tensor& images) {
+  CheckSetImages(images);
+  const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
+  return impl_->network->Forward(images, {impl_->options.filter_layer})[0];
+}
+
+std::vector<double> FilterSearch::SetObjectives(const std::vector<int64_t>& removed,
+                                                const std::vector<const Tensor*>& activations) {
+  const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
+  const SearchObjective objective = impl_->options.objective;
+  std::vector<double> objectives;
+  const size_t per_pass = static_cast<size_t>(impl_->options.candidates_per_pass);
+  for (size_t start = 0; start < activations.size(); start += per_pass) {
+    const size_t end = std::min(activations.size(), start + per_pass);
+    // The sets' F activations with `removed` zeroed, stacked along the batch.
+    Shape shape = activations[start]->shape();
+    std::vector<int64_t> rows;
+    shape[0] = 0;
+    for (size_t i = start; i < end; ++i) {
+      rows.push_back(activations[i]->dim(0));
+      shape[0] += rows.back();
+    }
+    Tensor batch(shape);
+    float* out = batch.data();
+    for (size_t i = start; i < end; ++i) {
+      if (activations[i]->size() / activations[i]->dim(0) != batch.size() / shape[0]) {
+        throw Error("the sets' activations of '" + impl_->options.filter_layer +
+                    "' differ in shape");
+      }
+      internal::CopyWithZeroedChannels(*activations[i], removed, -1, out);
+      out += activations[i]->size();
+    }
+    // With F = E the masked activations are E's output.
+    const Tensor descriptors = ComputeDescriptors(
+        impl_->stacked ? impl_->stacked->Tail().Forward(batch, {impl_->options.extract_layer})[0]
+                       : batch);
+    const int64_t length = descriptors.dim(1);
+    int64_t row = 0;
+    for (int64_t n : rows) {
+      objectives.push_back(
+          internal::TripletObjective(objective, descriptors.data() + row * length, n, length)
+              .objective);
+      row += n;
+    }
+  }
+  return objectives;
+}
+
+std::vector<double> FilterSearch::ValidationCurve(const SetResult& result,
+                                                  const std::vector<const Tensor*>& other_sets) {
+  if (other_sets.empty()) throw Error("the validated cut needs at least one other set");
+  std::vector<double> validation;
+  for (const IterationRecord& record : result.curve) {
+    const std::vector<int64_t> prefix(result.removal_order.begin(),
+                                      result.removal_order.begin() + record.num_removed);
+    double sum = 0;
+    for (double j : SetObjectives(prefix, other_sets)) sum += j;
+    validation.push_back(sum / static_cast<double>(other_sets.size()));
+  }
+  return validation;
+}
+
 SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, const Tensor& images,
                             const CalibrationSet& set) {
   ValidateLayers(network, options);
-  internal::SetContext context{&network, options.filter_layer, options.extract_layer, images};
+  internal::SetContext context{&network, options.filter_layer, options.extract_layer, images,
+                               options.objective};
   auto evaluator = internal::MakeNaiveEvaluator(context);
   SetResult result =
       internal::GreedySearch(*evaluator, network.OutputShape(options.filter_layer)[1], options, {});
   result.set = set;
   return result;
+}
+
+JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& options,
+                                   const std::vector<Tensor>& images,
+                                   const std::vector<CalibrationSet>& sets) {
+  ValidateLayers(network, options);
+  if (images.size() != sets.size()) throw Error("NaiveJointSearch: one image batch per set");
+  std::vector<std::unique_ptr<internal::CandidateEvaluator>> evaluators;
+  for (const Tensor& batch : images) {
+    evaluators.push_back(internal::MakeNaiveEvaluator(
+        {&network, options.filter_layer, options.extract_layer, batch, options.objective}));
+  }
+  return internal::JointGreedySearch(
+      [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; },
+      network.OutputShape(options.filter_layer)[1], options, sets, {});
+}
+
+std::vector<double> NaiveValidationCurve(Network& network, const SearchOptions& options,
+                                         const SetResult& result,
+                                         const std::vector<Tensor>& other_images) {
+  ValidateLayers(network, options);
+  std::vector<double> validation;
+  for (const IterationRecord& record : result.curve) {
+    const std::vector<int64_t> prefix(result.removal_order.begin(),
+                                      result.removal_order.begin() + record.num_removed);
+    double sum = 0;
+    for (const Tensor& images : other_images) {
+      sum += internal::MakeNaiveEvaluator(
+                 {&network, options.filter_layer, options.extract_layer, images, options.objective})
+                 ->EvaluateSelection(prefix)
+                 .objective;
+    }
+    validation.push_back(sum / static_cast<double>(other_images.size()));
+  }
+  return validation;
 }
 
 }  // namespace vprfilter

@@ -11,8 +11,15 @@
 
 namespace vprfilter::internal {
 
-ObjectiveTerms Objective(const float* d, int64_t rows, int64_t length) {
-  auto distance = [&](int64_t a, int64_t b) {
+double CosineTripletDistance(double norm_a, double norm_b, double dot) {
+  // cos = 0 for a zero descriptor, as InverseRowNorms makes it for matching.
+  const double cosine = norm_a > 0 && norm_b > 0 ? dot / std::sqrt(norm_a * norm_b) : 0.0;
+  return std::sqrt(std::max(0.0, 2.0 - 2.0 * cosine));
+}
+
+ObjectiveTerms TripletObjective(SearchObjective kind, const float* d, int64_t rows,
+                                int64_t length) {
+  auto euclidean = [&](int64_t a, int64_t b) {
     double sum = 0;
     const float* x = d + a * length;
     const float* y = d + b * length;
@@ -21,6 +28,21 @@ ObjectiveTerms Objective(const float* d, int64_t rows, int64_t length) {
       sum += diff * diff;
     }
     return std::sqrt(sum);
+  };
+  auto dot = [&](int64_t a, int64_t b) {
+    double sum = 0;
+    const float* x = d + a * length;
+    const float* y = d + b * length;
+    for (int64_t i = 0; i < length; ++i) sum += static_cast<double>(x[i]) * y[i];
+    return sum;
+  };
+  std::vector<double> norms;
+  if (kind == SearchObjective::kCosine) {
+    for (int64_t r = 0; r < rows; ++r) norms.push_back(dot(r, r));
+  }
+  auto distance = [&](int64_t a, int64_t b) {
+    if (kind == SearchObjective::kEuclidean) return euclidean(a, b);
+    return CosineTripletDistance(norms[a], norms[b], dot(a, b));
   };
   ObjectiveTerms t;
   t.positive = distance(0, 1);
@@ -48,23 +70,54 @@ int64_t GreedyIterations(int64_t channels, const SearchOptions& options) {
   return cap / options.batch_size;
 }
 
+int64_t BestIteration(const std::vector<double>& scores) {
+  if (scores.empty()) throw Error("no greedy iteration to choose from");
+  return std::max_element(scores.begin(), scores.end()) - scores.begin();
+}
+
+std::vector<double> IterationScores(const std::vector<IterationRecord>& curve, ScoreMode mode) {
+  std::vector<double> scores;
+  for (const IterationRecord& r : curve) {
+    scores.push_back(mode == ScoreMode::kTrue ? r.objective : r.best_single);
+  }
+  return scores;
+}
+
 SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
-                       const SearchOptions& options, const IterationCallback& progress) {
+                       const SearchOptions& options, const GreedyHooks& hooks) {
   const auto start = std::chrono::steady_clock::now();
   const int64_t iterations = GreedyIterations(channels, options);
-  SetResult result;
-  result.objective_unfiltered = evaluator.EvaluateSelection({}).objective;
+  GreedyState state;
+  if (hooks.resume) {
+    state = *hooks.resume;
+    if (static_cast<int64_t>(state.curve.size()) > iterations ||
+        state.removed.size() != state.curve.size() * options.batch_size) {
+      throw Error("the greedy state to resume does not fit the search's options");
+    }
+  } else {
+    state.objective_unfiltered = evaluator.EvaluateSelection({}).objective;
+  }
+  const double seconds_before = state.seconds;
+  auto elapsed = [&] {
+    return seconds_before +
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  if (!hooks.resume && hooks.after_step) {
+    state.seconds = elapsed();
+    hooks.after_step(state);
+  }
 
-  std::vector<int64_t> removed;
   std::vector<bool> is_removed(channels, false);
+  for (int64_t j : state.removed) is_removed.at(j) = true;
   std::vector<double> scores;
-  std::vector<double> score_of_iteration;
-  for (int64_t k = 0; k < iterations; ++k) {
+  const int64_t first = static_cast<int64_t>(state.curve.size());
+  for (int64_t k = first; k < iterations; ++k) {
+    if (hooks.stop_after >= 0 && k - first >= hooks.stop_after) break;
     std::vector<int64_t> candidates;
     for (int64_t j = 0; j < channels; ++j) {
       if (!is_removed[j]) candidates.push_back(j);
     }
-    evaluator.SetBase(removed);
+    evaluator.SetBase(state.removed);
     evaluator.Evaluate(candidates, scores);
     // The b largest s_j; ties go to the lower channel index.
     std::vector<size_t> order(candidates.size());
@@ -75,25 +128,32 @@ SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
     record.best_single = scores[order[0]];
     for (int64_t i = 0; i < options.batch_size; ++i) {
       const int64_t j = candidates[order[i]];
-      removed.push_back(j);
+      state.removed.push_back(j);
       is_removed[j] = true;
     }
-    const ObjectiveTerms terms = evaluator.EvaluateSelection(removed);
-    record.num_removed = static_cast<int64_t>(removed.size());
+    const ObjectiveTerms terms = evaluator.EvaluateSelection(state.removed);
+    record.num_removed = static_cast<int64_t>(state.removed.size());
     record.objective = terms.objective;
     record.positive_distance = terms.positive;
     record.negative_distance = terms.negative;
-    result.curve.push_back(record);
-    score_of_iteration.push_back(options.score == ScoreMode::kTrue ? record.objective
-                                                                   : record.best_single);
-    if (progress) progress(k + 1, iterations);
+    state.curve.push_back(record);
+    if (hooks.after_step) {
+      state.seconds = elapsed();
+      hooks.after_step(state);
+    }
+    if (hooks.progress) hooks.progress(k + 1, iterations);
   }
+  SetResult result;
+  result.objective_unfiltered = state.objective_unfiltered;
+  result.curve = state.curve;
+  result.removal_order = state.removed;
+  if (result.curve.empty()) throw Error("the greedy search stopped before its first iteration");
   // The earliest iteration with the best score; R_0 = {} is never chosen.
-  result.best_iteration = std::max_element(score_of_iteration.begin(), score_of_iteration.end()) -
-                          score_of_iteration.begin();
+  result.best_iteration = BestIteration(IterationScores(result.curve, options.score));
   result.selected_channels.assign(
-      removed.begin(), removed.begin() + (result.best_iteration + 1) * options.batch_size);
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      state.removed.begin(),
+      state.removed.begin() + (result.best_iteration + 1) * options.batch_size);
+  result.seconds = elapsed();
   return result;
 }
 

@@ -26,8 +26,11 @@ class IncrementalEvaluator : public StackedEvaluator {
  public:
   IncrementalEvaluator(const NetworkDef& def, const IncrementalPath& path,
                        const std::string& filter_layer, const std::string& extract_layer,
-                       int64_t candidates_per_pass)
-      : path_(path), extract_layer_(extract_layer), per_pass_(candidates_per_pass) {
+                       int64_t candidates_per_pass, SearchObjective objective)
+      : path_(path),
+        extract_layer_(extract_layer),
+        per_pass_(candidates_per_pass),
+        objective_(objective) {
     Shape single = def.input_shape;
     single[0] = 1;
     const std::vector<Shape> shapes = InferShapes(def, single);
@@ -53,6 +56,8 @@ class IncrementalEvaluator : public StackedEvaluator {
     images_ = activations.dim(0);
     CreateDeltaConvolution();
   }
+
+  Network& Tail() override { return *tail_; }
 
   void SetBase(const std::vector<int64_t>& removed) override {
     Tensor masked(activations_.shape());
@@ -98,7 +103,7 @@ class IncrementalEvaluator : public StackedEvaluator {
       std::vector<Tensor>& out = outputs_[count];
       rest_->ForwardInto(batch, {extract_layer_}, out);
       std::vector<double> pass_scores;
-      StackedObjectives(out[0], images_, count, pass_scores);
+      StackedObjectives(objective_, out[0], images_, count, pass_scores);
       scores.insert(scores.end(), pass_scores.begin(), pass_scores.end());
     }
     scores.resize(candidates.size());
@@ -108,7 +113,7 @@ class IncrementalEvaluator : public StackedEvaluator {
     Tensor masked(activations_.shape());
     CopyWithZeroedChannels(activations_, removed, -1, masked.data());
     const Tensor d = ComputeDescriptors(tail_->Forward(masked, {extract_layer_})[0]);
-    return Objective(d.data(), d.dim(0), d.dim(1));
+    return TripletObjective(objective_, d.data(), d.dim(0), d.dim(1));
   }
 
  private:
@@ -238,6 +243,7 @@ class IncrementalEvaluator : public StackedEvaluator {
   IncrementalPath path_;
   std::string extract_layer_;
   int64_t per_pass_;
+  SearchObjective objective_;
   std::unique_ptr<Network> chain_, rest_, tail_;
   Shape conv_shape_;
   int64_t channels_ = 0, images_ = 0, window_ = 1, weights_per_channel_ = 0;
@@ -257,18 +263,16 @@ class IncrementalEvaluator : public StackedEvaluator {
 
 }  // namespace
 
-std::unique_ptr<StackedEvaluator> MakeIncrementalEvaluator(const NetworkDef& def,
-                                                           const std::string& filter_layer,
-                                                           const std::string& extract_layer,
-                                                           int64_t candidates_per_pass,
-                                                           std::string& reason) {
+std::unique_ptr<StackedEvaluator> MakeIncrementalEvaluator(
+    const NetworkDef& def, const std::string& filter_layer, const std::string& extract_layer,
+    int64_t candidates_per_pass, SearchObjective objective, std::string& reason) {
   const IncrementalPath path = FindIncrementalPath(def, filter_layer, extract_layer);
   if (!path.found) {
     reason = path.reason;
     return nullptr;
   }
   return std::make_unique<IncrementalEvaluator>(def, path, filter_layer, extract_layer,
-                                                candidates_per_pass);
+                                                candidates_per_pass, objective);
 }
 
 }  // namespace vprfilter::internal

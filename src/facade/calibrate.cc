@@ -54,6 +54,11 @@ void CalibrateOptions::Check() const {
                     "[0, 1], got {}",
                     vote_threshold));
   }
+  if (cut == CutMode::kValidated && aggregate != AggregationMode::kVote) {
+    throw Error(
+        "CalibrateOptions::cut 'validated' cuts the per-set searches of "
+        "CalibrateOptions::aggregate 'vote'; the joint search has no per-set cut");
+  }
   if (num_threads < 0) {
     throw Error("CalibrateOptions::num_threads must be >= 0, got " + std::to_string(num_threads));
   }
@@ -61,24 +66,26 @@ void CalibrateOptions::Check() const {
 
 nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& o,
                                         const std::string& preprocessing) {
-  return {{"model", o.model.model},
-          {"query", o.query_dir},
-          {"reference", o.reference_dir},
-          {"calib", o.calib},
-          {"pairs", o.pairs_csv},
-          {"sets", o.sets_csv},
-          {"hard_offset", o.sets.hard_offset},
-          {"negatives", o.sets.random_negatives},
-          {"neg_range", o.negative_range},
-          {"gt_tolerance", o.gt_tolerance},
-          {"seed", o.sets.seed},
-          {"batch_size", o.search.batch_size},
-          {"cap", o.search.cap},
-          {"score", ScoreModeText(o.search.score)},
-          {"vote", o.vote_threshold},
-          {"filter_layer", o.search.filter_layer},
-          {"extract_layer", o.search.extract_layer},
-          {"preprocessing", preprocessing}};
+  nlohmann::json recorded = {{"model", o.model.model},
+                             {"query", o.query_dir},
+                             {"reference", o.reference_dir},
+                             {"calib", o.calib},
+                             {"pairs", o.pairs_csv},
+                             {"sets", o.sets_csv},
+                             {"hard_offset", o.sets.hard_offset},
+                             {"negatives", o.sets.random_negatives},
+                             {"neg_range", o.negative_range},
+                             {"gt_tolerance", o.gt_tolerance},
+                             {"seed", o.sets.seed},
+                             {"batch_size", o.search.batch_size},
+                             {"cap", o.search.cap},
+                             {"score", ScoreModeText(o.search.score)},
+                             {"vote", o.vote_threshold},
+                             {"filter_layer", o.search.filter_layer},
+                             {"extract_layer", o.search.extract_layer},
+                             {"preprocessing", preprocessing}};
+  RecordCalibrationModes(recorded, o.search.objective, o.aggregate, o.cut);
+  return recorded;
 }
 
 CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
@@ -93,6 +100,8 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   run.query_images = queries;
   run.reference_images = references;
   run.vote_threshold = o.vote_threshold;
+  run.aggregate = o.aggregate;
+  run.cut = o.cut;
   run.seed = o.sets.seed;
   run.options = RecordedCalibrateOptions(o, model.preprocessing.Describe());
   run.checkpoint_path = CheckpointPathFor(o.out);

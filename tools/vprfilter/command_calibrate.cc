@@ -19,6 +19,9 @@ struct CalibrateFlags {
   ModelFlags model;
   CalibrateOptions options;
   std::string score = ScoreModeName(SearchOptions{}.score);
+  std::string objective = ToString(SearchOptions{}.objective);
+  std::string aggregate = ToString(CalibrateOptions{}.aggregate);
+  std::string cut = ToString(CalibrateOptions{}.cut);
   bool quiet = false;
 };
 
@@ -27,6 +30,9 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.model = f.model.ToSource();
   o.num_threads = f.model.threads;
   o.search.score = ParseScoreMode(f.score);
+  o.search.objective = SearchObjectiveFromString(f.objective);
+  o.aggregate = AggregationModeFromString(f.aggregate);
+  o.cut = CutModeFromString(f.cut);
   if (!f.quiet) o.progress = PrintCalibrationProgress;
   const CalibrationRunResult result = CalibrateFilter(o);
   if (!result.complete) {
@@ -94,6 +100,9 @@ void RegisterCalibrate(CLI::App& app) {
            {"--neg-range", "CalibrateOptions::negative_range"},
            {"--gt-tolerance", "CalibrateOptions::gt_tolerance"},
            {"--vote", "CalibrateOptions::vote_threshold"},
+           {"--aggregate", "CalibrateOptions::aggregate"},
+           {"--cut", "CalibrateOptions::cut"},
+           {"--objective", "CalibrateOptions::search.objective"},
            {"--out", "CalibrateOptions::out"},
            {"--plots", "CalibrateOptions::plots_dir"},
            {"--filter-layer", "CalibrateOptions::search.filter_layer"},
@@ -109,8 +118,23 @@ void RegisterCalibrate(CLI::App& app) {
                 "reference = best single-map value (the authors' code)")
       ->capture_default_str();
   BindFlag(*c, "--score", "SearchOptions::score");
+  c->add_option("--objective", f->objective,
+                "Distance of the triplet objective: euclidean = of the raw descriptors (the "
+                "paper's), cosine = of the L2-normalised descriptors (as matching ranks)")
+      ->capture_default_str();
+  BindFlag(*c, "--objective", "SearchOptions::objective");
   AddBoundOption(*c, "--vote", f->options.vote_threshold, "CalibrationRunOptions::vote_threshold",
                  "Remove the maps selected by more than this fraction of the sets");
+  c->add_option("--aggregate", f->aggregate,
+                "vote = a search per set, then --vote (the paper's); joint = one search on the "
+                "sum of all sets' objectives, whose selection is the filter")
+      ->capture_default_str();
+  BindFlag(*c, "--aggregate", "CalibrationRunOptions::aggregate");
+  c->add_option("--cut", f->cut,
+                "Where a set's removal order is cut: own = its best iteration on its own images "
+                "(the paper's), validated = the best mean objective on the other sets' images")
+      ->capture_default_str();
+  BindFlag(*c, "--cut", "CalibrationRunOptions::cut");
   AddBoundOption(*c, "--candidates-per-pass", f->options.search.candidates_per_pass,
                  "SearchOptions::candidates_per_pass",
                  "Candidates stacked in one forward pass (memory vs speed)");
@@ -121,8 +145,8 @@ void RegisterCalibrate(CLI::App& app) {
               "Continue an interrupted run from the checkpoint beside --out");
   BindFlag(*c, "--resume", "CalibrationRunOptions::resume");
   AddBoundOption(*c, "--stop-after", f->options.stop_after, "CalibrationRunOptions::stop_after",
-                 "Stop after this many sets, keeping the checkpoint (for testing --resume; "
-                 "-1: never)");
+                 "Stop after this many sets (--aggregate joint: iterations), keeping the "
+                 "checkpoint (for testing --resume; -1: never)");
   c->add_flag("--quiet", f->quiet, "No progress output");
   c->callback([f]() { RunCalibrate(*f); });
 }

@@ -38,10 +38,21 @@ void ProgressReporter::Update(size_t done) {
 void PrintCalibrationProgress(const CalibrationProgress& p) {
   switch (p.event) {
     case CalibrationProgress::Event::kResumed:
-      fmt::print(stderr, "resuming: {} of {} calibration sets done ({})\n", p.sets_done, p.sets,
-                 p.checkpoint_path);
+      if (p.joint) {
+        fmt::print(stderr, "resuming: {} of {} iterations of the joint search done ({})\n",
+                   p.iteration, p.iterations, p.checkpoint_path);
+      } else {
+        fmt::print(stderr, "resuming: {} of {} calibration sets done ({})\n", p.sets_done, p.sets,
+                   p.checkpoint_path);
+      }
       break;
     case CalibrationProgress::Event::kIteration:
+      if (p.joint) {
+        fmt::print(stderr,
+                   "[{}/{}] joint search over {} sets: iteration in {:.2f} s, ETA {:.0f} s\n",
+                   p.iteration, p.iterations, p.sets, p.seconds, p.eta_seconds);
+        break;
+      }
       fmt::print(
           stderr,
           "[{}/{}] set {}/{} (query {}, reference {}): iteration in {:.2f} s, ETA {:.0f} s\n",

@@ -4,6 +4,7 @@
 // keys record how it was made. Every key is documented in docs/filter_format.md.
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@ struct CalibrationRecord {
   std::vector<int64_t> removed_channels;  // the final filter (ascending, from the vote rule)
   std::vector<int64_t> votes;             // C entries: sets whose selection removed channel j
   std::vector<SetResult> sets;            // one per calibration set, in calibration order
+  std::optional<SetResult> joint;         // aggregate joint: the one search over all sets
   nlohmann::json options = nlohmann::json::object();  // every option of the run, by flag name
   uint64_t seed = 1;                                  // seed of the negatives' draws
   nlohmann::json timings = nlohmann::json::object();  // wall times in seconds, by phase
@@ -30,8 +32,15 @@ struct CalibrationRecord {
 
 // One set: {"indices": [q, r, n1, ...], "objective_unfiltered", "selected_channels",
 // "best_iteration", "seconds", "curve": [{"num_removed", "objective", "positive_distance",
-// "negative_distance", "best_single"}, ...]}.
+// "negative_distance", "best_single"}, ...]}, and only when they are set "removal_order" (when
+// non-empty), "own_best_iteration" and "validation_seconds" (cut validated), and per iteration
+// "validation_objective".
 nlohmann::json SetResultToJson(const SetResult& result);
+
+// The joint search's result (aggregate joint): SetResultToJson without "indices", and back
+// (Error naming `where` and the key).
+nlohmann::json JointResultToJson(const SetResult& joint);
+SetResult JointResultFromJson(const nlohmann::json& doc, const std::string& where);
 
 // The whole file as JSON (filter_layer and removed_channels at the top level, so that
 // ReadFeatureMapFilter reads it as a filter).

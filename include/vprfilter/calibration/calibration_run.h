@@ -14,6 +14,29 @@
 
 namespace vprfilter {
 
+// How the sets' searches become one filter (method.md section 5).
+enum class AggregationMode {
+  kVote,   // a greedy search per set, then the vote rule (the paper's; default)
+  kJoint,  // one greedy search on the sum of all sets' objectives; its selection is the filter
+};
+const char* ToString(AggregationMode mode);  // "vote" | "joint"
+// Error naming CalibrationRunOptions::aggregate for anything else.
+AggregationMode AggregationModeFromString(const std::string& text);
+
+// Where a set's removal order is cut (aggregate vote).
+enum class CutMode {
+  kOwn,        // at the iteration with the best score on the set's own images (the paper's)
+  kValidated,  // at the iteration with the best mean J on the other sets' images (leave one out)
+};
+const char* ToString(CutMode mode);  // "own" | "validated"
+// Error naming CalibrationRunOptions::cut for anything else.
+CutMode CutModeFromString(const std::string& text);
+
+// Adds "objective", "aggregate" and "cut" to recorded options, each only when it is not the
+// paper's default, so that the paper's runs record (and match) the options they always did.
+void RecordCalibrationModes(nlohmann::json& options, SearchObjective objective,
+                            AggregationMode aggregate, CutMode cut);
+
 // What a calibration run reports while it runs.
 struct CalibrationProgress {
   enum class Event {
@@ -22,6 +45,9 @@ struct CalibrationProgress {
     kSetDone,    // set `set` is done (and checkpointed)
   };
   Event event = Event::kIteration;
+  // Aggregate joint: the event is the one search over all sets; `set` is 0, kResumed has the
+  // iterations done in `iteration` (and `sets_done` 0), and there is no kSetDone.
+  bool joint = false;
   size_t set = 0;                         // 1-based index of the set (kIteration, kSetDone)
   size_t sets = 0;                        // sets in the whole run
   size_t sets_done = 0;                   // kResumed: sets read from the checkpoint
@@ -43,13 +69,21 @@ struct CalibrationRunOptions {
   std::vector<std::string> query_images;          // natural-sorted query folder
   std::vector<std::string> reference_images;      // natural-sorted reference folder
   double vote_threshold = kDefaultVoteThreshold;  // remove channels with votes > threshold x sets
-  uint64_t seed = 1;                              // recorded in the filter (drew the negatives)
+  // vote: per-set searches and the vote; joint: one search on the sum of the sets' objectives
+  // (vote_threshold is then not used).
+  AggregationMode aggregate = AggregationMode::kVote;
+  // own: each set's own best iteration; validated: the best mean objective on the other sets
+  // (needs aggregate vote and at least 2 sets). Costs, per set, one F -> E pass per iteration
+  // over the other sets' images.
+  CutMode cut = CutMode::kOwn;
+  uint64_t seed = 1;                                  // recorded in the filter (drew the negatives)
   nlohmann::json options = nlohmann::json::object();  // every option, recorded in the filter
-  // A checkpoint is written here after every set (atomically); empty = none. It is removed once
-  // the run completes.
+  // A checkpoint is written here after every set (aggregate joint: after every iteration),
+  // atomically; empty = none. It is removed once the run completes.
   std::string checkpoint_path;
-  bool resume = false;      // continue from the checkpoint (Error if its options differ)
-  int64_t stop_after = -1;  // stop after this many sets in this run (-1: never), for tests
+  bool resume = false;  // continue from the checkpoint (Error if its options differ)
+  // Stop after this many sets (aggregate joint: iterations) in this run (-1: never), for tests.
+  int64_t stop_after = -1;
   CalibrationProgressCallback progress;  // empty: nothing is reported
 };
 

@@ -22,7 +22,8 @@ struct IterationRecord {
   double best_single = 0;        // max_j s_j = max_j J(R_k + {j}) while choosing B_k
 };
 
-// What the search found for one calibration set.
+// What the search found for one calibration set (or, for aggregate `joint`, the one search on
+// the sum of all sets' objectives; `set` is then empty).
 struct SetResult {
   CalibrationSet set;
   double objective_unfiltered = 0;         // J({})
@@ -30,6 +31,16 @@ struct SetResult {
   int64_t best_iteration = 0;              // best k
   std::vector<IterationRecord> curve;      // one record per iteration
   double seconds = 0;                      // wall time of the search
+  // R_K, the removal order of every iteration (S is a prefix of it). The search always fills
+  // it; files keep it only where the selection is not the search's own (cut validated, joint).
+  std::vector<int64_t> removal_order;
+  // Cut `validated` only (empty / -1 otherwise): validation[k] = mean of J(R_{k+1}) over the
+  // other calibration sets' images, one per iteration of `curve`; own_best_iteration: the
+  // iteration the set's own score chose (best_iteration is the one with the best validation);
+  // validation_seconds: the cut's wall time.
+  std::vector<double> validation;
+  int64_t own_best_iteration = -1;
+  double validation_seconds = 0;
 };
 
 }  // namespace vprfilter

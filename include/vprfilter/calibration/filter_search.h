@@ -1,7 +1,9 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "vprfilter/calibration/calibration_types.h"
 #include "vprfilter/core/tensor.h"
@@ -16,6 +18,18 @@ enum class ScoreMode {
 ScoreMode ParseScoreMode(const std::string& text);  // "true" | "reference"
 const char* ScoreModeName(ScoreMode mode);          // the inverse
 
+// The distance d of the triplet objective J (method.md section 4).
+enum class SearchObjective {
+  kEuclidean,  // d = ||v(a) - v(b)||_2 of the raw descriptors (the paper's; default)
+  // d = ||u(a) - u(b)||_2 of the L2-normalised descriptors u = v / ||v|| = sqrt(2 - 2 cos), the
+  // distance matching ranks by; a zero descriptor is at sqrt(2) from every descriptor (cos 0, as
+  // matching's cosine distance puts it at 1 from everything).
+  kCosine,
+};
+const char* ToString(SearchObjective objective);  // "euclidean" | "cosine"
+// Error naming SearchOptions::objective for anything else.
+SearchObjective SearchObjectiveFromString(const std::string& text);
+
 // The greedy search of method.md section 4 for one calibration set.
 struct SearchOptions {
   std::string filter_layer;   // F (required)
@@ -24,15 +38,40 @@ struct SearchOptions {
   double cap = 0.5;           // the search removes at most floor(cap * C) maps
   ScoreMode score = ScoreMode::kTrue;
   int64_t candidates_per_pass = 32;  // candidates stacked along the batch in one forward pass
+  SearchObjective objective = SearchObjective::kEuclidean;  // d of J
+};
+
+// Called after every iteration with (iterations done, iterations in all).
+using IterationCallback = std::function<void(int64_t done, int64_t total)>;
+
+// The joint search (aggregate joint): one greedy search on sum_i J_i over the sets.
+struct JointSearchResult {
+  // The summed search (set empty): objective_unfiltered = sum_i J_i({}); per iteration objective
+  // = sum_i J_i(R_{k+1}), positive/negative_distance the sums of the sets' distances, best_single
+  // = max_j sum_i J_i(R_k + {j}); the selection by SearchOptions::score on these.
+  SetResult joint;
+  // Per set i, along the joint removal order: J_i({}), J_i(R_{k+1}) and its distances,
+  // best_single = max_j J_i(R_k + {j}); selected_channels, best_iteration and removal_order are
+  // the joint's; seconds is the time spent on set i's evaluations.
+  std::vector<SetResult> sets;
+};
+
+struct JointSearchHooks {
+  IterationCallback progress;  // after every iteration
+  // Continue after the iterations of this earlier state (one `checkpoint` gave) of the same
+  // search; null: from the start.
+  const JointSearchResult* resume = nullptr;
+  // After every iteration, with the result so far (selection by the score so far).
+  std::function<void(const JointSearchResult&)> checkpoint;
+  // Stop after this many iterations in this call (-1: never): the result is then the state so
+  // far, with fewer iterations than FilterSearch::iterations(). At least 1.
+  int64_t stop_after = -1;
 };
 
 // How FilterSearch evaluates candidates (see FilterSearch).
 enum class SearchStrategy { kSameLayer, kIncremental, kTail };
 // "same-layer" | "incremental" | "tail", as filter files record it (options.strategy).
 const char* SearchStrategyName(SearchStrategy strategy);
-
-// Called after every iteration with (iterations done, iterations in all).
-using IterationCallback = std::function<void(int64_t done, int64_t total)>;
 
 // The fast exact search. Built once per network and options (creates the sub-networks), then run
 // per calibration set. Depending on the structure between F and E it evaluates candidates
@@ -52,6 +91,24 @@ class FilterSearch {
   SetResult Run(const Tensor& images, const CalibrationSet& set,
                 const IterationCallback& progress = {});
 
+  // One greedy search on the sum of the sets' objectives (images[i]: set i's images, as for
+  // Run), with the same batch size, cap and score rule. Keeps every set's activations of F.
+  JointSearchResult RunJoint(const std::vector<Tensor>& images,
+                             const std::vector<CalibrationSet>& sets,
+                             const JointSearchHooks& hooks = {});
+
+  // F's output for a set's images: the input of SetObjectives.
+  Tensor FilterActivations(const Tensor& images);
+  // J(removed) of each set from its F activations. The sets' images are stacked along the batch
+  // (candidates_per_pass sets per forward pass), so one selection costs one pass per that many
+  // sets.
+  std::vector<double> SetObjectives(const std::vector<int64_t>& removed,
+                                    const std::vector<const Tensor*>& activations);
+  // validation[k] = mean over `other_sets` (their F activations) of J(R_{k+1}), R_{k+1} the
+  // prefix of result.removal_order after iteration k: the input of ApplyValidatedCut.
+  std::vector<double> ValidationCurve(const SetResult& result,
+                                      const std::vector<const Tensor*>& other_sets);
+
   SearchStrategy strategy() const;
   int64_t channels() const;    // C, the channels of F
   int64_t iterations() const;  // greedy iterations per set
@@ -64,5 +121,16 @@ class FilterSearch {
 // The naive reference: runs the whole network for every candidate. For tests and benchmarks.
 SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, const Tensor& images,
                             const CalibrationSet& set);
+JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& options,
+                                   const std::vector<Tensor>& images,
+                                   const std::vector<CalibrationSet>& sets);
+std::vector<double> NaiveValidationCurve(Network& network, const SearchOptions& options,
+                                         const SetResult& result,
+                                         const std::vector<Tensor>& other_images);
+
+// Cut `validated` (method.md section 5): keeps result.removal_order up to the earliest iteration
+// with the largest validation[k] (one value per iteration of result.curve), recording
+// `validation` and the set's own choice in own_best_iteration.
+void ApplyValidatedCut(SetResult& result, const std::vector<double>& validation);
 
 }  // namespace vprfilter

@@ -38,8 +38,14 @@ struct CalibrateOptions {
   // Ground-truth tolerance in frames when known (the hard offset must then be larger); -1:
   // unknown.
   int64_t gt_tolerance = -1;
-  // Remove the maps selected by more than this fraction of the sets.
+  // Remove the maps selected by more than this fraction of the sets (aggregate vote).
   double vote_threshold = kDefaultVoteThreshold;
+  // vote (the paper's): a search per set, then the vote; joint: one search on the sum of the
+  // sets' objectives, whose selection is the filter.
+  AggregationMode aggregate = AggregationMode::kVote;
+  // own (the paper's): each set's best iteration on its own images; validated: the best mean
+  // objective on the other sets' images (aggregate vote, at least 2 sets).
+  CutMode cut = CutMode::kOwn;
   std::string out;          // the filter JSON (required); its checkpoint is written beside it
   std::string plots_dir;    // optional: set_NNN.png per set and votes.png
   bool resume = false;      // continue from the checkpoint beside `out`
@@ -47,11 +53,13 @@ struct CalibrateOptions {
   CalibrationProgressCallback progress;  // per iteration and per set; empty: nothing reported
 
   // Error naming the field for a missing folder, layer or output, both or neither of calib and
-  // sets_csv, a vote threshold outside [0, 1], or num_threads < 0.
+  // sets_csv, a vote threshold outside [0, 1], cut validated with aggregate joint, or
+  // num_threads < 0.
   void Check() const;
 };
 
-// The options recorded in the filter file under "options", keyed as the CLI's flags are.
+// The options recorded in the filter file under "options", keyed as the CLI's flags are;
+// "objective", "aggregate" and "cut" only when they are not the defaults (RecordCalibrationModes).
 nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& options,
                                         const std::string& preprocessing);
 
