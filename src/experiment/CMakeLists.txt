@@ -1,2 +1,2 @@
 target_sources(vprfilter PRIVATE experiment.cc experiment_charts.cc experiment_config.cc
-                                 experiment_outputs.cc test_set.cc)
+                                 experiment_outputs.cc sequence_rows.cc test_set.cc)

@@ -1,1 +1,2 @@
-target_sources(vprfilter PRIVATE seqslam.cc sequence_matcher.cc trajectory_search.cc)
+target_sources(vprfilter PRIVATE seqslam.cc sequence_json.cc sequence_matcher.cc
+                                 trajectory_search.cc)

@@ -5,3 +5,4 @@ add_dependencies(experiment_test vprfilter_cli)
 vprfilter_add_test(experiment/nordland_config_test)
 target_compile_definitions(nordland_config_test PRIVATE
   VPRFILTER_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
+vprfilter_add_test(experiment/sequence_rows_test)

@@ -1,0 +1,58 @@
+#include "vprfilter/sequence/sequence_json.h"
+
+#include "vprfilter/core/error.h"
+
+namespace vprfilter {
+
+using nlohmann::json;
+
+json SequenceOptionsToJson(const SequenceOptions& o) {
+  return {{"ds", o.ds},
+          {"ds_used", o.EffectiveDs()},
+          {"vmin", o.vmin},
+          {"vmax", o.vmax},
+          {"contrast_enhancement", o.contrast_enhancement},
+          {"contrast_window", o.contrast_window},
+          {"uniqueness_window", o.uniqueness_window},
+          {"placement", ToString(o.placement)}};
+}
+
+SequenceOptions SequenceOptionsFromJson(const json& object, const std::string& where) {
+  if (!object.is_object()) throw Error(where + ": expected an object of sequence options");
+  SequenceOptions o;
+  for (const auto& [key, value] : object.items()) {
+    try {
+      if (key == "ds") {
+        o.ds = value.get<int64_t>();
+      } else if (key == "vmin") {
+        o.vmin = value.get<double>();
+      } else if (key == "vmax") {
+        o.vmax = value.get<double>();
+      } else if (key == "contrast_enhancement") {
+        o.contrast_enhancement = value.get<bool>();
+      } else if (key == "contrast_window") {
+        o.contrast_window = value.get<int64_t>();
+      } else if (key == "uniqueness_window") {
+        o.uniqueness_window = value.get<int64_t>();
+      } else if (key == "placement") {
+        o.placement = SequencePlacementFromString(value.get<std::string>());
+      } else {
+        throw Error(where + ": unknown key '" + key + "' (see docs/sequence.md)");
+      }
+    } catch (const json::exception&) {
+      throw Error(where + ": key '" + key + "' has the wrong type");
+    } catch (const Error& e) {
+      // Names the key for the placement's error too.
+      if (std::string(e.what()).find(where) == 0) throw;
+      throw Error(where + ": key '" + key + "': " + e.what());
+    }
+  }
+  try {
+    o.Check();
+  } catch (const Error& e) {
+    throw Error(where + ": " + e.what());
+  }
+  return o;
+}
+
+}  // namespace vprfilter
