@@ -72,6 +72,31 @@ def test_other_options_equal_the_cli(cli, tiny_data, tmp_path):
     assert record["options"]["seed"] == 4 and record["options"]["gt_tolerance"] == 1
 
 
+@pytest.mark.parametrize("variant", [{"objective": "cosine"}, {"aggregate": "joint"},
+                                     {"cut": "validated"}])
+def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
+    extra = [arg for key, value in variant.items() for arg in ("--" + key, value)]
+    run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json", *extra))
+    record = py_calibrate(tiny_data, **variant)
+    expected = read_json(tmp_path / "cli.json")
+    for doc in (record, expected):
+        doc.get("joint", {}).pop("seconds", None)
+        for s in doc["sets"]:
+            s.pop("validation_seconds", None)
+    assert without_timings(record) == without_timings(expected)
+    for key, value in variant.items():
+        assert record["options"][key] == value
+
+
+def test_variant_errors_name_the_fields(tiny_data):
+    with pytest.raises(vprfilter.Error, match="SearchOptions::objective 'cos'"):
+        py_calibrate(tiny_data, objective="cos")
+    with pytest.raises(vprfilter.Error, match="CalibrationRunOptions::aggregate 'sum'"):
+        py_calibrate(tiny_data, aggregate="sum")
+    with pytest.raises(vprfilter.Error, match="CalibrateOptions::cut 'validated' cuts"):
+        py_calibrate(tiny_data, aggregate="joint", cut="validated")
+
+
 def test_sets_csv_and_plots(cli, tiny_data, tmp_path):
     (tmp_path / "sets.csv").write_text("2,2,9,12\n6,6,0,11\n")
     args = cli_args(tiny_data, tmp_path / "cli.json")

@@ -2,6 +2,7 @@ vprfilter_add_test(calibration/filter_search_test)
 # Calibration sets, aggregation, calibrated filter files, MATLAB import, plots, their CLI commands.
 vprfilter_add_test(calibration/calibration_set_test)
 vprfilter_add_test(calibration/aggregation_test)
+vprfilter_add_test(calibration/calibration_variants_test)
 vprfilter_add_test(calibration/calibrated_filter_test)
 vprfilter_add_test(calibration/mat_filter_import_test)
 # The import test writes small synthetic .mat files itself.

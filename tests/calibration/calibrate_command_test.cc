@@ -4,6 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -73,7 +75,11 @@ class CalibrateCommand : public ::testing::Test {
 // Everything but wall times.
 json WithoutTimings(json doc) {
   doc.erase("timings");
-  for (auto& set : doc["sets"]) set.erase("seconds");
+  for (auto& set : doc["sets"]) {
+    set.erase("seconds");
+    set.erase("validation_seconds");
+  }
+  if (doc.contains("joint")) doc["joint"].erase("seconds");
   return doc;
 }
 
@@ -92,6 +98,12 @@ TEST_F(CalibrateCommand, WritesTheFilterFile) {
   EXPECT_EQ(doc["sets"][0]["curve"].size(), 4u);    // floor(0.5 * 16) / 2
   EXPECT_TRUE(doc["model"]["files"][1]["sha256"].is_string());
   EXPECT_EQ(doc["options"]["strategy"], "incremental");
+  // The paper's modes are not recorded, so filters of earlier runs still match.
+  for (const char* key : {"objective", "aggregate", "cut"}) {
+    EXPECT_FALSE(doc["options"].contains(key)) << key;
+  }
+  EXPECT_FALSE(doc.contains("joint"));
+  EXPECT_FALSE(doc["sets"][0].contains("removal_order"));
   EXPECT_TRUE(doc.contains("tool_version"));
   // The final filter is the 0.66 vote rule over the sets' selections.
   std::vector<int64_t> expected;
@@ -137,6 +149,122 @@ TEST_F(CalibrateCommand, ResumeGivesTheIdenticalFilter) {
             WithoutTimings(ReadJsonObject(full, "filter")));
 }
 
+// The earliest index of the largest value.
+size_t ArgMax(const std::vector<double>& values) {
+  return std::max_element(values.begin(), values.end()) - values.begin();
+}
+
+std::vector<double> Curve(const json& set, const char* key) {
+  std::vector<double> values;
+  for (const json& record : set["curve"]) values.push_back(record[key].get<double>());
+  return values;
+}
+
+TEST_F(CalibrateCommand, CosineObjective) {
+  const std::string euclidean = (tmp_ / "euclidean.json").string();
+  const std::string cosine = (tmp_ / "cosine.json").string();
+  ASSERT_EQ(Run(Calibrate(euclidean)).exit_code, 0);
+  const auto r = Run(Calibrate(cosine, "--objective cosine"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const json doc = ReadJsonObject(cosine, "filter");
+  EXPECT_EQ(doc["options"]["objective"], "cosine");
+  EXPECT_FALSE(doc["options"].contains("aggregate"));
+  // Distances of unit vectors: at most 2 (sqrt 2 for these non-negative descriptors).
+  for (const json& set : doc["sets"]) {
+    for (double d : Curve(set, "positive_distance")) EXPECT_LE(d, std::sqrt(2.0) + 1e-9);
+    for (double d : Curve(set, "negative_distance")) EXPECT_LE(d, std::sqrt(2.0) + 1e-9);
+  }
+  EXPECT_NE(Curve(doc["sets"][0], "objective"),
+            Curve(ReadJsonObject(euclidean, "filter")["sets"][0], "objective"));
+}
+
+TEST_F(CalibrateCommand, JointAggregation) {
+  const std::string out = (tmp_ / "joint.json").string();
+  const auto r = Run(Calibrate(out, "--aggregate joint --plots " + (tmp_ / "plots").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const json doc = ReadJsonObject(out, "filter");
+  EXPECT_EQ(doc["options"]["aggregate"], "joint");
+  const json& joint = doc["joint"];
+  ASSERT_EQ(joint["curve"].size(), 4u);
+  EXPECT_EQ(joint["removal_order"].size(), 8u);
+  // The joint selection is the filter; every set "votes" for it.
+  std::vector<int64_t> selected = joint["selected_channels"].get<std::vector<int64_t>>();
+  std::sort(selected.begin(), selected.end());
+  EXPECT_EQ(doc["removed_channels"].get<std::vector<int64_t>>(), selected);
+  for (int64_t c = 0; c < 16; ++c) {
+    const bool removed = std::binary_search(selected.begin(), selected.end(), c);
+    EXPECT_EQ(doc["votes"][c], removed ? 4 : 0) << c;
+  }
+  // The joint curve is the sum of the per-set curves along the joint removal order.
+  for (size_t k = 0; k < 4; ++k) {
+    double sum = 0;
+    for (const json& set : doc["sets"]) {
+      EXPECT_EQ(set["selected_channels"], joint["selected_channels"]);
+      EXPECT_FALSE(set.contains("removal_order"));
+      sum += set["curve"][k]["objective"].get<double>();
+    }
+    EXPECT_NEAR(joint["curve"][k]["objective"].get<double>(), sum, 1e-9 * std::max(1.0, sum));
+  }
+  EXPECT_EQ(joint["best_iteration"], ArgMax(Curve(joint, "objective")));
+  EXPECT_TRUE(fs::exists(tmp_ / "plots" / "set_003.png"));
+  EXPECT_FALSE(fs::exists(out + ".checkpoint.json"));
+}
+
+TEST_F(CalibrateCommand, ValidatedCut) {
+  const std::string out = (tmp_ / "validated.json").string();
+  const auto r = Run(Calibrate(out, "--cut validated"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const json doc = ReadJsonObject(out, "filter");
+  EXPECT_EQ(doc["options"]["cut"], "validated");
+  EXPECT_TRUE(doc["timings"].contains("validation_seconds"));
+  for (const json& set : doc["sets"]) {
+    const std::vector<double> validation = Curve(set, "validation_objective");
+    ASSERT_EQ(validation.size(), 4u);
+    EXPECT_EQ(set["own_best_iteration"], ArgMax(Curve(set, "objective")));
+    const size_t best = ArgMax(validation);
+    EXPECT_EQ(set["best_iteration"], best);
+    const std::vector<int64_t> order = set["removal_order"].get<std::vector<int64_t>>();
+    ASSERT_EQ(order.size(), 8u);
+    EXPECT_EQ(set["selected_channels"].get<std::vector<int64_t>>(),
+              std::vector<int64_t>(order.begin(), order.begin() + 2 * (best + 1)));
+  }
+}
+
+// Joint and validated runs resume to the identical filter, and a checkpoint is never continued
+// with another objective, aggregation or cut.
+TEST_F(CalibrateCommand, VariantsResumeAndCheckpointsKeepTheirModes) {
+  for (const std::string mode : {"--aggregate joint", "--cut validated"}) {
+    SCOPED_TRACE(mode);
+    const std::string full = (tmp_ / "full.json").string();
+    const std::string out = (tmp_ / "resumed.json").string();
+    ASSERT_EQ(Run(Calibrate(full, mode)).exit_code, 0);
+    const auto stopped = Run(Calibrate(out, mode + " --stop-after 2"));
+    ASSERT_EQ(stopped.exit_code, 0) << stopped.output;
+    ASSERT_TRUE(fs::exists(out + ".checkpoint.json"));
+    // Without the mode (the paper's defaults) the checkpoint is refused.
+    const auto other = Run(Calibrate(out, "--resume"));
+    EXPECT_NE(other.exit_code, 0);
+    EXPECT_THAT(other.output, HasSubstr("other options"));
+    const auto resumed = Run(Calibrate(out, mode + " --resume"));
+    ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+    EXPECT_EQ(WithoutTimings(ReadJsonObject(out, "filter")),
+              WithoutTimings(ReadJsonObject(full, "filter")));
+    fs::remove(full);
+    fs::remove(out);
+  }
+  const std::string out = (tmp_ / "paper.json").string();
+  ASSERT_EQ(Run(Calibrate(out, "--stop-after 1")).exit_code, 0);
+  for (const char* mode : {"--objective cosine", "--aggregate joint", "--cut validated"}) {
+    const auto r = Run(Calibrate(out, std::string(mode) + " --resume"));
+    EXPECT_NE(r.exit_code, 0) << mode;
+    EXPECT_THAT(r.output, HasSubstr("other options")) << mode;
+  }
+  // The explicit defaults are the paper's run: it continues.
+  const auto same =
+      Run(Calibrate(out, "--objective euclidean --aggregate vote --cut own --resume"));
+  EXPECT_EQ(same.exit_code, 0) << same.output;
+}
+
 // The library reports progress through a callback; the command prints the lines.
 TEST_F(CalibrateCommand, PrintsProgressLines) {
   const std::string out = (tmp_ / "filter.json").string();
@@ -170,7 +298,15 @@ TEST_F(CalibrateCommand, ErrorsNameTheFlags) {
            {args + " --vote 1.5", "--vote must be a fraction of the sets in [0, 1], got 1.5"},
            {args + " --candidates-per-pass 0", "--candidates-per-pass must be >= 1, got 0"},
            {with("--negatives 2", "--negatives -1"), "--negatives must be >= 0, got -1"},
-           {with("relu2", "conv9"), "--extract-layer 'conv9' is not in the model"}}) {
+           {with("relu2", "conv9"), "--extract-layer 'conv9' is not in the model"},
+           {args + " --objective cos", "--objective 'cos': expected 'euclidean' or 'cosine'"},
+           {args + " --aggregate sum", "--aggregate 'sum': expected 'vote' or 'joint'"},
+           {args + " --cut loo", "--cut 'loo': expected 'own' or 'validated'"},
+           {args + " --cut validated --aggregate joint",
+            "--cut 'validated' cuts the per-set searches of --aggregate 'vote'"},
+           {with("--calib 1:3:10", "--calib 1:3:1") + " --cut validated",
+            "--cut 'validated' validates each set on the other sets and needs at least 2 "
+            "calibration sets, got 1"}}) {
     const auto r = Run(changed);
     EXPECT_NE(r.exit_code, 0) << changed;
     EXPECT_THAT(r.output, HasSubstr(message)) << changed;

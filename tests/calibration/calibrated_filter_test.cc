@@ -87,6 +87,47 @@ TEST(CalibratedFilterTest, WritesAFilterFileThatReadsBack) {
   EXPECT_EQ(SetResultsFromJson(x["sets"]).size(), 2u);
 }
 
+// The paper's options write no key of the variants; a validated cut's and a joint search's
+// records read back.
+TEST(CalibratedFilterTest, VariantKeysOnlyWhenSetAndTheyReadBack) {
+  const json plain = CalibrationToJson(SampleRecord());
+  EXPECT_FALSE(plain.contains("joint"));
+  for (const char* key : {"removal_order", "own_best_iteration", "validation_seconds"}) {
+    EXPECT_FALSE(plain["sets"][0].contains(key)) << key;
+  }
+  EXPECT_FALSE(plain["sets"][0]["curve"][0].contains("validation_objective"));
+
+  CalibrationRecord record = SampleRecord();
+  SetResult& validated = record.sets[1];
+  validated.removal_order = {7, 2, 9, 4, 1, 3};
+  validated.validation = {0.5, 0.25, 0.125};
+  validated.own_best_iteration = 2;
+  validated.validation_seconds = 0.75;
+  SetResult joint = SampleSet(0);
+  joint.set = {};
+  joint.removal_order = {7, 2, 9, 4, 5, 6};
+  record.joint = joint;
+  const json doc = CalibrationToJson(record);
+  EXPECT_EQ(doc["sets"][1]["curve"][2]["validation_objective"], 0.125);
+  EXPECT_FALSE(doc["joint"].contains("indices"));
+  const std::vector<SetResult> sets = SetResultsFromJson(doc);
+  EXPECT_TRUE(sets[0].removal_order.empty());
+  EXPECT_EQ(sets[0].own_best_iteration, -1);
+  EXPECT_EQ(sets[1].removal_order, validated.removal_order);
+  EXPECT_EQ(sets[1].validation, validated.validation);
+  EXPECT_EQ(sets[1].own_best_iteration, 2);
+  EXPECT_EQ(sets[1].validation_seconds, 0.75);
+  const SetResult read = JointResultFromJson(doc["joint"], "joint");
+  EXPECT_EQ(read.removal_order, joint.removal_order);
+  EXPECT_EQ(read.selected_channels, joint.selected_channels);
+  EXPECT_EQ(read.curve.size(), 3u);
+  // A curve with the validation in some records only is broken.
+  json broken = doc;
+  broken["sets"][1]["curve"][0].erase("validation_objective");
+  EXPECT_THAT(testing::ErrorMessageOf([&] { SetResultsFromJson(broken, "f.json"); }),
+              HasSubstr("f.json: set 1: \"validation_objective\" must be in every record"));
+}
+
 TEST(CalibratedFilterTest, RejectsInconsistentRecords) {
   testing::TempDir dir;
   const std::string path = (dir / "filter.json").string();

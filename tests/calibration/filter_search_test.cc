@@ -123,29 +123,111 @@ struct Case {
 
 class FilterSearchExactness : public ::testing::TestWithParam<Case> {};
 
+SearchOptions Options(const Case& c, int64_t batch) {
+  SearchOptions options;
+  options.filter_layer = c.filter;
+  options.extract_layer = c.extract;
+  options.batch_size = batch;
+  options.cap = 0.5;
+  options.candidates_per_pass = 5;  // several passes, and a padded last one
+  return options;
+}
+
 TEST_P(FilterSearchExactness, FastEqualsNaive) {
   const Case& c = GetParam();
   testing::TempDir tmp;
   Network network = SmallNetwork(tmp, c.body, 11);
   const Tensor images = RandomImages(7, 35, 5);
   const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
-  for (int64_t batch : {1, 3}) {
-    for (ScoreMode score : {ScoreMode::kTrue, ScoreMode::kReference}) {
-      SearchOptions options;
-      options.filter_layer = c.filter;
-      options.extract_layer = c.extract;
-      options.batch_size = batch;
-      options.cap = 0.5;
-      options.score = score;
-      options.candidates_per_pass = 5;  // several passes, and a padded last one
-      FilterSearch search(network, options);
-      EXPECT_EQ(SearchStrategyName(search.strategy()), c.strategy);
-      const SetResult fast = search.Run(images, set);
-      const SetResult naive = NaiveFilterSearch(network, options, images, set);
-      SCOPED_TRACE("batch " + std::to_string(batch) + ", score " +
-                   (score == ScoreMode::kTrue ? "true" : "reference"));
-      ExpectSameSearch(fast, naive);
-      EXPECT_EQ(fast.set.negatives, set.negatives);
+  for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+    for (int64_t batch : {1, 3}) {
+      for (ScoreMode score : {ScoreMode::kTrue, ScoreMode::kReference}) {
+        SearchOptions options = Options(c, batch);
+        options.score = score;
+        options.objective = objective;
+        FilterSearch search(network, options);
+        EXPECT_EQ(SearchStrategyName(search.strategy()), c.strategy);
+        const SetResult fast = search.Run(images, set);
+        const SetResult naive = NaiveFilterSearch(network, options, images, set);
+        SCOPED_TRACE(std::string(ToString(objective)) + ", batch " + std::to_string(batch) +
+                     ", score " + (score == ScoreMode::kTrue ? "true" : "reference"));
+        ExpectSameSearch(fast, naive);
+        EXPECT_EQ(fast.set.negatives, set.negatives);
+        EXPECT_EQ(fast.removal_order.size(), fast.curve.back().num_removed);
+      }
+    }
+  }
+}
+
+// Aggregate joint: the fast joint search equals the naive one (the sum of naive per-set
+// objectives), and its records add up: the joint curve is the sum of the per-set curves.
+TEST_P(FilterSearchExactness, JointFastEqualsNaive) {
+  const Case& c = GetParam();
+  testing::TempDir tmp;
+  Network network = SmallNetwork(tmp, c.body, 11);
+  const std::vector<Tensor> images = {RandomImages(7, 35, 5), RandomImages(7, 35, 6),
+                                      RandomImages(7, 35, 7)};
+  const std::vector<CalibrationSet> sets = {
+      {0, 1, {2, 3, 4, 5, 6}}, {7, 8, {9, 10, 11, 12, 13}}, {14, 15, {16, 17, 18, 19, 20}}};
+  for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+    SearchOptions options = Options(c, 2);
+    options.objective = objective;
+    FilterSearch search(network, options);
+    const JointSearchResult fast = search.RunJoint(images, sets);
+    const JointSearchResult naive = NaiveJointSearch(network, options, images, sets);
+    SCOPED_TRACE(ToString(objective));
+    ExpectSameSearch(fast.joint, naive.joint);
+    ASSERT_EQ(fast.sets.size(), 3u);
+    for (size_t i = 0; i < 3; ++i) {
+      SCOPED_TRACE("set " + std::to_string(i));
+      EXPECT_EQ(fast.sets[i].set.query, sets[i].query);
+      EXPECT_EQ(fast.sets[i].selected_channels, fast.joint.selected_channels);
+      if (fast.joint.removal_order == naive.joint.removal_order) {
+        ExpectSameSearch(fast.sets[i], naive.sets[i]);
+      }
+    }
+    double unfiltered = 0;
+    for (const SetResult& r : fast.sets) unfiltered += r.objective_unfiltered;
+    EXPECT_NEAR(fast.joint.objective_unfiltered, unfiltered, 1e-9 * std::abs(unfiltered));
+    for (size_t k = 0; k < fast.joint.curve.size(); ++k) {
+      double sum = 0, best_single_bound = 0;
+      for (const SetResult& r : fast.sets) {
+        sum += r.curve[k].objective;
+        best_single_bound += r.curve[k].best_single;
+      }
+      EXPECT_NEAR(fast.joint.curve[k].objective, sum, 1e-9 * std::max(1.0, std::abs(sum)));
+      // max_j sum_i s_ij <= sum_i max_j s_ij.
+      EXPECT_LE(fast.joint.curve[k].best_single, best_single_bound + 1e-9);
+    }
+  }
+}
+
+// Cut validated: the fast validation (one F -> E pass for several sets' images) equals the naive
+// one (the whole network per set and prefix).
+TEST_P(FilterSearchExactness, ValidationFastEqualsNaive) {
+  const Case& c = GetParam();
+  testing::TempDir tmp;
+  Network network = SmallNetwork(tmp, c.body, 11);
+  const Tensor own = RandomImages(7, 35, 5);
+  const std::vector<Tensor> others = {RandomImages(7, 35, 6), RandomImages(7, 35, 7),
+                                      RandomImages(7, 35, 8)};
+  for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+    SearchOptions options = Options(c, 3);
+    options.objective = objective;
+    options.candidates_per_pass = 2;  // two passes for the three other sets
+    FilterSearch search(network, options);
+    const SetResult result = search.Run(own, {0, 1, {2, 3, 4, 5, 6}});
+    std::vector<Tensor> activations;
+    std::vector<const Tensor*> pointers;
+    for (const Tensor& images : others) activations.push_back(search.FilterActivations(images));
+    for (const Tensor& a : activations) pointers.push_back(&a);
+    const std::vector<double> fast = search.ValidationCurve(result, pointers);
+    const std::vector<double> naive = NaiveValidationCurve(network, options, result, others);
+    SCOPED_TRACE(ToString(objective));
+    ASSERT_EQ(fast.size(), result.curve.size());
+    ASSERT_EQ(naive.size(), fast.size());
+    for (size_t k = 0; k < fast.size(); ++k) {
+      EXPECT_NEAR(fast[k], naive[k], 1e-4 * std::max(1.0, std::abs(naive[k]))) << "iteration " << k;
     }
   }
 }
