@@ -84,7 +84,8 @@ class ExperimentRunner {
   // The calibration-count sweep for E reuses the per-set selections of E's first early-layer
   // filter (E itself when none comes before it): the search on each set is independent of the
   // others, only the vote over the first n sets changes.
-  // With a headline pair, only the headline is swept.
+  // With a headline pair, only the headline is swept. (The config allows it only with aggregate
+  // vote and cut own, where that holds.)
   void CalibrationCountSweep(const std::string& e, std::vector<ExperimentRow>& rows) {
     if (c_.calibration_counts.empty()) return;
     std::string f = e;
@@ -134,6 +135,8 @@ class ExperimentRunner {
                     {"vote", c_.vote},
                     {"gt_tolerance", c_.gt_tolerance},
                     {"preprocessing", model_.preprocessing.Describe()}};
+    // Only when not the paper's, so that filters calibrated before the keys existed still match.
+    RecordCalibrationModes(options, c_.objective, c_.aggregate, c_.cut);
     // Only when set, so that filters calibrated before the key existed are still reused.
     if (c_.negative_range) {
       const IndexRange& n = *c_.negative_range;
@@ -162,7 +165,10 @@ class ExperimentRunner {
     run.sets.assign(sets_.begin(), sets_.begin() + static_cast<std::ptrdiff_t>(sets));
     run.query_images = queries_;
     run.reference_images = references_;
+    run.search.objective = c_.objective;
     run.vote_threshold = c_.vote;
+    run.aggregate = c_.aggregate;
+    run.cut = c_.cut;
     run.seed = c_.seed;
     run.options = options;
     run.checkpoint_path = CheckpointPathFor(path);

@@ -129,6 +129,21 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.cap = r.Get<double>(calibration, "cap", "calibration.", c.cap);
   c.vote = r.Get<double>(calibration, "vote", "calibration.", c.vote);
   c.grid_sets = r.Get<int64_t>(calibration, "grid_sets", "calibration.", c.grid_sets);
+  // The library's names; errors name the config key.
+  auto mode = [&](const char* key, const char* fallback, const char* expected, auto parse) {
+    const std::string text = r.Get<std::string>(calibration, key, "calibration.", fallback);
+    try {
+      return parse(text);
+    } catch (const Error&) {
+      throw Error(r.where() + ": 'calibration." + key + "' must be " + expected + ", got '" + text +
+                  "'");
+    }
+  };
+  c.objective = mode("objective", ToString(c.objective), "'euclidean' or 'cosine'",
+                     SearchObjectiveFromString);
+  c.aggregate =
+      mode("aggregate", ToString(c.aggregate), "'vote' or 'joint'", AggregationModeFromString);
+  c.cut = mode("cut", ToString(c.cut), "'own' or 'validated'", CutModeFromString);
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");
@@ -140,6 +155,28 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   }
   if (c.grid_sets != 0 && c.headline_filter_layer.empty()) {
     throw Error(r.where() + ": 'calibration.grid_sets' needs a 'headline' pair (it gets all sets)");
+  }
+  if (c.cut == CutMode::kValidated) {
+    if (c.aggregate != AggregationMode::kVote) {
+      throw Error(r.where() +
+                  ": 'calibration.cut' 'validated' cuts the per-set searches of "
+                  "'calibration.aggregate' 'vote'; the joint search has no per-set cut");
+    }
+    if (num_sets < 2 || c.grid_sets == 1) {
+      throw Error(r.where() +
+                  ": 'calibration.cut' 'validated' validates each set on the others "
+                  "and needs at least 2 calibration sets for every pair (see "
+                  "'calibration.queries', 'calibration.grid_sets')");
+    }
+  }
+  // The sweep re-votes the per-set results of the first n sets, which is the filter of n sets
+  // only when each set's result does not depend on the others.
+  if (!c.calibration_counts.empty() &&
+      (c.aggregate != AggregationMode::kVote || c.cut != CutMode::kOwn)) {
+    throw Error(r.where() +
+                ": 'calibration_counts' re-votes the first n sets' own results and needs "
+                "'calibration.aggregate' 'vote' and 'calibration.cut' 'own' (run a config per "
+                "count instead)");
   }
   for (int64_t n : c.calibration_counts) {
     if (n < 1 || n > static_cast<int64_t>(c.calibration_queries.size())) {

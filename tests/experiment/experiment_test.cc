@@ -16,11 +16,13 @@
 #include "experiment/experiment_charts.h"
 #include "test_support.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/json_file.h"
 
 namespace vprfilter {
 namespace {
 
 namespace fs = std::filesystem;
+using nlohmann::json;
 using ::testing::HasSubstr;
 
 constexpr const char* kPrototxt = R"(name: "tiny"
@@ -141,6 +143,13 @@ TEST_F(ExperimentTest, RunsTheGridAndWritesTheTables) {
   std::string header;
   std::getline(csv, header);
   EXPECT_THAT(header, HasSubstr("extraction_layer,kind,filter_layer,maps_removed"));
+
+  // The paper's calibration modes are not recorded (filters of earlier runs still match).
+  const json recorded =
+      ReadJsonObject((tmp_ / "out" / "filters/relu2__relu1.json").string(), "filter")["options"];
+  for (const char* key : {"objective", "aggregate", "cut"}) {
+    EXPECT_FALSE(recorded.contains(key)) << key;
+  }
 
   // A second run reuses the calibrated filters (their files are not rewritten).
   const auto before = fs::last_write_time(tmp_ / "out" / "filters/relu2__relu1.json");
@@ -324,6 +333,64 @@ TEST(ExperimentRowKindTest, NamesRoundTrip) {
   } catch (const Error& e) {
     EXPECT_THAT(e.what(), HasSubstr("'same layer'"));
   }
+}
+
+// calibration.objective / aggregate / cut reach the calibrations, are recorded in the filters,
+// and a second run still reuses those filters.
+TEST_F(ExperimentTest, CalibrationVariants) {
+  const std::string calibration =
+      R"(, "calibration_counts": [], "same_layer": false, "random_control": false,
+          "calibration": {"queries": [2, 6, 10], "hard_offset": 3, "negatives": 2,
+                          "batch_size": 2, )";
+  const std::string filter = (tmp_ / "out" / "filters/relu2__relu1.json").string();
+  WriteConfig(calibration + R"("objective": "cosine", "aggregate": "joint"})");
+  ExperimentConfig config = ReadExperimentConfig(config_);
+  EXPECT_EQ(config.objective, SearchObjective::kCosine);
+  EXPECT_EQ(config.aggregate, AggregationMode::kJoint);
+  EXPECT_EQ(config.cut, CutMode::kOwn);
+  const ExperimentResult joint = RunExperiment(config, Options());
+  json doc = ReadJsonObject(filter, "filter");
+  EXPECT_EQ(doc["options"]["objective"], "cosine");
+  EXPECT_EQ(doc["options"]["aggregate"], "joint");
+  EXPECT_FALSE(doc["options"].contains("cut"));
+  ASSERT_TRUE(doc.contains("joint"));
+  ASSERT_EQ(joint.rows.size(), 2u);  // no filter, early
+  EXPECT_EQ(joint.rows[1].maps_removed, doc["joint"]["selected_channels"].size());
+  const auto before = fs::last_write_time(filter);
+  RunExperiment(config, Options());
+  EXPECT_EQ(fs::last_write_time(filter), before);
+
+  WriteConfig(calibration + R"("cut": "validated"})");
+  config = ReadExperimentConfig(config_);
+  RunExperiment(config, Options());  // other options: calibrated again
+  doc = ReadJsonObject(filter, "filter");
+  EXPECT_EQ(doc["options"]["cut"], "validated");
+  EXPECT_FALSE(doc["options"].contains("objective"));
+  EXPECT_TRUE(doc["sets"][0].contains("own_best_iteration"));
+}
+
+TEST_F(ExperimentTest, CalibrationVariantErrorsNameTheKeys) {
+  const auto error = [&](const std::string& extra) {
+    WriteConfig(extra);
+    return testing::ErrorMessageOf([&] { ReadExperimentConfig(config_); });
+  };
+  const std::string calibration = R"(, "calibration": {"queries": [2, 6, 10], "hard_offset": 3, )";
+  EXPECT_THAT(error(calibration + R"("objective": "cos"})"),
+              HasSubstr("'calibration.objective' must be 'euclidean' or 'cosine', got 'cos'"));
+  EXPECT_THAT(error(calibration + R"("aggregate": "sum"})"),
+              HasSubstr("'calibration.aggregate' must be 'vote' or 'joint', got 'sum'"));
+  EXPECT_THAT(error(calibration + R"("cut": 1})"),
+              HasSubstr("'calibration.cut' has the wrong type"));
+  // The sweep re-votes per-set results: not with joint or validated.
+  EXPECT_THAT(error(calibration + R"("aggregate": "joint"})"),
+              HasSubstr("'calibration_counts' re-votes the first n sets' own results"));
+  EXPECT_THAT(error(calibration + R"("cut": "validated"})"), HasSubstr("'calibration_counts'"));
+  const std::string no_sweep = R"(, "calibration_counts": [])";
+  EXPECT_THAT(error(no_sweep + calibration + R"("cut": "validated", "aggregate": "joint"})"),
+              HasSubstr("'calibration.cut' 'validated' cuts the per-set searches"));
+  EXPECT_THAT(error(no_sweep + R"(, "calibration": {"queries": [2], "cut": "validated"})"),
+              HasSubstr("needs at least 2 calibration sets"));
+  EXPECT_EQ(error(no_sweep + calibration + R"("cut": "validated"})"), "");
 }
 
 TEST_F(ExperimentTest, ConfigErrorsNameTheKey) {

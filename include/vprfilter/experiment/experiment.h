@@ -37,6 +37,11 @@ struct ExperimentConfig {
   uint64_t seed = CalibrationSetOptions{}.seed;
   double cap = SearchOptions{}.cap;
   double vote = kDefaultVoteThreshold;
+  // "calibration.objective" / "aggregate" / "cut": the variants of docs/calibration.md (defaults:
+  // the paper's). calibration_counts needs aggregate vote and cut own.
+  SearchObjective objective = SearchOptions{}.objective;
+  AggregationMode aggregate = CalibrationRunOptions{}.aggregate;
+  CutMode cut = CalibrationRunOptions{}.cut;
   std::vector<std::string> extraction_layers;  // "extraction_layers"
   std::vector<std::string> filter_layers;      // "filter_layers" (early layers; used before E)
   bool same_layer = true;                      // "same_layer": also F = E
