@@ -15,7 +15,8 @@ pybind11_add_module(_vprfilter MODULE NO_EXTRAS
   src/bind_evaluation.cc
   src/bind_calibration.cc
   src/bind_facade.cc
-  src/bind_match.cc)
+  src/bind_match.cc
+  src/bind_sequence.cc)
 target_link_libraries(_vprfilter PRIVATE vprfilter)
 target_compile_options(_vprfilter PRIVATE ${VPRFILTER_WARNINGS})
 set_target_properties(_vprfilter PROPERTIES

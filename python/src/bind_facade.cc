@@ -16,21 +16,13 @@
 #include "bindings.h"
 #include "model_source.h"
 #include "numpy_convert.h"
+#include "sequence_binding.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/facade/localizer.h"
 #include "vprfilter/facade/place_database.h"
 
 namespace vprfilter::python {
 namespace {
-
-template <typename T>
-py::array_t<T> VectorToNumpy(std::vector<T>&& values, std::vector<py::ssize_t> shape) {
-  auto owner = std::make_unique<std::vector<T>>(std::move(values));
-  T* data = owner->data();
-  py::capsule capsule(owner.get(), [](void* p) { delete static_cast<std::vector<T>*>(p); });
-  owner.release();
-  return py::array_t<T>(shape, data, capsule);
-}
 
 PixelFormat FormatArgument(bool rgb, const std::optional<std::string>& format) {
   if (format) {
@@ -180,6 +172,12 @@ py::dict LocalizationToDict(Localization&& l) {
   const auto k = static_cast<py::ssize_t>(l.top.size());
   result["top"] = VectorToNumpy(std::move(l.top), {k});
   result["top_distances"] = VectorToNumpy(std::move(l.top_distances), {k});
+  if (l.sequence) {
+    py::dict sequence = SequenceMatchToDict(*l.sequence);
+    sequence["name"] = l.sequence_name;
+    sequence["accepted"] = l.sequence_accepted;
+    result["sequence"] = sequence;
+  }
   return result;
 }
 
@@ -340,17 +338,25 @@ void BindFacade(py::module_& m) {
 
   py::class_<Localizer, std::shared_ptr<Localizer>>(
       m, "Localizer", "Online place recognition of single frames against a PlaceDatabase.")
-      .def(
-          py::init([](std::shared_ptr<Describer> describer, std::shared_ptr<PlaceDatabase> database,
-                      int64_t top_k, double min_quality, int64_t window) {
-            LocalizerOptions options;
-            options.top_k = top_k;
-            options.min_quality = min_quality;
-            options.window = window;
-            return std::make_shared<Localizer>(std::move(describer), std::move(database), options);
-          }),
-          py::arg("describer"), py::arg("database"), py::kw_only(), py::arg("top_k") = 5,
-          py::arg("min_quality") = 1.0, py::arg("window") = 10)
+      .def(py::init([](std::shared_ptr<Describer> describer,
+                       std::shared_ptr<PlaceDatabase> database, int64_t top_k, double min_quality,
+                       int64_t window, const std::optional<py::dict>& sequence) {
+             LocalizerOptions options;
+             options.top_k = top_k;
+             options.min_quality = min_quality;
+             options.window = window;
+             if (sequence) {
+               options.sequence = SequenceOptionsFromPython(*sequence, SequencePlacement::kCausal);
+             }
+             return std::make_shared<Localizer>(std::move(describer), std::move(database), options);
+           }),
+           py::arg("describer"), py::arg("database"), py::kw_only(), py::arg("top_k") = 5,
+           py::arg("min_quality") = 1.0, py::arg("window") = 10, py::arg("sequence") = py::none(),
+           "sequence: a dict of sequence options (match_sequences' keywords; {} for the defaults) "
+           "enables the causal sequence mode: every result gains a 'sequence' dict, the frame's "
+           "match as the end of a sequence with the frames localized before it.")
+      .def("reset_sequence", &Localizer::ResetSequence,
+           "Sequence mode: forget the frames so far (the next one starts a new stream).")
       .def(
           "localize",
           [](const Localizer& l, const py::object& frame, bool rgb,

@@ -12,5 +12,6 @@ void BindEvaluation(py::module_& m);   // GroundTruth and its readers, evaluate
 void BindCalibration(py::module_& m);  // calibrate
 void BindFacade(py::module_& m);       // Describer, PlaceDatabase, Localizer
 void BindMatch(py::module_& m);        // match (the batch pipeline)
+void BindSequence(py::module_& m);     // match_sequences
 
 }  // namespace vprfilter::python

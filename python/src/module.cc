@@ -14,4 +14,5 @@ PYBIND11_MODULE(_vprfilter, m) {
   vprfilter::python::BindCalibration(m);
   vprfilter::python::BindFacade(m);
   vprfilter::python::BindMatch(m);
+  vprfilter::python::BindSequence(m);
 }

@@ -8,6 +8,7 @@
 #include <pybind11/pybind11.h>
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,16 @@ py::array_t<float> TensorToNumpy(Tensor&& tensor);
 // the number formats are exactly what the library writes into its files.
 py::object JsonToPython(const nlohmann::json& value);
 nlohmann::json PythonToJson(const py::handle& value, const std::string& argument);
+
+// A numpy array that owns `values` (moved, never copied) through a capsule.
+template <typename T>
+py::array_t<T> VectorToNumpy(std::vector<T>&& values, std::vector<py::ssize_t> shape) {
+  auto owner = std::make_unique<std::vector<T>>(std::move(values));
+  T* data = owner->data();
+  py::capsule capsule(owner.get(), [](void* p) { delete static_cast<std::vector<T>*>(p); });
+  owner.release();
+  return py::array_t<T>(shape, data, capsule);
+}
 
 // "(3, 4)" for an error message.
 std::string ShapeText(const py::array& array);

@@ -1,2 +1,2 @@
 target_sources(vprfilter PRIVATE describer.cc place_database.cc place_database_file.cc localizer.cc
-                                 match_pipeline.cc calibrate.cc)
+                                 match_pipeline.cc calibrate.cc sequence_evaluation.cc)

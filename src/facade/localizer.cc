@@ -1,7 +1,10 @@
 #include "vprfilter/facade/localizer.h"
 
+#include <mutex>
+
 #include "vprfilter/core/error.h"
 #include "vprfilter/preprocessing/preprocessing.h"
+#include "vprfilter/sequence/sequence_matcher.h"
 
 namespace vprfilter {
 
@@ -14,7 +17,20 @@ void LocalizerOptions::Check() const {
     throw Error("LocalizerOptions::min_quality must be in [0, 1], got " +
                 std::to_string(min_quality));
   }
+  if (sequence) {
+    sequence->Check();
+    if (sequence->placement != SequencePlacement::kCausal) {
+      throw Error(
+          "LocalizerOptions::sequence needs placement causal: online, a frame's answer can use "
+          "only the current and past frames");
+    }
+  }
 }
+
+struct Localizer::SequenceState {
+  std::mutex mutex;
+  SequenceMatcher matcher;
+};
 
 Localizer::Localizer(std::shared_ptr<const Describer> describer,
                      std::shared_ptr<const PlaceDatabase> database, LocalizerOptions options)
@@ -24,6 +40,20 @@ Localizer::Localizer(std::shared_ptr<const Describer> describer,
   options_.Check();
   if (database_->size() == 0) throw Error("Localizer: the database is empty");
   database_->CheckCompatible(describer_->identity(), "the place database");
+  if (options_.sequence) {
+    sequence_.reset(new SequenceState{
+        {}, SequenceMatcher(database_->size(), *options_.sequence, options_.top_k)});
+  }
+}
+
+Localizer::~Localizer() = default;
+Localizer::Localizer(Localizer&&) noexcept = default;
+Localizer& Localizer::operator=(Localizer&&) noexcept = default;
+
+void Localizer::ResetSequence() const {
+  if (!sequence_) return;
+  const std::lock_guard<std::mutex> lock(sequence_->mutex);
+  sequence_->matcher.Reset();
 }
 
 std::vector<Localization> Localizer::LocalizeDescriptors(const float* descriptors,
@@ -43,6 +73,26 @@ std::vector<Localization> Localizer::LocalizeDescriptors(const float* descriptor
     l.distance = l.top_distances.front();
     l.quality = found.quality[i];
     l.accepted = l.quality <= options_.min_quality;
+  }
+  if (sequence_ && num_frames > 0) {
+    // The sequence needs each frame's distance to every reference, not only the top k.
+    Tensor frames({num_frames, database_->dim()});
+    std::copy_n(descriptors, frames.size(), frames.data());
+    TopMatchOptions all;
+    all.top_n = 1;
+    all.window = 0;
+    all.keep_distances = true;
+    const TopMatchResult rows = database_->Match(frames, all);
+    const int64_t refs = database_->size();
+    const std::lock_guard<std::mutex> lock(sequence_->mutex);
+    for (int64_t i = 0; i < num_frames; ++i) {
+      Localization& l = out[i];
+      l.sequence = sequence_->matcher.Push(rows.distances.data() + i * refs, refs);
+      if (l.sequence->matched()) {
+        l.sequence_name = database_->names()[l.sequence->reference];
+        l.sequence_accepted = l.sequence->uniqueness <= options_.min_quality;
+      }
+    }
   }
   return out;
 }

@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "sequence/trajectory_search.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
@@ -48,6 +49,20 @@ void MatchPipelineOptions::Check() const {
     throw Error("MatchPipelineOptions::report needs a ground truth");
   }
   if (!queries.empty()) ParseIndexRange(queries, "MatchPipelineOptions::queries");
+  if (sequence) {
+    sequence->Check();
+    if (top_only) {
+      throw Error(
+          "MatchPipelineOptions::sequence needs the full distance matrix: "
+          "MatchPipelineOptions::top_only must be off");
+    }
+    if (!queries.empty() && ParseIndexRange(queries, "MatchPipelineOptions::queries").step != 1) {
+      throw Error(
+          "MatchPipelineOptions::sequence needs consecutive query frames: "
+          "MatchPipelineOptions::queries " +
+          queries + " has a step");
+    }
+  }
   ground_truth.Check();
   if (descriptor == DescriptorKind::kCnn) {
     describer.Check();
@@ -91,6 +106,10 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
                                             "MatchPipelineOptions::queries");
   for (const int64_t i : result.query_indices) result.query_images.push_back(all_queries[i]);
   const int64_t num_references = static_cast<int64_t>(result.reference_images.size());
+  if (o.sequence) {
+    internal::CheckShape(static_cast<int64_t>(result.query_indices.size()), num_references,
+                         *o.sequence, false);
+  }
   std::optional<GroundTruth> truth;
   if (o.ground_truth.kind != GroundTruthKind::kNone) {
     truth = LoadEvaluatedGroundTruth(o.ground_truth, num_references,
@@ -177,6 +196,18 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
                       {"num_queries", queries.dim(0)},
                       {"protocol", protocol}};
     WriteFileAtomically((dir / "summary.json").string(), result.summary.dump(2) + "\n");
+  }
+  if (o.sequence) {
+    // Every described query is searched and evaluated when it has a sequence match; its rows
+    // are the consecutive frames query_indices.
+    SequenceOptions sequence = *o.sequence;
+    if (sequence.num_threads == 0) sequence.num_threads = o.describer.num_threads;
+    std::vector<int64_t> rows(result.query_indices.size());
+    for (size_t i = 0; i < rows.size(); ++i) rows[i] = static_cast<int64_t>(i);
+    result.sequence = EvaluateSequences(
+        result.matches.distances, sequence, rows, result.query_indices,
+        static_cast<int64_t>(all_queries.size()), o.ground_truth, protocol, o.top, o.warning);
+    WriteSequenceEvaluation((dir / "sequence").string(), *result.sequence, o.top);
   }
   return result;
 }

@@ -70,6 +70,17 @@ void SequenceOptions::Check() const {
   }
 }
 
+nlohmann::json SequenceOptionsToJson(const SequenceOptions& o) {
+  return {{"ds", o.ds},
+          {"ds_used", o.EffectiveDs()},
+          {"vmin", o.vmin},
+          {"vmax", o.vmax},
+          {"contrast_enhancement", o.contrast_enhancement},
+          {"contrast_window", o.contrast_window},
+          {"uniqueness_window", o.uniqueness_window},
+          {"placement", ToString(o.placement)}};
+}
+
 namespace {
 
 void CheckMatrix(const Tensor& distances, const char* what) {

@@ -96,6 +96,57 @@ TEST(LocalizerTest, RefusesAnotherDescriberAndBadOptions) {
   EXPECT_THROW(Localizer(nullptr, w.database), Error);
 }
 
+// Sequence mode: frame by frame, the causal sequence match of the stream so far, which equals
+// the batch causal search on the frames' distance matrix; a reset starts a new stream.
+TEST(LocalizerTest, SequenceModeIsTheCausalSearchOfTheStream) {
+  World w;
+  LocalizerOptions options;
+  options.top_k = 3;
+  options.min_quality = 0.9;
+  SequenceOptions sequence;
+  sequence.ds = 2;
+  sequence.contrast_window = 2;
+  sequence.uniqueness_window = 2;
+  sequence.placement = SequencePlacement::kCausal;
+  options.sequence = sequence;
+  const Localizer localizer(w.describer, w.database, options);
+  const Tensor frames = w.describer->DescribeImages(w.fx.decoded);
+  TopMatchOptions all;
+  all.keep_distances = true;
+  const std::vector<SequenceMatch> expected =
+      MatchSequences(w.database->Match(frames, all).distances, sequence, 3);
+  int matched = 0;
+  for (size_t i = 0; i < w.fx.decoded.size(); ++i) {
+    const Localization l = localizer.Localize(w.fx.decoded[i]);
+    ASSERT_TRUE(l.sequence.has_value());
+    EXPECT_EQ(l.sequence->status, expected[i].status) << i;
+    EXPECT_EQ(l.sequence->reference, expected[i].reference) << i;
+    // One frame per product, as above: equal to float rounding of the distances.
+    EXPECT_NEAR(l.sequence->score, expected[i].score, 1e-4) << i;
+    EXPECT_EQ(l.sequence->top.size(), expected[i].top.size()) << i;
+    if (l.sequence->matched()) {
+      ++matched;
+      EXPECT_EQ(l.sequence_name, "ref" + std::to_string(l.sequence->reference));
+      EXPECT_EQ(l.sequence_accepted, l.sequence->uniqueness <= 0.9);
+    }
+    EXPECT_EQ(l.best, static_cast<int64_t>(i));  // the single-frame answer is unchanged
+  }
+  EXPECT_EQ(matched, 12 - 2);
+  localizer.ResetSequence();
+  EXPECT_EQ(localizer.Localize(w.fx.decoded[5]).sequence->status, SequenceStatus::kNoSequence);
+
+  LocalizerOptions original = options;
+  original.sequence->placement = SequencePlacement::kOriginal;
+  try {
+    Localizer l(w.describer, w.database, original);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("LocalizerOptions::sequence needs placement causal"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(LocalizerTest, ThreadSafe) {
   World w;
   const Localizer localizer(w.describer, w.database);

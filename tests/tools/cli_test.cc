@@ -54,7 +54,7 @@ class CliTest : public ::testing::Test {
 };
 
 TEST_F(CliTest, HelpForEveryCommand) {
-  for (const char* command : {"info", "describe", "evaluate"}) {
+  for (const char* command : {"info", "describe", "evaluate", "sequence"}) {
     const Result r = RunCli(std::string(command) + " --help");
     EXPECT_EQ(r.exit_code, 0) << command;
     EXPECT_NE(r.output.find("--"), std::string::npos) << command;

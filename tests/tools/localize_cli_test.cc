@@ -131,5 +131,37 @@ TEST_F(LocalizeCliTest, BadInputFailsClearlyAndWritesNothing) {
   EXPECT_FALSE(fs::exists(tmp_ / "x.vpr"));
 }
 
+// --sequence: each line also carries the frame's causal sequence match; the first ds frames have
+// none yet. Sequence flags without --sequence and a non-causal placement are errors.
+TEST_F(LocalizeCliTest, SequenceModeAddsTheCausalSequenceMatch) {
+  auto r = RunCli("build-database " + ModelFlags() + " --images " + (tmp_ / "refs").string() +
+                  " --no-cache --out " + db_);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string localize =
+      "localize --database " + db_ + " --images " + (tmp_ / "refs").string() + " --quiet --out - ";
+  r = RunCli(localize + "--sequence --ds 2 --contrast-window 2 --uniqueness-window 2 --top 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::stringstream lines(r.output);
+  std::vector<nlohmann::json> json;
+  for (std::string line; std::getline(lines, line);) json.push_back(nlohmann::json::parse(line));
+  ASSERT_EQ(json.size(), 6u) << r.output;
+  EXPECT_EQ(json[0]["sequence"]["status"], "no_sequence");
+  EXPECT_EQ(json[1]["sequence"]["status"], "no_sequence");
+  for (int i = 2; i < 6; ++i) {
+    ASSERT_EQ(json[i]["sequence"]["status"], "matched") << json[i];
+    EXPECT_EQ(json[i]["sequence"]["best"], i) << json[i];  // the frames are the references
+    EXPECT_EQ(json[i]["sequence"]["best_name"], Png("r", i));
+    EXPECT_EQ(json[i]["sequence"]["top"].size(), 2u);
+    EXPECT_TRUE(json[i]["sequence"].contains("uniqueness"));
+  }
+  r = RunCli(localize + "--ds 2");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--ds applies to sequence matching: add --sequence"), std::string::npos)
+      << r.output;
+  r = RunCli(localize + "--sequence --placement original");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--sequence needs placement causal"), std::string::npos) << r.output;
+}
+
 }  // namespace
 }  // namespace vprfilter

@@ -127,6 +127,50 @@ TEST_F(MatchEvaluateTest, QuerySubsetKeepsOrderAndOriginalIndices) {
   EXPECT_EQ(summary["num_queries"], 3);
 }
 
+// --sequence: the sequence matches of the same distance matrix, evaluated into OUT/sequence/,
+// equal to `vprfilter sequence` on the distances.npy the run wrote.
+TEST_F(MatchEvaluateTest, MatchWithSequenceEqualsTheSequenceCommand) {
+  const std::string flags = " --ds 2 --uniqueness-window 2 --contrast-window 2";
+  const Result r = RunCli(Match("--gt-tolerance 1 --sequence" + flags));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("sequence matching (original placement, ds 2): 4 of 6"),
+            std::string::npos)
+      << r.output;
+  const auto lines = ReadLines(out_ / "sequence" / "matches.csv");
+  ASSERT_EQ(lines.size(), 5u);  // queries 1..4: 0 and 5 have no sequence around them
+  EXPECT_EQ(lines[1].rfind("1,", 0), 0u) << lines[1];
+  const nlohmann::json s = ReadJson(out_ / "sequence" / "summary.json");
+  EXPECT_EQ(s["protocol"]["mode"], "sequence");
+  EXPECT_EQ(s["protocol"]["sequence"]["queries_without_sequence_match"], nlohmann::json({0, 5}));
+  EXPECT_EQ(s["protocol"]["sources"]["layer"], "relu2");
+  EXPECT_EQ(ReadJson(out_ / "summary.json")["num_queries"], kImages);  // single frames unchanged
+  const fs::path direct = tmp_ / "direct";
+  const Result d = RunCli("sequence --distances " + (out_ / "distances.npy").string() +
+                          " --gt-tolerance 1 --out " + direct.string() + flags);
+  ASSERT_EQ(d.exit_code, 0) << d.output;
+  EXPECT_EQ(ReadLines(direct / "matches.csv"), lines);
+  const nlohmann::json sd = ReadJson(direct / "summary.json");
+  for (const char* key : kMetricKeys) EXPECT_EQ(sd[key], s[key]) << key;
+}
+
+TEST_F(MatchEvaluateTest, SequenceFlagsNeedSequenceAndTheFullMatrix) {
+  Result r = RunCli(Match("--ds 4"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--ds applies to sequence matching: add --sequence"), std::string::npos)
+      << r.output;
+  r = RunCli(Match("--sequence --ds 2 --top-only"));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--sequence needs the full distance matrix: --top-only must be off"),
+            std::string::npos)
+      << r.output;
+  r = RunCli(Match("--sequence --queries 0:2:4"));
+  EXPECT_NE(r.output.find("--sequence needs consecutive query frames"), std::string::npos)
+      << r.output;
+  r = RunCli(Match("--sequence"));  // ds 10 needs 11 frames
+  EXPECT_NE(r.output.find("--ds = 10 is longer than the traverse"), std::string::npos) << r.output;
+  ExpectNoOutput();
+}
+
 TEST_F(MatchEvaluateTest, GroundTruthShapeMismatchIsAnError) {
   WriteNpy((tmp_ / "gt.npy").string(), Tensor({kImages - 1, kImages}, 1.0f));
   const Result r = RunCli(Match("--gt-npy " + (tmp_ / "gt.npy").string()));

@@ -16,6 +16,7 @@
 #include "model_options.h"
 #include "option_binding.h"
 #include "progress_output.h"
+#include "sequence_options.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/facade/localizer.h"
@@ -30,6 +31,8 @@ struct LocalizeFlags {
   std::string model, weights;  // where the database's model files are now, if they moved
   int threads = 0;
   LocalizerOptions options;
+  bool sequence = false;
+  SequenceFlags sequence_flags;
   bool quiet = false;
 };
 
@@ -40,8 +43,30 @@ nlohmann::ordered_json LocalizationJson(const Localization& l, const PlaceDataba
                    {"name", database.names()[l.top[i]]},
                    {"distance", l.top_distances[i]}});
   }
-  return {{"best", l.best},       {"best_name", l.best_name}, {"distance", l.distance},
-          {"quality", l.quality}, {"accepted", l.accepted},   {"top", top}};
+  nlohmann::ordered_json line = {{"best", l.best},         {"best_name", l.best_name},
+                                 {"distance", l.distance}, {"quality", l.quality},
+                                 {"accepted", l.accepted}, {"top", top}};
+  if (l.sequence) {
+    const SequenceMatch& s = *l.sequence;
+    nlohmann::ordered_json sequence = {{"status", ToString(s.status)}};
+    if (s.matched()) {
+      nlohmann::ordered_json best = nlohmann::ordered_json::array();
+      for (size_t i = 0; i < s.top.size(); ++i) {
+        best.push_back({{"index", s.top[i]},
+                        {"name", database.names()[s.top[i]]},
+                        {"score", s.top_scores[i]}});
+      }
+      sequence.update({{"best", s.reference},
+                       {"best_name", l.sequence_name},
+                       {"score", s.score},
+                       {"uniqueness", s.uniqueness},
+                       {"velocity", s.velocity},
+                       {"accepted", l.sequence_accepted},
+                       {"top", best}});
+    }
+    line["sequence"] = sequence;
+  }
+  return line;
 }
 
 // Where the lines go: stdout, or a temporary file renamed into place when the run completes.
@@ -63,7 +88,8 @@ class LineSink {
   std::unique_ptr<AtomicFileWriter> file_;
 };
 
-std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f) {
+std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f,
+                                         const LocalizerOptions& localizer) {
   auto database = std::make_shared<const PlaceDatabase>(PlaceDatabase::Load(f.database));
   const auto it = database->metadata().find("describer");
   if (it == database->metadata().end()) {
@@ -77,15 +103,18 @@ std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f) {
   options.num_threads = f.threads;
   options.warning = PrintWarning;
   auto describer = std::make_shared<const Describer>(std::move(options));
-  return std::make_unique<Localizer>(describer, database, f.options);
+  return std::make_unique<Localizer>(describer, database, localizer);
 }
 
-void RunLocalize(const LocalizeFlags& f) {
+void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
+  RequireSequenceFlag(command, f.sequence, "--sequence");
   if (f.images.empty() == f.video.empty()) throw Error("give one of --images DIR or --video FILE");
   if (f.out != "-" && std::filesystem::is_directory(f.out)) {
     throw Error("--out " + f.out + ": is a folder, expected a file (or - for stdout)");
   }
-  f.options.Check();  // its fields name the flags (main.cc)
+  LocalizerOptions options = f.options;
+  if (f.sequence) options.sequence = f.sequence_flags.ToOptions();
+  options.Check();  // its fields name the flags (main.cc)
   // Everything that can fail is checked before the first line is written.
   std::vector<std::string> images;
   std::optional<cv::VideoCapture> video;
@@ -98,11 +127,11 @@ void RunLocalize(const LocalizeFlags& f) {
     video.emplace(f.video);
     if (!video->isOpened()) throw Error("--video " + f.video + ": OpenCV cannot open it");
   }
-  const std::unique_ptr<Localizer> localizer = OpenLocalizer(f);
+  const std::unique_ptr<Localizer> localizer = OpenLocalizer(f, options);
   const PlaceDatabase& database = localizer->database();
 
   LineSink sink(f.out);
-  int64_t frames = 0, failed = 0, accepted = 0;
+  int64_t frames = 0, failed = 0, accepted = 0, sequence_accepted = 0;
   // `read_error`: why the frame could not be read, if it could not.
   const auto emit = [&](nlohmann::ordered_json line, const cv::Mat& frame,
                         const std::string& read_error) {
@@ -111,6 +140,7 @@ void RunLocalize(const LocalizeFlags& f) {
       if (frame.empty()) throw Error("the frame could not be decoded");
       line.update(LocalizationJson(localizer->Localize(frame), database));
       accepted += line["accepted"].get<bool>();
+      if (line.contains("sequence")) sequence_accepted += line["sequence"].value("accepted", false);
     } catch (const std::exception& e) {
       line["error"] = e.what();
       ++failed;
@@ -149,6 +179,10 @@ void RunLocalize(const LocalizeFlags& f) {
   if (!f.quiet) {
     fmt::print(stderr, "localized {} frames ({} accepted, {} not decoded) against {} references\n",
                frames, accepted, failed, database.size());
+    if (options.sequence) {
+      fmt::print(stderr, "sequence matching (causal, ds {}): {} frames accepted\n",
+                 options.sequence->EffectiveDs(), sequence_accepted);
+    }
   }
 }
 
@@ -178,8 +212,14 @@ void RegisterLocalize(CLI::App& app) {
                       "The database's model file or card, if it moved (its SHA-256 must match)");
   command->add_option("--weights", f->weights, "The database's Caffe weights, if they moved");
   command->add_option("--threads", f->threads, "Threads for the forward pass (default: all cores)");
+  command->add_flag("--sequence", f->sequence,
+                    "Also match each frame as the end of a sequence with the frames before it "
+                    "(causal SeqSLAM, docs/sequence.md)");
+  BindFlag(*command, "--sequence", "LocalizerOptions::sequence");
+  f->sequence_flags.placement = ToString(SequencePlacement::kCausal);  // the only one online
+  AddSequenceFlags(*command, f->sequence_flags);
   command->add_flag("--quiet", f->quiet, "No progress output");
-  command->callback([f]() { RunLocalize(*f); });
+  command->callback([f, command]() { RunLocalize(*f, *command); });
 }
 
 }  // namespace vprfilter::cli

@@ -12,6 +12,7 @@
 #include "model_options.h"
 #include "option_binding.h"
 #include "progress_output.h"
+#include "sequence_options.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/evaluation/evaluation_outputs.h"
 #include "vprfilter/facade/match_pipeline.h"
@@ -24,11 +25,14 @@ struct MatchFlags {
   PixelFlags pixels;
   GroundTruthFlags truth;
   MatchPipelineOptions options;  // folders, out, top, top_only, report bound directly
+  bool sequence = false;
+  SequenceFlags sequence_flags;
   bool quiet = false;
 };
 
-void RunMatch(const MatchFlags& f) {
+void RunMatch(const MatchFlags& f, const CLI::App& command) {
   f.truth.Validate();
+  RequireSequenceFlag(command, f.sequence, "--sequence");
   MatchPipelineOptions o = f.options;
   o.descriptor = f.pixels.Kind();
   o.pixels = f.pixels.ToOptions();
@@ -37,6 +41,7 @@ void RunMatch(const MatchFlags& f) {
   o.window = f.truth.Window();
   o.queries = f.truth.queries;
   o.warning = PrintWarning;
+  if (f.sequence) o.sequence = f.sequence_flags.ToOptions();
   std::map<std::string, std::unique_ptr<ProgressReporter>> reporters;
   o.progress = [&](const std::string& stage, size_t done, size_t total) {
     auto& reporter = reporters[stage];
@@ -45,6 +50,13 @@ void RunMatch(const MatchFlags& f) {
   };
   const MatchPipelineResult result = RunMatchPipeline(o);
   if (result.evaluation) fmt::print("{}", FormatMetrics(*result.evaluation));
+  if (result.sequence) {
+    const SequenceEvaluation& s = *result.sequence;
+    fmt::print("sequence matching ({} placement, ds {}): {} of {} queries matched{}\n",
+               ToString(o.sequence->placement), o.sequence->EffectiveDs(), s.evaluated.size(),
+               s.matches.size(), s.unmatched.empty() ? "" : " (the others are not evaluated)");
+    if (s.report) fmt::print("{}", FormatMetrics(*s.report));
+  }
   if (!f.quiet) {
     fmt::print(stderr, "matched {} queries against {} references into {}\n",
                result.query_images.size(), result.reference_images.size(), o.out_dir);
@@ -82,8 +94,14 @@ void RegisterMatch(CLI::App& app) {
                     "PNG, and a self-contained report.html (needs a ground truth)");
   command->add_flag("--top-only", f->options.top_only,
                     "Keep only the top matches (blocked, constant memory); no distances.npy");
+  BindFlag(*command, "--top-only", "MatchPipelineOptions::top_only");
+  command->add_flag("--sequence", f->sequence,
+                    "Also sequence matching (docs/sequence.md) on the distance matrix, evaluated "
+                    "into OUT/sequence/ (needs consecutive query frames: no --queries step)");
+  BindFlag(*command, "--sequence", "MatchPipelineOptions::sequence");
+  AddSequenceFlags(*command, f->sequence_flags);
   command->add_flag("--quiet", f->quiet, "No progress output");
-  command->callback([f]() { RunMatch(*f); });
+  command->callback([f, command]() { RunMatch(*f, *command); });
 }
 
 }  // namespace vprfilter::cli

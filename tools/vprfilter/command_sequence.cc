@@ -1,21 +1,16 @@
 // vprfilter sequence: SeqSLAM sequence matching (docs/sequence.md) on a distance matrix, evaluated
 // like `evaluate` (same summary.json metrics, plus matches.csv).
 
-#include <filesystem>
-#include <optional>
-
 #include <fmt/format.h>
 
 #include "commands.h"
 #include "ground_truth_options.h"
 #include "option_binding.h"
 #include "sequence_options.h"
-#include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/evaluation/evaluation_outputs.h"
-#include "vprfilter/evaluation/metrics.h"
-#include "vprfilter/sequence/seqslam.h"
+#include "vprfilter/facade/sequence_evaluation.h"
 
 namespace vprfilter::cli {
 namespace {
@@ -47,7 +42,7 @@ void RunSequence(const SequenceCommandFlags& f) {
         "--window is the single-frame quality window; sequence matching uses "
         "--uniqueness-window");
   }
-  f.truth.Validate();
+  const GroundTruthSource source = f.truth.ToSource();  // Validate()s
   SequenceOptions options = f.sequence.ToOptions();
   options.num_threads = f.threads;
   const Tensor all = ReadNpy(f.distances);
@@ -55,52 +50,24 @@ void RunSequence(const SequenceCommandFlags& f) {
     throw Error("--distances " + f.distances + ": expected a queries x references matrix, got " +
                 ShapeToString(all.shape()));
   }
-  const int64_t num_queries = all.dim(0), num_references = all.dim(1);
   // The whole stream is searched (a sequence needs its neighbours); --queries only picks which
-  // queries are evaluated. Queries without a match cannot be evaluated and are left out.
+  // queries are evaluated.
+  const int64_t num_queries = all.dim(0);
+  std::vector<int64_t> rows(num_queries);
+  for (int64_t i = 0; i < num_queries; ++i) rows[i] = i;
   const std::vector<int64_t> asked = f.truth.QueryIndices(num_queries);
-  const int64_t top = std::max<int64_t>(f.top, 20);  // Recall@20 needs 20 references
-  const std::vector<SequenceMatch> sequences = MatchSequences(all, options, top);
-  const std::vector<int64_t> evaluated = MatchedQueries(sequences, asked);
-  std::vector<int64_t> unmatched;
-  for (const int64_t q : asked) {
-    if (!sequences[q].matched()) unmatched.push_back(q);
-  }
-  if (evaluated.empty()) throw Error("no query has a sequence match; nothing to evaluate");
-  const std::vector<QueryMatch> matches = ToQueryMatches(sequences, evaluated);
-  const std::optional<GroundTruth> truth = f.truth.Load(num_references, num_queries, evaluated);
-
-  nlohmann::json protocol = f.truth.ProtocolJson(evaluated);
-  protocol.erase("window");  // the sequence's own window is in "sequence"
-  protocol["mode"] = "sequence";
-  protocol["sequence"] = SequenceProtocolJson(options);
-  protocol["sequence"]["unmatched_queries"] = "excluded";
-  protocol["sequence"]["queries_without_sequence_match"] = unmatched;
+  nlohmann::json protocol = f.truth.ProtocolJson(asked);
   protocol["sources"] = {{"distances", f.distances}};
   protocol["filter"] = nullptr;
+  const SequenceEvaluation e = EvaluateSequences(all, options, asked, rows, num_queries, source,
+                                                 protocol, f.top, PrintWarning);
   fmt::print("sequence matching ({} placement, ds {}): {} of {} queries matched\n",
-             ToString(options.placement), options.EffectiveDs(), evaluated.size(), asked.size());
-  if (!unmatched.empty()) {
-    fmt::print("not evaluated (no sequence match): {}\n", Ranges(unmatched));
+             ToString(options.placement), options.EffectiveDs(), e.evaluated.size(), asked.size());
+  if (!e.unmatched.empty()) {
+    fmt::print("not evaluated (no sequence match): {}\n", Ranges(e.unmatched));
   }
-  std::optional<EvaluationReport> report;
-  if (truth) {
-    report = Evaluate(matches, *truth);
-    fmt::print("{}", FormatMetrics(*report));
-  }
-  if (f.out.empty()) return;
-  PrepareOutputDir(f.out, "--out");
-  const std::filesystem::path dir(f.out);
-  WriteMatchesCsv((dir / "matches.csv").string(), matches, evaluated, truth ? &*truth : nullptr,
-                  f.top);
-  if (report) {
-    WriteEvaluationFiles(f.out, SummaryJson(*report, protocol, evaluated), *report);
-  } else {
-    const nlohmann::json summary = {{"num_references", num_references},
-                                    {"num_queries", evaluated.size()},
-                                    {"protocol", protocol}};
-    WriteFileAtomically((dir / "summary.json").string(), summary.dump(2) + "\n");
-  }
+  if (e.report) fmt::print("{}", FormatMetrics(*e.report));
+  if (!f.out.empty()) WriteSequenceEvaluation(f.out, e, f.top);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "sequence_options.h"
 
 #include "option_binding.h"
+#include "vprfilter/core/error.h"
 
 namespace vprfilter::cli {
 
@@ -45,15 +46,14 @@ void AddSequenceFlags(CLI::App& command, SequenceFlags& f) {
   BindFlag(command, "--placement", "SequenceOptions::placement");
 }
 
-nlohmann::json SequenceProtocolJson(const SequenceOptions& o) {
-  return {{"ds", o.ds},
-          {"ds_used", o.EffectiveDs()},
-          {"vmin", o.vmin},
-          {"vmax", o.vmax},
-          {"contrast_enhancement", o.contrast_enhancement},
-          {"contrast_window", o.contrast_window},
-          {"uniqueness_window", o.uniqueness_window},
-          {"placement", ToString(o.placement)}};
+void RequireSequenceFlag(const CLI::App& command, bool enabled, const std::string& enabling_flag) {
+  if (enabled) return;
+  for (const char* flag : {"--ds", "--vmin", "--vmax", "--contrast-window",
+                           "--no-contrast-enhancement", "--uniqueness-window", "--placement"}) {
+    if (command.get_option(flag)->count() > 0) {
+      throw Error(std::string(flag) + " applies to sequence matching: add " + enabling_flag);
+    }
+  }
 }
 
 }  // namespace vprfilter::cli

@@ -6,7 +6,6 @@
 #include <string>
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 
 #include "vprfilter/sequence/seqslam.h"
 
@@ -25,7 +24,8 @@ struct SequenceFlags {
 // and --placement (in the group "Sequence matching (docs/sequence.md)").
 void AddSequenceFlags(CLI::App& command, SequenceFlags& flags);
 
-// The sequence record of summary.json's "protocol": every option, ds as used, the placement.
-nlohmann::json SequenceProtocolJson(const SequenceOptions& options);
+// For commands where they only apply with `enabling_flag` (match, localize): Error naming the
+// first sequence flag given without it.
+void RequireSequenceFlag(const CLI::App& command, bool enabled, const std::string& enabling_flag);
 
 }  // namespace vprfilter::cli

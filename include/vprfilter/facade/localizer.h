@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,7 @@
 
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/facade/place_database.h"
+#include "vprfilter/sequence/seqslam.h"
 
 namespace vprfilter {
 
@@ -24,8 +26,13 @@ struct LocalizerOptions {
   double min_quality = 1.0;
   // Quality exclusion window in reference frames (method.md §6); the authors' value.
   int64_t window = 10;
+  // Optional online sequence matching (docs/sequence.md): each frame is also matched as the last
+  // frame of a sequence with the ds frames localized before it. The placement must be kCausal
+  // (only current and past frames); num_threads is not used (one frame at a time).
+  std::optional<SequenceOptions> sequence;
 
-  // Error naming the field for top_k < 1, window < 0 or min_quality outside [0, 1].
+  // Error naming the field for top_k < 1, window < 0, min_quality outside [0, 1], or bad or
+  // non-causal sequence options.
   void Check() const;
 };
 
@@ -37,15 +44,27 @@ struct Localization {
   bool accepted = false;             // quality <= min_quality
   std::vector<int64_t> top;          // the top_k nearest references, nearest first
   std::vector<float> top_distances;  // their distances
+  // With LocalizerOptions::sequence: this frame's causal sequence match (status kNoSequence for
+  // the first ds frames of the stream; its top list has top_k entries), the matched reference's
+  // name, and whether it is accepted (matched and uniqueness <= min_quality).
+  std::optional<SequenceMatch> sequence;
+  std::string sequence_name;
+  bool sequence_accepted = false;
 };
 
 // Thread-safe: Localize may be called from several threads at once. Forward passes are
-// serialised by the Describer, searches run concurrently on the read-only database.
+// serialised by the Describer, searches run concurrently on the read-only database. With
+// LocalizerOptions::sequence the frames form one stream in the order the calls reach the sequence
+// step (serialised): a frame's sequence match uses the frames localized before it, so feed one
+// stream from one thread.
 class Localizer {
  public:
   // Error (naming the differing field) when the describer's identity is not the database's.
   Localizer(std::shared_ptr<const Describer> describer,
             std::shared_ptr<const PlaceDatabase> database, LocalizerOptions options = {});
+  ~Localizer();
+  Localizer(Localizer&&) noexcept;
+  Localizer& operator=(Localizer&&) noexcept;
 
   Localization Localize(const cv::Mat& frame, PixelFormat format = PixelFormat::kBGR) const;
   Localization LocalizeFile(const std::string& path) const;
@@ -59,10 +78,15 @@ class Localizer {
   const PlaceDatabase& database() const { return *database_; }
   const LocalizerOptions& options() const { return options_; }
 
+  // Sequence mode: forgets the frames localized so far (the next frame starts a new stream).
+  void ResetSequence() const;
+
  private:
+  struct SequenceState;  // the stream's SequenceMatcher behind a mutex
   std::shared_ptr<const Describer> describer_;
   std::shared_ptr<const PlaceDatabase> database_;
   LocalizerOptions options_;
+  std::unique_ptr<SequenceState> sequence_;
 };
 
 }  // namespace vprfilter

@@ -19,6 +19,7 @@
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/facade/place_database.h"
+#include "vprfilter/facade/sequence_evaluation.h"
 #include "vprfilter/matching/top_matches.h"
 
 namespace vprfilter {
@@ -45,11 +46,17 @@ struct MatchPipelineOptions {
   int64_t top = 20;       // nearest references listed per query in matches.csv
   bool top_only = false;  // blocked, constant memory; no distances.npy
   bool report = false;    // also out_dir/report/ (needs a ground truth)
+  // Also sequence matching (docs/sequence.md) on the distance matrix, evaluated beside the single
+  // frames and written to out_dir/sequence/ (matches.csv, summary.json, PR files). Needs the full
+  // matrix (top_only off) and consecutive query frames (queries empty or with step 1); its
+  // num_threads 0 takes the describer's.
+  std::optional<SequenceOptions> sequence;
   StageProgressCallback progress;
   WarningCallback warning;  // e.g. queries without a true match, zero-norm descriptors
 
   // Error naming the field for missing folders, top < 1, a negative window, report without a
-  // ground truth, or a model, layer or filter given with seqslam-pixels.
+  // ground truth, a model, layer or filter given with seqslam-pixels, or a sequence with
+  // top_only or a query subset with a step.
   void Check() const;
 };
 
@@ -59,6 +66,7 @@ struct MatchPipelineResult {
   TopMatchResult matches;
   std::optional<EvaluationReport> evaluation;  // with a ground truth
   nlohmann::json summary;                      // what summary.json holds
+  std::optional<SequenceEvaluation> sequence;  // with MatchPipelineOptions::sequence
 };
 
 MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& options);

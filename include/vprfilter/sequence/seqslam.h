@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/evaluation/place_matching.h"
 
@@ -57,6 +59,10 @@ struct SequenceOptions {
   // ds as the search uses it (rounded up to even).
   int64_t EffectiveDs() const { return ds + ds % 2; }
 };
+
+// {"ds", "ds_used" (EffectiveDs), "vmin", "vmax", "contrast_enhancement", "contrast_window",
+//  "uniqueness_window", "placement"}: the record summary.json's protocol keeps.
+nlohmann::json SequenceOptionsToJson(const SequenceOptions& options);
 
 // Why a query has no match.
 enum class SequenceStatus {

@@ -1,0 +1,118 @@
+// Sequence matching (include/vprfilter/sequence/, docs/sequence.md): match_sequences on a
+// distance matrix, and the options dict the Localizer's sequence mode takes.
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "bindings.h"
+#include "numpy_convert.h"
+#include "sequence_binding.h"
+#include "vprfilter/sequence/seqslam.h"
+
+namespace vprfilter::python {
+
+SequenceOptions SequenceOptionsFromPython(const py::dict& options, SequencePlacement placement) {
+  SequenceOptions o;
+  o.placement = placement;
+  for (const auto& [key, value] : options) {
+    const std::string name = py::str(key);
+    if (name == "ds") {
+      o.ds = value.cast<int64_t>();
+    } else if (name == "vmin") {
+      o.vmin = value.cast<double>();
+    } else if (name == "vmax") {
+      o.vmax = value.cast<double>();
+    } else if (name == "contrast_enhancement") {
+      o.contrast_enhancement = value.cast<bool>();
+    } else if (name == "contrast_window") {
+      o.contrast_window = value.cast<int64_t>();
+    } else if (name == "uniqueness_window") {
+      o.uniqueness_window = value.cast<int64_t>();
+    } else if (name == "placement") {
+      o.placement = SequencePlacementFromString(value.cast<std::string>());
+    } else if (name == "num_threads") {
+      o.num_threads = value.cast<int>();
+    } else {
+      throw py::type_error("unknown sequence option '" + name +
+                           "' (ds, vmin, vmax, contrast_enhancement, contrast_window, "
+                           "uniqueness_window, placement, num_threads)");
+    }
+  }
+  o.Check();
+  return o;
+}
+
+py::dict SequenceMatchToDict(const SequenceMatch& s) {
+  py::dict d;
+  d["status"] = ToString(s.status);
+  d["matched"] = s.matched();
+  d["reference"] = s.reference;
+  d["score"] = s.score;
+  d["uniqueness"] = s.uniqueness;
+  d["velocity"] = s.velocity;
+  d["top"] = s.top;
+  d["top_scores"] = s.top_scores;
+  return d;
+}
+
+namespace {
+
+py::dict MatchSequencesPython(const py::object& distances, int64_t top_n,
+                              const py::kwargs& kwargs) {
+  const auto d = RequireFloat32(distances, "distances", 2, "queries x references");
+  const SequenceOptions options = SequenceOptionsFromPython(kwargs, SequencePlacement::kOriginal);
+  const int64_t queries = d.shape(0), refs = d.shape(1);
+  std::vector<SequenceMatch> matches;
+  {
+    py::gil_scoped_release release;
+    Tensor matrix({queries, refs}, std::vector<float>(d.data(), d.data() + queries * refs));
+    matches = MatchSequences(matrix, options, top_n);
+  }
+  // Columns, one entry per query; top is Q x top_n with -1 (score inf) where a query has none.
+  const int64_t k = std::min(top_n, refs);
+  std::vector<int64_t> reference(queries), top(queries * k, -1);
+  std::vector<double> score(queries, NAN), uniqueness(queries, NAN), velocity(queries, NAN);
+  std::vector<float> top_scores(queries * k, INFINITY);
+  std::vector<uint8_t> matched(queries);
+  py::list status;
+  for (int64_t q = 0; q < queries; ++q) {
+    const SequenceMatch& m = matches[q];
+    status.append(ToString(m.status));
+    matched[q] = m.matched();
+    reference[q] = m.reference;
+    if (!m.matched()) continue;
+    score[q] = m.score;
+    uniqueness[q] = m.uniqueness;
+    velocity[q] = m.velocity;
+    std::copy(m.top.begin(), m.top.end(), top.begin() + q * k);
+    std::copy(m.top_scores.begin(), m.top_scores.end(), top_scores.begin() + q * k);
+  }
+  py::dict out;
+  out["status"] = status;
+  out["matched"] = py::array_t<bool>(queries, reinterpret_cast<const bool*>(matched.data()));
+  out["reference"] = VectorToNumpy(std::move(reference), {queries});
+  out["score"] = VectorToNumpy(std::move(score), {queries});
+  out["uniqueness"] = VectorToNumpy(std::move(uniqueness), {queries});
+  out["velocity"] = VectorToNumpy(std::move(velocity), {queries});
+  out["top"] = VectorToNumpy(std::move(top), {queries, k});
+  out["top_scores"] = VectorToNumpy(std::move(top_scores), {queries, k});
+  out["options"] = JsonToPython(SequenceOptionsToJson(options));
+  return out;
+}
+
+}  // namespace
+
+void BindSequence(py::module_& m) {
+  m.def("match_sequences", &MatchSequencesPython, py::arg("distances"), py::kw_only(),
+        py::arg("top_n") = 20,
+        "SeqSLAM sequence matching with OpenSeqSLAM's semantics (docs/sequence.md) on a float32 "
+        "queries x references distance matrix whose queries are consecutive frames. Keyword "
+        "options (defaults OpenSeqSLAM's): ds=10, vmin=0.8, vmax=1.2, contrast_enhancement=True, "
+        "contrast_window=10, uniqueness_window=10, placement='original' or 'causal', "
+        "num_threads=0. Returns a dict of per-query columns: status, matched, reference (-1 "
+        "without a match), score, uniqueness (lower = more distinctive), velocity, top and "
+        "top_scores (queries x top_n), and options.");
+}
+
+}  // namespace vprfilter::python
