@@ -155,6 +155,7 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
     protocol["sources"] = {
         {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
     protocol["filter"] = nullptr;  // distances are evaluated as given
+    protocol["distance"] = "given";  // as `vprfilter evaluate --distances` records it
     summary = EvaluationSummary(report, protocol, indices);
   }
   return JsonToPython(summary);
