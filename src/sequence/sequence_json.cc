@@ -6,17 +6,6 @@ namespace vprfilter {
 
 using nlohmann::json;
 
-json SequenceOptionsToJson(const SequenceOptions& o) {
-  return {{"ds", o.ds},
-          {"ds_used", o.EffectiveDs()},
-          {"vmin", o.vmin},
-          {"vmax", o.vmax},
-          {"contrast_enhancement", o.contrast_enhancement},
-          {"contrast_window", o.contrast_window},
-          {"uniqueness_window", o.uniqueness_window},
-          {"placement", ToString(o.placement)}};
-}
-
 SequenceOptions SequenceOptionsFromJson(const json& object, const std::string& where) {
   if (!object.is_object()) throw Error(where + ": expected an object of sequence options");
   SequenceOptions o;

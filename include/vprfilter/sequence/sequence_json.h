@@ -1,7 +1,7 @@
 #pragma once
 
-// SequenceOptions as JSON, keyed by field name (docs/sequence.md): the record of how sequence
-// results were made (summary.json's protocol, experiment rows) and the experiment config's form.
+// SequenceOptions read from JSON keyed by field name (docs/sequence.md), the experiment config's
+// form; SequenceOptionsToJson (seqslam.h) writes the same keys.
 
 #include <string>
 
@@ -10,9 +10,6 @@
 #include "vprfilter/sequence/seqslam.h"
 
 namespace vprfilter {
-
-// Every field (placement by name, num_threads left out) plus "ds_used", the even ds searched.
-nlohmann::json SequenceOptionsToJson(const SequenceOptions& options);
 
 // The fields present in `object` (the others keep their defaults), then Check(). Error naming
 // `where` and the key for an unknown key, a wrong type or a bad value.
