@@ -154,7 +154,8 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
                                {"query_indices", indices}};
     protocol["sources"] = {
         {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
-    protocol["filter"] = nullptr;  // distances are evaluated as given
+    protocol["distance"] = "given";  // as `vprfilter evaluate --distances` records it
+    protocol["filter"] = nullptr;    // distances are evaluated as given
     summary = EvaluationSummary(report, protocol, indices);
   }
   return JsonToPython(summary);

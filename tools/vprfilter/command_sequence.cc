@@ -58,6 +58,7 @@ void RunSequence(const SequenceCommandFlags& f) {
   const std::vector<int64_t> asked = f.truth.QueryIndices(num_queries);
   nlohmann::json protocol = f.truth.ProtocolJson(asked);
   protocol["sources"] = {{"distances", f.distances}};
+  protocol["distance"] = "given";  // as `evaluate --distances`: whatever produced the matrix
   protocol["filter"] = nullptr;
   const SequenceEvaluation e = EvaluateSequences(all, options, asked, rows, num_queries, source,
                                                  protocol, f.top, PrintWarning);
