@@ -88,6 +88,8 @@ std::string FormatMetrics(const EvaluationReport& r) {
     text += fmt::format("recall_at_{:<2} {} ({}/{} queries with a true match)\n", n.n,
                         Metric(n.recall), n.hits, n.denominator);
   }
+  text += fmt::format("F1 from R@1 (precision 1, recall R@1, as the paper converts NetVLAD): {}\n",
+                      Metric(r.f1_from_recall_at_1));
   text += fmt::format("standard PR (1 - d):  AUPRC {}, R@100P {}, max F1 {}\n",
                       Metric(r.standard.auprc), Metric(r.standard.recall_at_100_precision),
                       Metric(r.standard.curve.max_f1));

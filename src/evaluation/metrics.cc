@@ -57,6 +57,7 @@ EvaluationReport Evaluate(const std::vector<QueryMatch>& matches, const GroundTr
   report.paper = PaperPrCurve(matches, truth);
   report.paper_fixed = PaperPrCurve(matches, truth, AuthorsQualityThresholds());
   report.recall_at_n = RecallAtNs(matches, truth);
+  report.f1_from_recall_at_1 = F1FromRecallAt1(report.recall_at_n.front().recall);  // N = 1 first
   report.standard = StandardPrCurve(matches, truth);
   return report;
 }
@@ -75,6 +76,7 @@ nlohmann::json MetricsToJson(const EvaluationReport& report) {
   j["max_f1_paper"] = Value(report.paper.max_f1);
   j["max_f1_paper_fixed_thresholds"] = Value(report.paper_fixed.max_f1);
   j["f1_floor"] = Value(report.f1_floor);
+  j["f1_from_recall_at_1"] = Value(report.f1_from_recall_at_1);
   for (const RecallAtN& r : report.recall_at_n) {
     j["recall_at_" + std::to_string(r.n)] = Value(r.recall);
   }

@@ -1,2 +1,4 @@
 target_sources(vprfilter PRIVATE experiment.cc experiment_charts.cc experiment_config.cc
                                  experiment_outputs.cc sequence_rows.cc test_set.cc)
+# Comparison rows ("baselines": other models and layers, external descriptors, raw pixels).
+target_sources(vprfilter PRIVATE experiment_baselines.cc)

@@ -3,8 +3,10 @@
 #include <fmt/format.h>
 
 #include <filesystem>
+#include <optional>
 #include <set>
 
+#include "experiment_baselines.h"
 #include "experiment_outputs.h"
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibration_run.h"
@@ -50,6 +52,8 @@ class ExperimentRunner {
     so.negative_range = c.negative_range;
     sets_ = BuildCalibrationSets(so, static_cast<int64_t>(queries_.size()),
                                  static_cast<int64_t>(references_.size()));
+    // Before any calibration: a bad baseline fails now, not after the grid.
+    baselines_.emplace(c, o, queries_.size(), references_.size());
     fs::create_directories(fs::path(o.out_dir) / "filters");
   }
 
@@ -77,6 +81,7 @@ class ExperimentRunner {
       }
       CalibrationCountSweep(e, rows);
     }
+    for (size_t i = 0; i < c_.baselines.size(); ++i) rows.push_back(BaselineRow(i));
     return rows;
   }
 
@@ -192,20 +197,39 @@ class ExperimentRunner {
     if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
     const Tensor references = Describe(test_reference_images_, d, "references");
     const Tensor queries = Describe(test_images_, d, "test queries");
-    // The matching and evaluation step of `vprfilter match` (one path for both).
+    const EvaluatedMatches evaluated = MatchTestSet(references, queries, DistanceKind::kCosine);
+    const EvaluationReport& report = *evaluated.evaluation;
+    row.metrics = MetricsToJson(report);
+    if (!filter.removed_channels.empty()) {
+      WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
+    }
+    if (o_.row_done) o_.row_done(row);
+    return row;
+  }
+
+  // The matching and evaluation step of `vprfilter match` (one path for both) on the test set.
+  EvaluatedMatches MatchTestSet(const Tensor& references, const Tensor& queries,
+                                DistanceKind distance) const {
     PlaceDatabase database(references.dim(1));
     database.Add(references);
     TopMatchOptions match;
     match.top_n = 20;  // Recall@20
     match.window = c_.window;
     match.keep_distances = true;  // the row's report draws the distance matrix
-    const EvaluatedMatches evaluated =
-        MatchAndEvaluate(database, queries, match, &truth_, o_.cache.warning);
-    const EvaluationReport& report = *evaluated.evaluation;
-    row.metrics = MetricsToJson(report);
-    if (!filter.removed_channels.empty()) {
-      WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
-    }
+    match.distance = distance;
+    return MatchAndEvaluate(database, queries, match, &truth_, o_.cache.warning);
+  }
+
+  // Baseline i under the grid's protocol: the same test queries, references, truth and window.
+  ExperimentRow BaselineRow(size_t i) {
+    const ExperimentBaseline& b = c_.baselines[i];
+    ExperimentRow row;
+    row.kind = ExperimentRowKind::kBaseline;
+    row.baseline = b.name;
+    row.extraction_layer = b.layer;
+    const internal::Baselines::Descriptors d = baselines_->Describe(
+        i, test_set_.references, test_reference_images_, test_set_.queries, test_images_);
+    row.metrics = MetricsToJson(*MatchTestSet(d.references, d.queries, d.distance).evaluation);
     if (o_.row_done) o_.row_done(row);
     return row;
   }
@@ -283,6 +307,7 @@ class ExperimentRunner {
   std::vector<std::string> test_images_, test_reference_images_;
   GroundTruth truth_;
   std::vector<CalibrationSet> sets_;
+  std::optional<internal::Baselines> baselines_;  // made after the test set, before the grid
 };
 
 }  // namespace

@@ -55,6 +55,7 @@ std::vector<BarGroup> ByExtractionLayer(const std::vector<ExperimentRow>& rows,
 
 cv::Scalar RowColour(const ExperimentRow& row, int64_t max_sets) {
   if (row.kind == ExperimentRowKind::kNone) return plot::kGrey;
+  if (row.kind == ExperimentRowKind::kBaseline) return cv::Scalar(150, 60, 130);  // purple (BGR)
   if (row.kind == ExperimentRowKind::kSameLayer) return plot::kGreen;
   if (row.kind == ExperimentRowKind::kRandom) return plot::kOrange;
   if (row.kind == ExperimentRowKind::kCalibrationCount && max_sets > 1) {
@@ -133,13 +134,19 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
     written.push_back(name);
   };
 
-  write({"max F1 (paper) of every configuration", axis,
-         ByExtractionLayer(
-             rows,
-             {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
-              ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount},
-             max_sets, false)},
-        "max_f1.png");
+  std::vector<BarGroup> overview = ByExtractionLayer(
+      rows,
+      {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
+       ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount},
+      max_sets, false);
+  // The comparison rows as one group of their own, labelled by their names.
+  BarGroup baselines{"baselines", {}};
+  for (const ExperimentRow& r : rows) {
+    if (r.kind == ExperimentRowKind::kBaseline)
+      baselines.bars.push_back(RowBar(r, max_sets, false));
+  }
+  if (!baselines.bars.empty()) overview.push_back(std::move(baselines));
+  write({"max F1 (paper) of every configuration", axis, overview}, "max_f1.png");
   for (const BarGroup& g :
        ByExtractionLayer(rows,
                          {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer,

@@ -32,14 +32,15 @@ struct BarChart {
 // Error naming the file if it cannot be written.
 void WriteBarChart(const BarChart& chart, const std::string& png);
 
-// The colour of a row's bar: grey no filter, green same-layer, blue early, orange random, and
-// the calibration-count sweep from light (few sets) to dark blue (all sets).
+// The colour of a row's bar: grey no filter, green same-layer, blue early, orange random, purple
+// baselines, and the calibration-count sweep from light (few sets) to dark blue (all sets).
 cv::Scalar RowColour(const ExperimentRow& row, int64_t max_sets);
 
 // The charts of an experiment (docs/experiment.md): max_f1.png (every row, grouped by
-// extraction layer), max_f1_<E>.png per extraction layer (no filter, same-layer, early and random
-// filters, as the paper's per-layer figures) and, with a sweep, calibration_count.png (max F1
-// against the number of calibration sets, beside the unfiltered baseline). Returns the file names.
+// extraction layer, the baselines in a last group of their own), max_f1_<E>.png per extraction
+// layer (no filter, same-layer, early and random filters, as the paper's per-layer figures) and,
+// with a sweep, calibration_count.png (max F1 against the number of calibration sets, beside the
+// unfiltered baseline). Returns the file names.
 std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>& rows,
                                                const std::string& out_dir);
 

@@ -2,6 +2,7 @@
 #include <filesystem>
 #include <set>
 
+#include "config_reader.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/json_file.h"
 #include "vprfilter/core/paths.h"
@@ -9,53 +10,9 @@
 #include "vprfilter/preprocessing/preprocessing.h"
 
 namespace vprfilter {
-namespace {
 
+using internal::ConfigReader;
 using nlohmann::json;
-
-class ConfigReader {
- public:
-  ConfigReader(const json& doc, std::string where, std::filesystem::path base)
-      : doc_(doc), where_(std::move(where)), base_(std::move(base)) {}
-
-  template <typename T>
-  T Get(const json& object, const std::string& key, const std::string& prefix, T fallback,
-        bool required = false) {
-    used_.insert(prefix + key);
-    if (!object.contains(key)) {
-      if (required) throw Error(where_ + ": key '" + prefix + key + "' is required");
-      return fallback;
-    }
-    try {
-      return object.at(key).get<T>();
-    } catch (const json::exception&) {
-      throw Error(where_ + ": key '" + prefix + key + "' has the wrong type");
-    }
-  }
-  // Paths expand ${VPRFILTER_SHARED}; relative ones resolve against the config's folder.
-  std::string Path(const std::string& key, bool required) {
-    std::string value = Get<std::string>(doc_, key, "", "", required);
-    if (value.empty()) return value;
-    std::filesystem::path p(ExpandSharedDir(value));
-    return (p.is_absolute() ? p : base_ / p).lexically_normal().string();
-  }
-  void RejectUnknown(const json& object, const std::string& prefix) {
-    for (const auto& [key, value] : object.items()) {
-      if (!used_.count(prefix + key)) {
-        throw Error(where_ + ": unknown key '" + prefix + key + "' (see docs/experiment.md)");
-      }
-    }
-  }
-  const std::string& where() const { return where_; }
-
- private:
-  const json& doc_;
-  std::string where_;
-  std::filesystem::path base_;
-  std::set<std::string> used_;
-};
-
-}  // namespace
 
 ExperimentConfig ReadExperimentConfig(const std::string& path) {
   const json doc = ReadJsonObject(path, "experiment config");
@@ -88,6 +45,7 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
     throw Error(r.where() + ": 'exclude_dark_below' must be a grey level in 0..255");
   }
   c.exclude_duplicates = r.Get<bool>(doc, "exclude_duplicates", "", c.exclude_duplicates);
+  c.baselines = internal::ReadBaselines(r, doc);
   const json headline = r.Get<json>(doc, "headline", "", json::object());
   if (!headline.empty()) {
     c.headline_filter_layer = r.Get<std::string>(headline, "filter_layer", "headline.", "", true);

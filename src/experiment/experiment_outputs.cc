@@ -6,6 +6,7 @@
 #include <cctype>
 #include <filesystem>
 
+#include "experiment_baselines.h"
 #include "experiment_charts.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
@@ -20,6 +21,7 @@ using nlohmann::json;
 const std::vector<std::pair<std::string, std::string>> kColumns = {
     {"max_f1_paper", "max F1 (paper)"},
     {"f1_floor", "F1 floor"},
+    {"f1_from_recall_at_1", "F1 from R@1"},
     {"recall_at_1", "R@1"},
     {"recall_at_5", "R@5"},
     {"auprc", "AUPRC"},
@@ -64,6 +66,8 @@ const char* ToString(ExperimentRowKind kind) {
       return "random";
     case ExperimentRowKind::kCalibrationCount:
       return "calibration-count";
+    case ExperimentRowKind::kBaseline:
+      return "baseline";
   }
   return "?";
 }
@@ -71,15 +75,17 @@ const char* ToString(ExperimentRowKind kind) {
 ExperimentRowKind ExperimentRowKindFromString(const std::string& text) {
   for (ExperimentRowKind kind :
        {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
-        ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount}) {
+        ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount,
+        ExperimentRowKind::kBaseline}) {
     if (text == ToString(kind)) return kind;
   }
   throw Error("experiment row kind '" + text +
-              "': expected none, same-layer, early, random or calibration-count");
+              "': expected none, same-layer, early, random, calibration-count or baseline");
 }
 
 std::string ConfigurationName(const ExperimentRow& r) {
   if (r.kind == ExperimentRowKind::kNone) return "no filter";
+  if (r.kind == ExperimentRowKind::kBaseline) return r.baseline;
   if (r.kind == ExperimentRowKind::kCalibrationCount) {
     return fmt::format("{} filter, {}", r.filter_layer, SetCount(r.calibration_sets));
   }
@@ -103,7 +109,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
       "{}. Metrics as in docs/metrics.md.\n\n| extraction layer | configuration | maps removed |",
       config.name, config.reference_dir, config.query_dir, config.gt_tolerance, config.window,
       config.calibration_queries.size(), DescribeTestSet(test_set));
-  std::string csv = "extraction_layer,kind,filter_layer,maps_removed,calibration_sets";
+  std::string csv = "extraction_layer,kind,filter_layer,maps_removed,calibration_sets,baseline";
   for (const auto& [key, header] : kColumns) {
     md += fmt::format(" {} |", header);
     csv += fmt::format(",{}", key);
@@ -114,9 +120,10 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   csv += "\n";
   json all = json::array();
   for (const ExperimentRow& r : rows) {
-    md += fmt::format("| {} | {} | {} |", r.extraction_layer, ConfigurationName(r), r.maps_removed);
-    csv += fmt::format("{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
-                       r.maps_removed, r.calibration_sets);
+    md += fmt::format("| {} | {} | {} |", r.extraction_layer.empty() ? "-" : r.extraction_layer,
+                      ConfigurationName(r), r.maps_removed);
+    csv += fmt::format("{},{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
+                       r.maps_removed, r.calibration_sets, r.baseline);
     for (const auto& [key, header] : kColumns) {
       // (fmt rather than "," + std::string: GCC 12 warns falsely (-Wrestrict) on the latter)
       const std::string value = Number(r.metrics.value(key, json()));
@@ -125,12 +132,15 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
     }
     md += "\n";
     csv += "\n";
-    all.push_back({{"extraction_layer", r.extraction_layer},
-                   {"kind", ToString(r.kind)},
-                   {"filter_layer", r.filter_layer},
-                   {"maps_removed", r.maps_removed},
-                   {"calibration_sets", r.calibration_sets},
-                   {"metrics", r.metrics}});
+    json record = {{"extraction_layer", r.extraction_layer}, {"kind", ToString(r.kind)},
+                   {"filter_layer", r.filter_layer},         {"maps_removed", r.maps_removed},
+                   {"calibration_sets", r.calibration_sets}, {"metrics", r.metrics}};
+    if (r.kind == ExperimentRowKind::kBaseline) {
+      for (const ExperimentBaseline& b : config.baselines) {
+        if (b.name == r.baseline) record["baseline"] = internal::BaselineToJson(b);
+      }
+    }
+    all.push_back(std::move(record));
   }
   WriteFileAtomically((dir / "results.md").string(), md);
   WriteFileAtomically((dir / "results.csv").string(), csv);

@@ -157,16 +157,21 @@ TEST(Metrics, EvaluateReportsQueriesWithoutMatchAndTheFloor) {
   EXPECT_DOUBLE_EQ(report.best_match_accuracy, 0.6);  // over all 5 evaluated queries
   EXPECT_DOUBLE_EQ(report.f1_floor, 0.75);
   EXPECT_GE(report.paper.max_f1, report.f1_floor - 1e-12);
+  // The NetVLAD conversion's a is Recall@1 = 3/4 (query 4 has no true match and is left out),
+  // the floor's a is 3/5: 2 * 0.75 / 1.75 = 6/7.
+  EXPECT_DOUBLE_EQ(report.f1_from_recall_at_1, 6.0 / 7);
   EXPECT_EQ(report.paper_fixed.points.size(), AuthorsQualityThresholds().size());
 
   const nlohmann::json j = MetricsToJson(report);
   for (const char* key :
-       {"max_f1_paper", "max_f1_paper_fixed_thresholds", "f1_floor", "recall_at_1", "recall_at_5",
-        "recall_at_10", "recall_at_20", "auprc", "recall_at_100_precision", "max_f1_standard",
-        "recall_at_n_denominator", "num_queries_without_match", "queries_without_match"}) {
+       {"max_f1_paper", "max_f1_paper_fixed_thresholds", "f1_floor", "f1_from_recall_at_1",
+        "recall_at_1", "recall_at_5", "recall_at_10", "recall_at_20", "auprc",
+        "recall_at_100_precision", "max_f1_standard", "recall_at_n_denominator",
+        "num_queries_without_match", "queries_without_match"}) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
   EXPECT_DOUBLE_EQ(j["recall_at_1"].get<double>(), 0.75);
+  EXPECT_DOUBLE_EQ(j["f1_from_recall_at_1"].get<double>(), 6.0 / 7);
   EXPECT_EQ(j["recall_at_n_denominator"].get<int64_t>(), 4);
   EXPECT_EQ(j["queries_without_match"], nlohmann::json::array({4}));
 }
@@ -175,6 +180,7 @@ TEST(Metrics, UndefinedValuesAreJsonNull) {
   const EvaluationReport report = Evaluate({Match(0, 1, 0.5, 0.1f, {1, 0})}, GroundTruth(2, {{}}));
   const nlohmann::json j = MetricsToJson(report);
   EXPECT_TRUE(j["recall_at_1"].is_null());
+  EXPECT_TRUE(j["f1_from_recall_at_1"].is_null());
   EXPECT_TRUE(j["auprc"].is_null());
   EXPECT_DOUBLE_EQ(j["f1_floor"].get<double>(), 0.0);
 }

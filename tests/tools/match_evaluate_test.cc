@@ -38,15 +38,11 @@ nlohmann::json ReadJson(const fs::path& path) {
   return nlohmann::json::parse(in);
 }
 
-constexpr const char* kMetricKeys[] = {"max_f1_paper",
-                                       "max_f1_paper_fixed_thresholds",
-                                       "f1_floor",
-                                       "recall_at_1",
-                                       "recall_at_5",
-                                       "recall_at_10",
-                                       "recall_at_20",
-                                       "auprc",
-                                       "recall_at_100_precision",
+constexpr const char* kMetricKeys[] = {"max_f1_paper",   "max_f1_paper_fixed_thresholds",
+                                       "f1_floor",       "f1_from_recall_at_1",
+                                       "recall_at_1",    "recall_at_5",
+                                       "recall_at_10",   "recall_at_20",
+                                       "auprc",          "recall_at_100_precision",
                                        "max_f1_standard"};
 
 class MatchEvaluateTest : public ::testing::Test {

@@ -43,19 +43,25 @@ void RunExperimentCommand(const ExperimentFlags& f) {
     };
     options.row_done = [](const ExperimentRow& r) {
       const nlohmann::json& f1 = r.metrics.value("max_f1_paper", nlohmann::json());
+      const std::string value =
+          f1.is_number() ? fmt::format("{:.4f}", f1.get<double>()) : f1.dump();
+      if (r.kind == ExperimentRowKind::kBaseline) {
+        fmt::print(stderr, "baseline {}: max F1 (paper) {}\n", r.baseline, value);
+        return;
+      }
       fmt::print(stderr, "{} | {} {} ({} maps): max F1 (paper) {}\n", r.extraction_layer,
-                 ToString(r.kind), r.filter_layer, r.maps_removed,
-                 f1.is_number() ? fmt::format("{:.4f}", f1.get<double>()) : f1.dump());
+                 ToString(r.kind), r.filter_layer, r.maps_removed, value);
     };
   }
   const ExperimentResult result = RunExperiment(config, options);
-  fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
-             "maps", "maxF1 pap", "floor", "R@1", "AUPRC");
+  fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
+             "maps", "maxF1 pap", "floor", "F1(R@1)", "R@1", "AUPRC");
   for (const ExperimentRow& r : result.rows) {
-    fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8}\n", r.extraction_layer,
-               ConfigurationName(r), r.maps_removed,
-               Number(r.metrics.value("max_f1_paper", nlohmann::json())),
+    fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8} {:>8}\n",
+               r.extraction_layer.empty() ? "-" : r.extraction_layer, ConfigurationName(r),
+               r.maps_removed, Number(r.metrics.value("max_f1_paper", nlohmann::json())),
                Number(r.metrics.value("f1_floor", nlohmann::json())),
+               Number(r.metrics.value("f1_from_recall_at_1", nlohmann::json())),
                Number(r.metrics.value("recall_at_1", nlohmann::json())),
                Number(r.metrics.value("auprc", nlohmann::json())));
   }

@@ -59,7 +59,9 @@ struct RecallAtN {
 std::vector<RecallAtN> RecallAtNs(const std::vector<QueryMatch>& matches, const GroundTruth& truth,
                                   const std::vector<int64_t>& ns = {1, 5, 10, 20});
 
-// NetVLAD-style conversion of a Recall@1 (or best-match accuracy) a into F1 = 2a / (1 + a).
+// NetVLAD-style conversion of a Recall@1 (or best-match accuracy) a into F1 = 2a / (1 + a): the
+// F1 of precision 1 and recall a (the paper compares NetVLAD, which reports only Recall@1, this
+// way). NaN for NaN.
 double F1FromRecallAt1(double a);
 
 // Everything the evaluate command reports.
@@ -71,17 +73,22 @@ struct EvaluationReport {
   int64_t correct_best_matches = 0;
   double best_match_accuracy = 0;  // correct best matches / all evaluated queries (the floor's a)
   double f1_floor = 0;             // 2a / (1 + a): paper max F1 is never below it
-  PrCurve paper;                   // exact sweep
-  PrCurve paper_fixed;             // AuthorsQualityThresholds()
+  // F1FromRecallAt1(Recall@1): the paper's NetVLAD conversion, precision 1 and recall = R@1.
+  // Unlike f1_floor, its a leaves out the queries without a true match (Recall@N's
+  // denominator), so it equals f1_floor when every query has one and is NaN when none has.
+  double f1_from_recall_at_1 = 0;
+  PrCurve paper;                       // exact sweep
+  PrCurve paper_fixed;                 // AuthorsQualityThresholds()
   std::vector<RecallAtN> recall_at_n;  // N = 1, 5, 10, 20
   StandardPr standard;
 };
 EvaluationReport Evaluate(const std::vector<QueryMatch>& matches, const GroundTruth& truth);
 
-// Summary keys: max_f1_paper, max_f1_paper_fixed_thresholds, f1_floor, recall_at_1, recall_at_5,
-// recall_at_10, recall_at_20, auprc, recall_at_100_precision, max_f1_standard, plus counts
-// (num_references, num_queries, queries_with_match, num_queries_without_match,
-// queries_without_match, correct_best_matches, best_match_accuracy, recall_at_n_denominator).
+// Summary keys: max_f1_paper, max_f1_paper_fixed_thresholds, f1_floor, f1_from_recall_at_1,
+// recall_at_1, recall_at_5, recall_at_10, recall_at_20, auprc, recall_at_100_precision,
+// max_f1_standard, plus counts (num_references, num_queries, queries_with_match,
+// num_queries_without_match, queries_without_match, correct_best_matches, best_match_accuracy,
+// recall_at_n_denominator).
 nlohmann::json MetricsToJson(const EvaluationReport& report);
 
 }  // namespace vprfilter

@@ -11,9 +11,33 @@
 #include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
+#include "vprfilter/matching/distance.h"
 #include "vprfilter/model/model.h"
 
 namespace vprfilter {
+
+// Where a comparison row's descriptors come from (config key "baselines", docs/experiment.md).
+enum class BaselineSource {
+  kModel,        // "model" + "layer": any other model card or file and layer, no filter
+  kDescriptors,  // "reference_descriptors" + "query_descriptors": .npy computed elsewhere
+  kPixels,       // "descriptor": "seqslam-pixels"
+};
+
+// A comparison row, evaluated under the grid's protocol (the same test queries, references,
+// ground truth and window) after the grid's rows.
+struct ExperimentBaseline {
+  std::string name;  // "name": shown in the tables, charts and results.json (required, unique)
+  BaselineSource source = BaselineSource::kModel;
+  ModelSource model;  // kModel: "model" (card or file), "weights", "resize"
+  std::string layer;  // kModel: "layer"
+  // kDescriptors: float32 .npy, one row per image of the config's reference / query folder in
+  // the natural folder order (all images; the experiment selects the test rows).
+  std::string reference_descriptors, query_descriptors;
+  // kDescriptors: "distance" (cosine | sad; default cosine). kModel: cosine; kPixels: sad.
+  DistanceKind distance = DistanceKind::kCosine;
+  PixelDescriptorOptions pixels;  // kPixels: "width", "height", "patch_size"
+};
 
 // The paper's experiment grid on one dataset (method.md section 9), read from a JSON config
 // (docs/experiment.md documents every key and default).
@@ -62,6 +86,8 @@ struct ExperimentConfig {
   // "exclude_duplicates": drop test queries whose file or frame-aligned reference file is
   // byte-identical to another frame of its traverse (such frames name no single place).
   bool exclude_duplicates = false;
+  // "baselines": comparison rows after the grid (ExperimentBaseline).
+  std::vector<ExperimentBaseline> baselines;
 };
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
@@ -73,30 +99,32 @@ enum class ExperimentRowKind {
   kEarly,             // a filter calibrated at an earlier layer F
   kRandom,            // the random control of an early filter (as many maps, drawn at random)
   kCalibrationCount,  // the early filter voted from the first n calibration sets
+  kBaseline,          // a comparison row of "baselines" (ExperimentBaseline)
 };
 // The names the tables, files and charts use: "none" | "same-layer" | "early" | "random" |
-// "calibration-count".
+// "calibration-count" | "baseline".
 const char* ToString(ExperimentRowKind kind);
 // The inverse; Error naming the text for any other.
 ExperimentRowKind ExperimentRowKindFromString(const std::string& text);
 
 // One row of the results table.
 struct ExperimentRow {
-  std::string extraction_layer;
+  std::string extraction_layer;  // kBaseline: the baseline's layer, empty without one
   ExperimentRowKind kind = ExperimentRowKind::kNone;
   std::string filter_layer;  // empty for kNone
   int64_t maps_removed = 0;
   int64_t calibration_sets = 0;
+  std::string baseline;    // kBaseline: ExperimentBaseline::name
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
 };
 
 // The row's configuration as the tables name it: "no filter", "early fire3/concat",
-// "fire2/concat filter, 1 set", ...
+// "fire2/concat filter, 1 set", ..., a baseline's name.
 std::string ConfigurationName(const ExperimentRow& row);
 
 // A descriptor pass of the experiment: `done` of `total` images of `what` ("references",
-// "test queries") described at `layer`. Reported with done = 0 when the pass starts, then after
-// every batch.
+// "test queries") described at `layer` (a pixel baseline: its PixelDescriptorOptions::Describe()).
+// Reported with done = 0 when the pass starts, then after every batch.
 struct DescribeProgress {
   std::string what;
   std::string layer;
@@ -137,7 +165,7 @@ ExperimentTestSet SelectExperimentTestSet(const ExperimentConfig& config,
 
 struct ExperimentResult {
   ExperimentTestSet test_set;
-  std::vector<ExperimentRow> rows;  // per extraction layer: grid rows, then its sweep
+  std::vector<ExperimentRow> rows;  // per extraction layer: grid rows, then its sweep; baselines
   std::vector<std::string> files;   // tables and charts written, relative to out_dir
 };
 
