@@ -8,6 +8,7 @@
 
 #include "experiment_baselines.h"
 #include "experiment_outputs.h"
+#include "sequence_rows.h"
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/calibration/calibration_set.h"
@@ -37,6 +38,7 @@ class ExperimentRunner {
     queries_ = ListImages(c.query_dir);
     references_ = ListImages(c.reference_dir);
     test_set_ = SelectExperimentTestSet(c, queries_, references_);
+    span_ = internal::TestSpan(test_set_.queries);
     for (int64_t q : test_set_.queries) test_images_.push_back(queries_[q]);
     for (int64_t r : test_set_.references) test_reference_images_.push_back(references_[r]);
     truth_ = GroundTruth::FromFrameTolerance(static_cast<int64_t>(references_.size()),
@@ -62,26 +64,25 @@ class ExperimentRunner {
   std::vector<ExperimentRow> Run() {
     std::vector<ExperimentRow> rows;
     for (const std::string& e : c_.extraction_layers) {
-      rows.push_back(Row(e, ExperimentRowKind::kNone, FeatureMapFilter{}, 0));
+      Row(rows, e, ExperimentRowKind::kNone, FeatureMapFilter{}, 0);
       if (c_.same_layer) {
         const std::string path = Calibrate(e, e, SetsFor(e, e));
-        rows.push_back(
-            Row(e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), SetsFor(e, e)));
+        Row(rows, e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), SetsFor(e, e));
       }
       for (const std::string& f : c_.filter_layers) {
         if (!model_.network->ComesBefore(f, e)) continue;
         const size_t sets = SetsFor(f, e);
         const std::string path = Calibrate(f, e, sets);
         const FeatureMapFilter filter = ReadFeatureMapFilter(path);
-        rows.push_back(Row(e, ExperimentRowKind::kEarly, filter, sets));
+        Row(rows, e, ExperimentRowKind::kEarly, filter, sets);
         if (c_.random_control) {
           const FeatureMapFilter random = MakeRandomFilter(filter, path, {c_.random_seed, {}});
-          rows.push_back(Row(e, ExperimentRowKind::kRandom, random, sets));
+          Row(rows, e, ExperimentRowKind::kRandom, random, sets);
         }
       }
       CalibrationCountSweep(e, rows);
     }
-    for (size_t i = 0; i < c_.baselines.size(); ++i) rows.push_back(BaselineRow(i));
+    for (size_t i = 0; i < c_.baselines.size(); ++i) BaselineRow(rows, i);
     return rows;
   }
 
@@ -113,7 +114,7 @@ class ExperimentRunner {
       FeatureMapFilter filter;
       filter.filter_layer = f;
       filter.removed_channels = ChannelsAboveVote(CountVotes(first, channels), n, c_.vote);
-      rows.push_back(Row(e, ExperimentRowKind::kCalibrationCount, filter, n));
+      Row(rows, e, ExperimentRowKind::kCalibrationCount, filter, n);
     }
   }
 
@@ -185,8 +186,9 @@ class ExperimentRunner {
     return path;
   }
 
-  ExperimentRow Row(const std::string& e, ExperimentRowKind kind, const FeatureMapFilter& filter,
-                    size_t sets) {
+  // Appends the row, then its sequence twins.
+  void Row(std::vector<ExperimentRow>& rows, const std::string& e, ExperimentRowKind kind,
+           const FeatureMapFilter& filter, size_t sets) {
     ExperimentRow row;
     row.extraction_layer = e;
     row.kind = kind;
@@ -203,8 +205,10 @@ class ExperimentRunner {
     if (!filter.removed_channels.empty()) {
       WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
     }
-    if (o_.row_done) o_.row_done(row);
-    return row;
+    Done(rows, row);
+    if (c_.sequences.empty()) return;
+    const Tensor span = Describe(SpanImages(), d, "sequence span queries");
+    SequenceTwins(rows, row, references, span, DistanceKind::kCosine);
   }
 
   // The matching and evaluation step of `vprfilter match` (one path for both) on the test set.
@@ -221,17 +225,64 @@ class ExperimentRunner {
   }
 
   // Baseline i under the grid's protocol: the same test queries, references, truth and window.
-  ExperimentRow BaselineRow(size_t i) {
+  void BaselineRow(std::vector<ExperimentRow>& rows, size_t i) {
     const ExperimentBaseline& b = c_.baselines[i];
     ExperimentRow row;
     row.kind = ExperimentRowKind::kBaseline;
     row.baseline = b.name;
     row.extraction_layer = b.layer;
-    const internal::Baselines::Descriptors d = baselines_->Describe(
-        i, test_set_.references, test_reference_images_, test_set_.queries, test_images_);
-    row.metrics = MetricsToJson(*MatchTestSet(d.references, d.queries, d.distance).evaluation);
+    if (c_.sequences.empty()) {
+      const internal::Baselines::Descriptors d = baselines_->Describe(
+          i, test_set_.references, test_reference_images_, test_set_.queries, test_images_);
+      row.metrics = MetricsToJson(*MatchTestSet(d.references, d.queries, d.distance).evaluation);
+      Done(rows, row);
+      return;
+    }
+    // The span holds every test query: describe it once, take the test rows from it.
+    const internal::Baselines::Descriptors d =
+        baselines_->Describe(i, test_set_.references, test_reference_images_, span_, SpanImages());
+    const int64_t dim = d.queries.dim(1);
+    Tensor test_queries({static_cast<int64_t>(test_set_.queries.size()), dim});
+    for (size_t k = 0; k < test_set_.queries.size(); ++k) {
+      const float* from = d.queries.data() + (test_set_.queries[k] - span_.front()) * dim;
+      std::copy(from, from + dim, test_queries.data() + static_cast<int64_t>(k) * dim);
+    }
+    row.metrics = MetricsToJson(*MatchTestSet(d.references, test_queries, d.distance).evaluation);
+    Done(rows, row);
+    SequenceTwins(rows, row, d.references, d.queries, d.distance);
+  }
+
+  void Done(std::vector<ExperimentRow>& rows, const ExperimentRow& row) {
     if (o_.row_done) o_.row_done(row);
-    return row;
+    rows.push_back(row);
+  }
+
+  // The query images of the sequence span (internal::TestSpan).
+  std::vector<std::string> SpanImages() const {
+    std::vector<std::string> images;
+    for (int64_t q : span_) images.push_back(queries_[q]);
+    return images;
+  }
+
+  // One twin of `single` per sequence option set: SeqSLAM on the span x test-reference distances
+  // of the same descriptors, evaluated on the test queries that get a sequence match.
+  void SequenceTwins(std::vector<ExperimentRow>& rows, const ExperimentRow& single,
+                     const Tensor& references, const Tensor& span_queries, DistanceKind distance) {
+    PlaceDatabase database(references.dim(1));
+    database.Add(references);
+    TopMatchOptions match;
+    match.top_n = 1;
+    match.window = c_.window;
+    match.keep_distances = true;
+    match.distance = distance;
+    const Tensor distances = database.Match(span_queries, match).distances;
+    for (const SequenceOptions& options : c_.sequences) {
+      ExperimentRow twin = single;
+      twin.sequence = options;
+      twin.metrics =
+          internal::SequenceMetrics(distances, span_, test_set_.queries, truth_, options);
+      Done(rows, twin);
+    }
   }
 
   // DIR/reports/<E>__<kind>_<F>/: the evaluation pictures, report.html, and the method.md §9 heat
@@ -304,6 +355,7 @@ class ExperimentRunner {
   std::string model_key_;
   std::vector<std::string> queries_, references_;
   ExperimentTestSet test_set_;
+  std::vector<int64_t> span_;  // the sequence span: test queries and the frames between them
   std::vector<std::string> test_images_, test_reference_images_;
   GroundTruth truth_;
   std::vector<CalibrationSet> sets_;

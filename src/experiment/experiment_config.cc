@@ -1,3 +1,5 @@
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <filesystem>
 #include <set>
@@ -8,6 +10,7 @@
 #include "vprfilter/core/paths.h"
 #include "vprfilter/experiment/experiment.h"
 #include "vprfilter/preprocessing/preprocessing.h"
+#include "vprfilter/sequence/sequence_json.h"
 
 namespace vprfilter {
 
@@ -102,6 +105,15 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.aggregate =
       mode("aggregate", ToString(c.aggregate), "'vote' or 'joint'", AggregationModeFromString);
   c.cut = mode("cut", ToString(c.cut), "'own' or 'validated'", CutModeFromString);
+  const json sequence = r.Get<json>(doc, "sequence", "", json());
+  if (!sequence.is_null()) {
+    const json list = sequence.is_array() ? sequence : json::array({sequence});
+    for (size_t k = 0; k < list.size(); ++k) {
+      c.sequences.push_back(SequenceOptionsFromJson(
+          list[k],
+          r.where() + ": 'sequence" + (sequence.is_array() ? fmt::format("[{}]'", k) : "'")));
+    }
+  }
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");

@@ -84,6 +84,13 @@ ExperimentRowKind ExperimentRowKindFromString(const std::string& text) {
 }
 
 std::string ConfigurationName(const ExperimentRow& r) {
+  if (r.sequence) {
+    ExperimentRow single = r;
+    single.sequence.reset();
+    return ConfigurationName(single) + (r.sequence->placement == SequencePlacement::kCausal
+                                            ? " + SeqSLAM causal"
+                                            : " + SeqSLAM");
+  }
   if (r.kind == ExperimentRowKind::kNone) return "no filter";
   if (r.kind == ExperimentRowKind::kBaseline) return r.baseline;
   if (r.kind == ExperimentRowKind::kCalibrationCount) {
@@ -109,7 +116,8 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
       "{}. Metrics as in docs/metrics.md.\n\n| extraction layer | configuration | maps removed |",
       config.name, config.reference_dir, config.query_dir, config.gt_tolerance, config.window,
       config.calibration_queries.size(), DescribeTestSet(test_set));
-  std::string csv = "extraction_layer,kind,filter_layer,maps_removed,calibration_sets,baseline";
+  std::string csv =
+      "extraction_layer,kind,filter_layer,maps_removed,calibration_sets,baseline,sequence";
   for (const auto& [key, header] : kColumns) {
     md += fmt::format(" {} |", header);
     csv += fmt::format(",{}", key);
@@ -122,8 +130,9 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   for (const ExperimentRow& r : rows) {
     md += fmt::format("| {} | {} | {} |", r.extraction_layer.empty() ? "-" : r.extraction_layer,
                       ConfigurationName(r), r.maps_removed);
-    csv += fmt::format("{},{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
-                       r.maps_removed, r.calibration_sets, r.baseline);
+    csv += fmt::format("{},{},{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
+                       r.maps_removed, r.calibration_sets, r.baseline,
+                       r.sequence ? ToString(r.sequence->placement) : "");
     for (const auto& [key, header] : kColumns) {
       // (fmt rather than "," + std::string: GCC 12 warns falsely (-Wrestrict) on the latter)
       const std::string value = Number(r.metrics.value(key, json()));
@@ -135,6 +144,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
     json record = {{"extraction_layer", r.extraction_layer}, {"kind", ToString(r.kind)},
                    {"filter_layer", r.filter_layer},         {"maps_removed", r.maps_removed},
                    {"calibration_sets", r.calibration_sets}, {"metrics", r.metrics}};
+    if (r.sequence) record["sequence"] = SequenceOptionsToJson(*r.sequence);
     if (r.kind == ExperimentRowKind::kBaseline) {
       for (const ExperimentBaseline& b : config.baselines) {
         if (b.name == r.baseline) record["baseline"] = internal::BaselineToJson(b);

@@ -272,6 +272,44 @@ TEST_F(ExperimentTest, HeadlinePairGetsAllSetsTheGridTheFirstOnes) {
   EXPECT_THAT(headline(R"(, "exclude_dark_below": 300)"), HasSubstr("'exclude_dark_below'"));
 }
 
+// "sequence" adds a SeqSLAM twin after every row (baselines too), on the same descriptors; the
+// sequence runs over the test span (calibration queries 6 and 10 included), only test queries
+// with a sequence match are evaluated.
+TEST_F(ExperimentTest, SequenceTwinsFollowEveryRow) {
+  WriteConfig(R"(, "same_layer": false, "calibration_counts": [],
+                  "baselines": [{"name": "pixels", "descriptor": "seqslam-pixels"}],
+                  "sequence": [{"ds": 4, "contrast_window": 4, "uniqueness_window": 2},
+                               {"ds": 4, "contrast_window": 4, "uniqueness_window": 2,
+                                "placement": "causal"}])");
+  const ExperimentResult result = RunExperiment(ReadExperimentConfig(config_), Options());
+  std::vector<std::string> names;
+  for (const auto& r : result.rows) names.push_back(ConfigurationName(r));
+  EXPECT_THAT(names, ::testing::ElementsAre(
+                         "no filter", "no filter + SeqSLAM", "no filter + SeqSLAM causal",
+                         "early relu1", "early relu1 + SeqSLAM", "early relu1 + SeqSLAM causal",
+                         "random relu1", "random relu1 + SeqSLAM", "random relu1 + SeqSLAM causal",
+                         "pixels", "pixels + SeqSLAM", "pixels + SeqSLAM causal"));
+  // 13 test queries in the span 0..15; centred ds 4: queries 0, 1, 14, 15 have no sequence.
+  const ExperimentRow& twin = result.rows[1];
+  EXPECT_THAT(twin.metrics["sequence_unmatched"].get<std::vector<int64_t>>(),
+              ::testing::ElementsAre(0, 1, 14, 15));
+  EXPECT_EQ(twin.metrics.value("num_queries", 0), 9);
+  EXPECT_EQ(result.rows[2].metrics["sequence"].value("placement", ""), "causal");
+  EXPECT_EQ(result.rows[0].metrics.value("num_queries", 0), 13);  // the single frame row
+  std::ifstream csv(tmp_ / "out" / "results.csv");
+  const std::string table((std::istreambuf_iterator<char>(csv)), std::istreambuf_iterator<char>());
+  EXPECT_THAT(table, HasSubstr("relu2,none,,0,0,,original,"));
+  WriteConfig(R"(, "sequence": {"ds": 4, "vmin": 2, "vmax": 1})");
+  EXPECT_THROW(ReadExperimentConfig(config_), Error);
+  WriteConfig(R"(, "sequence": {"length": 4})");
+  try {
+    ReadExperimentConfig(config_);
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("'sequence': unknown key 'length'"));
+  }
+}
+
 TEST(ExperimentChartTest, DrawsGroupsAndMissingValues) {
   testing::TempDir tmp;
   const BarChart chart{

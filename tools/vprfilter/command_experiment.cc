@@ -45,12 +45,17 @@ void RunExperimentCommand(const ExperimentFlags& f) {
       const nlohmann::json& f1 = r.metrics.value("max_f1_paper", nlohmann::json());
       const std::string value =
           f1.is_number() ? fmt::format("{:.4f}", f1.get<double>()) : f1.dump();
+      // A sequence twin says so after the row's own name.
+      const std::string twin = !r.sequence ? ""
+                               : r.sequence->placement == SequencePlacement::kCausal
+                                   ? " + SeqSLAM causal"
+                                   : " + SeqSLAM";
       if (r.kind == ExperimentRowKind::kBaseline) {
-        fmt::print(stderr, "baseline {}: max F1 (paper) {}\n", r.baseline, value);
+        fmt::print(stderr, "baseline {}{}: max F1 (paper) {}\n", r.baseline, twin, value);
         return;
       }
-      fmt::print(stderr, "{} | {} {} ({} maps): max F1 (paper) {}\n", r.extraction_layer,
-                 ToString(r.kind), r.filter_layer, r.maps_removed, value);
+      fmt::print(stderr, "{} | {} {}{} ({} maps): max F1 (paper) {}\n", r.extraction_layer,
+                 ToString(r.kind), r.filter_layer, twin, r.maps_removed, value);
     };
   }
   const ExperimentResult result = RunExperiment(config, options);

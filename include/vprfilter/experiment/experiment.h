@@ -14,6 +14,7 @@
 #include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/matching/distance.h"
 #include "vprfilter/model/model.h"
+#include "vprfilter/sequence/seqslam.h"
 
 namespace vprfilter {
 
@@ -88,6 +89,9 @@ struct ExperimentConfig {
   bool exclude_duplicates = false;
   // "baselines": comparison rows after the grid (ExperimentBaseline).
   std::vector<ExperimentBaseline> baselines;
+  // "sequence": an object of SequenceOptions fields (docs/sequence.md), or a list of them. Each
+  // adds a SeqSLAM twin after every row, on the same descriptors (docs/experiment.md).
+  std::vector<SequenceOptions> sequences;
 };
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
@@ -114,12 +118,15 @@ struct ExperimentRow {
   std::string filter_layer;  // empty for kNone
   int64_t maps_removed = 0;
   int64_t calibration_sets = 0;
-  std::string baseline;    // kBaseline: ExperimentBaseline::name
+  std::string baseline;  // kBaseline: ExperimentBaseline::name
+  // A sequence twin: the row's descriptors matched by SeqSLAM with these options.
+  std::optional<SequenceOptions> sequence;
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
 };
 
 // The row's configuration as the tables name it: "no filter", "early fire3/concat",
-// "fire2/concat filter, 1 set", ..., a baseline's name.
+// "fire2/concat filter, 1 set", ..., a baseline's name; a sequence twin adds " + SeqSLAM"
+// (" + SeqSLAM causal" for the causal placement).
 std::string ConfigurationName(const ExperimentRow& row);
 
 // A descriptor pass of the experiment: `done` of `total` images of `what` ("references",
