@@ -62,6 +62,8 @@ TEST(NordlandConfig, MobileNetV2RunsEndToEndOnASubset) {
   config["extraction_layers"] = {"MobilenetV2/Conv_1/Relu6"};
   config["filter_layers"] = {"MobilenetV2/expanded_conv_2/add"};
   config["calibration_counts"] = {1, 2};
+  config.erase("baselines");  // other models: slow here
+  config["sequence"] = nlohmann::json::array({nlohmann::json::object()});  // SeqSLAM defaults
   const std::string path = (tmp / "nordland_subset.json").string();
   std::ofstream(path) << config.dump(2);
   ExperimentOptions options;
@@ -69,16 +71,20 @@ TEST(NordlandConfig, MobileNetV2RunsEndToEndOnASubset) {
   options.cache.dir = (tmp / "cache").string();
   const ExperimentResult result = RunExperiment(ReadExperimentConfig(path), options);
   EXPECT_EQ(result.test_set.excluded_dark.size(), 15u);  // the tunnel 187..201
-  ASSERT_EQ(result.rows.size(), 5u);                     // none, early, random, 1 set, 2 sets
+  // none, early, random, 1 set, 2 sets, each followed by its SeqSLAM twin
+  ASSERT_EQ(result.rows.size(), 10u);
   for (const ExperimentRow& row : result.rows) {
-    EXPECT_EQ(row.metrics.value("num_queries", 0), 25);
+    // Twins evaluate the test queries with a whole centred sequence (not 176..180, 211..215).
+    EXPECT_EQ(row.metrics.value("num_queries", 0), row.sequence ? 15 : 25)
+        << ConfigurationName(row);
     EXPECT_EQ(row.metrics.value("num_references", 0), 40);
     const double f1 = row.metrics.value("max_f1_paper", -1.0);
     EXPECT_GE(f1, 0.0);
     EXPECT_LE(f1, 1.0);
   }
-  EXPECT_EQ(result.rows[1].calibration_sets, 2);
-  EXPECT_GT(result.rows[1].maps_removed, 0);
+  EXPECT_EQ(result.rows[2].calibration_sets, 2);
+  EXPECT_GT(result.rows[2].maps_removed, 0);
+  EXPECT_EQ(ConfigurationName(result.rows[3]), "early MobilenetV2/expanded_conv_2/add + SeqSLAM");
   const nlohmann::json written = ReadJsonObject((tmp / "out" / "results.json").string(), "results");
   EXPECT_EQ(written["test_set"]["excluded_dark"].size(), 15u);
 }
