@@ -240,6 +240,8 @@ TEST_F(CalibrateCommand, VariantsResumeAndCheckpointsKeepTheirModes) {
     ASSERT_EQ(Run(Calibrate(full, mode)).exit_code, 0);
     const auto stopped = Run(Calibrate(out, mode + " --stop-after 2"));
     ASSERT_EQ(stopped.exit_code, 0) << stopped.output;
+    EXPECT_THAT(stopped.output,
+                HasSubstr(mode == "--aggregate joint" ? "after 2 iteration(s)" : "after 2 set(s)"));
     ASSERT_TRUE(fs::exists(out + ".checkpoint.json"));
     // Without the mode (the paper's defaults) the checkpoint is refused.
     const auto other = Run(Calibrate(out, "--resume"));

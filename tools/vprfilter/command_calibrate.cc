@@ -36,8 +36,9 @@ void RunCalibrate(const CalibrateFlags& f) {
   if (!f.quiet) o.progress = PrintCalibrationProgress;
   const CalibrationRunResult result = CalibrateFilter(o);
   if (!result.complete) {
-    fmt::print(stderr, "stopped after {} set(s) as asked; continue with --resume ({})\n",
-               o.stop_after, CheckpointPathFor(o.out));
+    fmt::print(stderr, "stopped after {} {} as asked; continue with --resume ({})\n", o.stop_after,
+               o.aggregate == AggregationMode::kJoint ? "iteration(s)" : "set(s)",
+               CheckpointPathFor(o.out));
     return;
   }
   fmt::print("calibrated {} -> {} on {} sets ({}): removes {} of {} maps; wrote {}\n",
