@@ -198,7 +198,12 @@ class ExperimentRunner {
     DescribeOptions d{e, static_cast<int>(c_.describe_batch), {}};
     if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
     const Tensor references = Describe(test_reference_images_, d, "references");
-    const Tensor queries = Describe(test_images_, d, "test queries");
+    // With sequence twins the span, which holds every test query, is described once.
+    const Tensor span = c_.sequences.empty()
+                            ? Tensor()
+                            : Describe(SpanImages(), d, "test queries and the frames between");
+    const Tensor queries =
+        c_.sequences.empty() ? Describe(test_images_, d, "test queries") : TestRowsOf(span);
     const EvaluatedMatches evaluated = MatchTestSet(references, queries, DistanceKind::kCosine);
     const EvaluationReport& report = *evaluated.evaluation;
     row.metrics = MetricsToJson(report);
@@ -206,9 +211,7 @@ class ExperimentRunner {
       WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
     }
     Done(rows, row);
-    if (c_.sequences.empty()) return;
-    const Tensor span = Describe(SpanImages(), d, "sequence span queries");
-    SequenceTwins(rows, row, references, span, DistanceKind::kCosine);
+    if (!c_.sequences.empty()) SequenceTwins(rows, row, references, span, DistanceKind::kCosine);
   }
 
   // The matching and evaluation step of `vprfilter match` (one path for both) on the test set.
@@ -238,16 +241,10 @@ class ExperimentRunner {
       Done(rows, row);
       return;
     }
-    // The span holds every test query: describe it once, take the test rows from it.
     const internal::Baselines::Descriptors d =
         baselines_->Describe(i, test_set_.references, test_reference_images_, span_, SpanImages());
-    const int64_t dim = d.queries.dim(1);
-    Tensor test_queries({static_cast<int64_t>(test_set_.queries.size()), dim});
-    for (size_t k = 0; k < test_set_.queries.size(); ++k) {
-      const float* from = d.queries.data() + (test_set_.queries[k] - span_.front()) * dim;
-      std::copy(from, from + dim, test_queries.data() + static_cast<int64_t>(k) * dim);
-    }
-    row.metrics = MetricsToJson(*MatchTestSet(d.references, test_queries, d.distance).evaluation);
+    row.metrics =
+        MetricsToJson(*MatchTestSet(d.references, TestRowsOf(d.queries), d.distance).evaluation);
     Done(rows, row);
     SequenceTwins(rows, row, d.references, d.queries, d.distance);
   }
@@ -255,6 +252,17 @@ class ExperimentRunner {
   void Done(std::vector<ExperimentRow>& rows, const ExperimentRow& row) {
     if (o_.row_done) o_.row_done(row);
     rows.push_back(row);
+  }
+
+  // The test queries' rows of the span's descriptors.
+  Tensor TestRowsOf(const Tensor& span) const {
+    const int64_t dim = span.dim(1);
+    Tensor rows({static_cast<int64_t>(test_set_.queries.size()), dim});
+    for (size_t k = 0; k < test_set_.queries.size(); ++k) {
+      const float* from = span.data() + (test_set_.queries[k] - span_.front()) * dim;
+      std::copy(from, from + dim, rows.data() + static_cast<int64_t>(k) * dim);
+    }
+    return rows;
   }
 
   // The query images of the sequence span (internal::TestSpan).

@@ -197,8 +197,9 @@ TEST_F(ExperimentBaselinesTest, EveryKindUnderTheGridsProtocol) {
   EXPECT_THAT(md, HasSubstr("| - | NetVLAD (external) | 0 |"));
   std::ifstream csv_in(tmp_ / "out" / "results.csv");
   const std::string csv((std::istreambuf_iterator<char>(csv_in)), std::istreambuf_iterator<char>());
-  EXPECT_THAT(csv,
-              HasSubstr("calibration_sets,baseline,sequence,max_f1_paper,f1_floor,f1_from_recall_at_1"));
+  EXPECT_THAT(
+      csv,
+      HasSubstr("calibration_sets,baseline,sequence,max_f1_paper,f1_floor,f1_from_recall_at_1"));
   EXPECT_THAT(csv, HasSubstr(",baseline,,0,0,SeqSLAM pixels,"));
   std::ifstream json_in(tmp_ / "out" / "results.json");
   const nlohmann::json results = nlohmann::json::parse(json_in);
