@@ -4,7 +4,8 @@
 // each query a uniformly drawn reference plus N(0, 0.2^2/D) noise (seeds 1, 2, 3). Every method
 // returns top 10 with the quality window 10 (k' = 22 candidates). Prints per index and setting:
 // build seconds (train + add), index bytes (serialised), queries/s, recall@1 and recall@10 against
-// exact, for the re-ranked result and for the index's own ranking.
+// exact, for the re-ranked result and for the index's own ranking, and the quality's mean relative
+// error against exact's (queries with exact's best match).
 // Usage: index_bench [R [Q [D [centres [train [factory:param,param;...]]]]]]
 //   default 1000000 1000 256 10000 160000 "IVF4096,PQ32:16,32,64,128;HNSW32:64,128,256"
 //   (the parameter list is nprobe for IVF, ef_search for HNSW).
@@ -82,6 +83,21 @@ struct Recall {
   double at1 = 0, at10 = 0;
 };
 
+// The quality's mean relative error against exact's, over the queries with exact's best match
+// (where the two qualities measure the same match).
+double QualityError(const vprfilter::TopMatchResult& found,
+                    const vprfilter::TopMatchResult& exact) {
+  double sum = 0;
+  int64_t count = 0;
+  for (size_t q = 0; q < exact.matches.size(); ++q) {
+    const vprfilter::QueryMatch &f = found.matches[q], &e = exact.matches[q];
+    if (f.best != e.best || e.quality == 0) continue;
+    sum += std::abs(f.quality - e.quality) / std::abs(e.quality);
+    ++count;
+  }
+  return count > 0 ? sum / count : 0;
+}
+
 Recall Compare(const std::vector<std::vector<int64_t>>& tops,
                const vprfilter::TopMatchResult& exact) {
   Recall r;
@@ -125,10 +141,11 @@ int main(int argc, char** argv) {
   const double exact_s = Seconds(start);
   const double exact_qps = nq / exact_s;
   const double exact_bytes = static_cast<double>(r) * d * sizeof(float);
-  std::printf("%-16s %7s %9s %11s %6s %9s %6s %7s %7s %7s %7s  load\n", "index", "param", "build s",
-              "bytes", "mem %", "queries/s", "x", "R@1", "R@10", "idx R@1", "idx R@10");
-  std::printf("%-16s %7s %9s %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7s %7s  %.2f\n", "exact", "-",
-              "-", exact_bytes, 100.0, exact_qps, 1.0, 1.0, 1.0, "-", "-", LoadAverage());
+  std::printf("%-16s %7s %9s %11s %6s %9s %6s %7s %7s %7s %7s %7s  load\n", "index", "param",
+              "build s", "bytes", "mem %", "queries/s", "x", "R@1", "R@10", "idx R@1", "idx R@10",
+              "qual e");
+  std::printf("%-16s %7s %9s %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7s %7s %7s  %.2f\n", "exact",
+              "-", "-", exact_bytes, 100.0, exact_qps, 1.0, 1.0, 1.0, "-", "-", "-", LoadAverage());
   std::stringstream list(plan);
   for (std::string item; std::getline(list, item, ';');) {
     const size_t colon = item.rfind(':');
@@ -154,10 +171,10 @@ int main(int argc, char** argv) {
       for (int64_t q = 0; q < nq; ++q)
         own[q].assign(c.nearest.begin() + q * keep, c.nearest.begin() + q * keep + 10);
       const Recall reranked = Compare(tops, exact), alone = Compare(own, exact);
-      std::printf("%-16s %7s %9.1f %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7.3f %7.3f  %.2f\n",
+      std::printf("%-16s %7s %9.1f %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7.3f %7.3f %7.4f  %.2f\n",
                   build.factory.c_str(), ((hnsw ? "ef=" : "np=") + p).c_str(), build_s, bytes,
                   100.0 * bytes / exact_bytes, qps, qps / exact_qps, reranked.at1, reranked.at10,
-                  alone.at1, alone.at10, LoadAverage());
+                  alone.at1, alone.at10, QualityError(found, exact), LoadAverage());
       std::fflush(stdout);
     }
   }

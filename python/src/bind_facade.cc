@@ -291,7 +291,7 @@ void BindFacade(py::module_& m) {
           "search",
           [](const PlaceDatabase& db, const py::object& queries, int64_t k, int64_t window,
              const std::optional<int64_t>& block_size, bool return_quality, int64_t nprobe,
-             int64_t ef_search) -> py::object {
+             int64_t ef_search, int64_t far_lists) -> py::object {
             const auto q = RequireFloat32(queries, "queries", 2, "N x D");
             if (q.shape(1) != db.dim()) {
               throw py::value_error("queries: expected " + std::to_string(db.dim()) +
@@ -303,6 +303,7 @@ void BindFacade(py::module_& m) {
             if (block_size) options.block_size = *block_size;
             options.index.nprobe = nprobe;
             options.index.ef_search = ef_search;
+            options.index.far_lists = far_lists;
             PlaceSearchResult result;
             {
               py::gil_scoped_release release;
@@ -319,9 +320,11 @@ void BindFacade(py::module_& m) {
           py::arg("block_size") = py::none(), py::arg("return_quality") = false,
           py::arg("nprobe") = IndexSearchOptions{}.nprobe,
           py::arg("ef_search") = IndexSearchOptions{}.ef_search,
+          py::arg("far_lists") = IndexSearchOptions{}.far_lists,
           "(distances float32 N x k, indices int64 N x k) of the k nearest references, nearest "
           "first; with return_quality=True also the paper's quality of each best match. With an "
-          "index, nprobe (IVF) and ef_search (HNSW) are its search parameters.")
+          "index, nprobe (IVF), ef_search (HNSW) and far_lists (IVF, for the quality) are its "
+          "search parameters.")
       .def(
           "save",
           [](const PlaceDatabase& db, const std::string& path) {

@@ -183,13 +183,16 @@ def test_place_database_index(tmp_path):
     centres = rng.normal(size=(20, 16)).astype(np.float32)
     R = (centres[rng.integers(0, 20, 2000)] + 0.3 * rng.normal(size=(2000, 16))).astype(np.float32)
     db = vprfilter.PlaceDatabase(R)
-    exact_d, exact_i = db.search(R[:50].copy(), k=3)
+    exact_d, exact_i, exact_q = db.search(R[:50].copy(), k=3, return_quality=True)
     assert db.index is None
     db.build_index("IVF8,Flat", train_size=1000)
     assert db.index["factory"] == "IVF8,Flat" and db.index["train_size"] == 1000
     # Every list probed: the exact answer.
     d, i = db.search(R[:50].copy(), k=3, nprobe=8)
     assert (i == exact_i).all()
+    # ... and every list searched for the farthest reference: the exact quality too.
+    _, _, q = db.search(R[:50].copy(), k=3, nprobe=8, far_lists=8, return_quality=True)
+    np.testing.assert_allclose(q, exact_q, rtol=1e-3)
     db.save(str(tmp_path / "db.vprdb"))
     loaded = vprfilter.PlaceDatabase.load(str(tmp_path / "db.vprdb"))
     assert loaded.index["factory"] == "IVF8,Flat"
@@ -198,6 +201,8 @@ def test_place_database_index(tmp_path):
         db.build_index("Bogus9")
     with pytest.raises(vprfilter.Error, match="IndexSearchOptions::nprobe"):
         db.search(R[:1].copy(), nprobe=0)
+    with pytest.raises(vprfilter.Error, match="IndexSearchOptions::far_lists"):
+        db.search(R[:1].copy(), far_lists=0)
 
 
 def test_localizer(tiny_data, describer):

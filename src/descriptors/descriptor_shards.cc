@@ -15,6 +15,7 @@
 #include "vprfilter/core/npy.h"
 #include "vprfilter/descriptors/descriptor_store.h"
 #include "vprfilter/model/model_identity.h"
+#include "vprfilter/parallel/distribute.h"
 
 namespace vprfilter {
 namespace internal {
@@ -147,10 +148,9 @@ RowRange ShardRows(int64_t total, int64_t batch, const ShardSpec& shard) {
   shard.Check();
   if (total < 0) throw Error("ShardRows(total) must be >= 0, got " + std::to_string(total));
   if (batch < 1) throw Error("ShardRows(batch) must be >= 1, got " + std::to_string(batch));
-  const int64_t batches = (total + batch - 1) / batch;
-  const int64_t first = std::min(total, shard.index * batches / shard.count * batch);
-  const int64_t end = std::min(total, (shard.index + 1) * batches / shard.count * batch);
-  return {first, end - first};
+  const ItemBlock block = BlockOfRank(static_cast<size_t>(total), static_cast<size_t>(batch),
+                                      static_cast<int>(shard.index), static_cast<int>(shard.count));
+  return {static_cast<int64_t>(block.begin), static_cast<int64_t>(block.size())};
 }
 
 namespace {

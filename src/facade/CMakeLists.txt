@@ -1,3 +1,4 @@
 target_sources(vprfilter PRIVATE describer.cc place_database.cc place_database_file.cc localizer.cc
                                  match_pipeline.cc calibrate.cc sequence_evaluation.cc)
+target_sources(vprfilter PRIVATE matches_on_ranks.cc)  # match --top-only over MPI ranks
 target_sources(vprfilter PRIVATE store_database.cc)  # build-database --descriptors

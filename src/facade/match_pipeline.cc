@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "matches_on_ranks.h"
 #include "sequence/trajectory_search.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
@@ -20,6 +21,19 @@ namespace {
 // Without top_only the full matrix is an output (distances.npy) and must be held; above this
 // many distances (1 GiB of float32) we point out that top_only would not need it.
 constexpr int64_t kLargeMatrix = int64_t{1} << 28;
+
+// The zero-norm warning and the evaluation of matches computed by any path.
+EvaluatedMatches EvaluateMatches(TopMatchResult matches, const GroundTruth* truth,
+                                 const WarningCallback& warning) {
+  EvaluatedMatches result;
+  result.matches = std::move(matches);
+  if (result.matches.zero_norm_count > 0) {
+    Warn(warning, fmt::format("{} zero-norm descriptors (distance 1 to everything)",
+                              result.matches.zero_norm_count));
+  }
+  if (truth != nullptr) result.evaluation = Evaluate(result.matches.matches, *truth);
+  return result;
+}
 
 }  // namespace
 
@@ -101,14 +115,7 @@ EvaluatedMatches MatchAndEvaluate(const PlaceDatabase& database, const Tensor& q
                                   const TopMatchOptions& options, const GroundTruth* truth,
                                   const WarningCallback& warning,
                                   const IndexSearchOptions& search) {
-  EvaluatedMatches result;
-  result.matches = database.Match(queries, options, search);
-  if (result.matches.zero_norm_count > 0) {
-    Warn(warning, fmt::format("{} zero-norm descriptors (distance 1 to everything)",
-                              result.matches.zero_norm_count));
-  }
-  if (truth != nullptr) result.evaluation = Evaluate(result.matches.matches, *truth);
-  return result;
+  return EvaluateMatches(database.Match(queries, options, search), truth, warning);
 }
 
 MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
@@ -142,24 +149,40 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   Communicator& comm = CommunicatorOrSingle(o.communicator);
   // Over the ranks in whole batches, gathered in order on rank 0 (one process: all here).
   const size_t unit = pixels ? 1 : static_cast<size_t>(describer->options().batch_size);
-  const auto describe = [&](const std::vector<std::string>& images, const std::string& stage) {
-    const size_t share = BlockOfRank(images.size(), unit, comm.rank(), comm.size()).size();
+  const auto describe_rows = [&](const std::vector<std::string>& images, const ItemBlock& b,
+                                 const std::string& stage) {
     const auto progress = [&](size_t done) {
-      if (o.progress) o.progress(stage, done, share);
+      if (o.progress) o.progress(stage, done, b.size());
     };
-    return RowsOnRanks(o.communicator, images.size(), unit, [&](const ItemBlock& b) {
-      const std::vector<std::string> mine(images.begin() + b.begin, images.begin() + b.end);
-      if (pixels) return DescribePixelFiles(mine, o.pixels, progress, o.describer.num_threads);
-      return describer->DescribeFiles(mine, progress);
-    });
+    const std::vector<std::string> mine(images.begin() + b.begin, images.begin() + b.end);
+    if (pixels) return DescribePixelFiles(mine, o.pixels, progress, o.describer.num_threads);
+    return describer->DescribeFiles(mine, progress);
+  };
+  // Top-only over several ranks: every rank gets every reference and matches the queries it
+  // described, so the matching is spread too (docs/scaling.md); otherwise rank 0 matches all.
+  const bool match_on_ranks = comm.size() > 1 && o.top_only;
+  const auto describe = [&](const std::vector<std::string>& images, const std::string& stage,
+                            bool everywhere) {
+    return RowsOnRanks(
+        o.communicator, images.size(), unit,
+        [&](const ItemBlock& b) { return describe_rows(images, b, stage); }, everywhere);
   };
   // Not saved, so it needs no identity (which would hash the model files).
   PlaceDatabase database(pixels ? PixelDescriptorLength(o.pixels) : describer->dim());
-  Tensor references = describe(result.reference_images, "describe references");
-  const Tensor queries = describe(result.query_images, "describe queries");
-  if (comm.rank() != 0) return result;
+  const Tensor references =
+      describe(result.reference_images, "describe references", match_on_ranks);
+  Tensor queries;  // all queries on rank 0, or this rank's block when matching on ranks
+  if (match_on_ranks) {
+    const ItemBlock mine = BlockOfRank(result.query_images.size(), unit, comm.rank(), comm.size());
+    if (mine.size() > 0) queries = describe_rows(result.query_images, mine, "describe queries");
+  } else {
+    queries = describe(result.query_images, "describe queries", false);
+    if (comm.rank() != 0) return result;
+  }
   database.Add(references, result.reference_images);
-  if (!o.index.factory.empty()) database.BuildIndex(o.index);
+  if (!o.index.factory.empty() && comm.rank() == 0) database.BuildIndex(o.index);
+  if (match_on_ranks) internal::ShareIndex(comm, database);
+  const int64_t num_queries = static_cast<int64_t>(result.query_images.size());
 
   TopMatchOptions match;
   // Recall@20 needs 20 nearest references whatever `top` asks to list.
@@ -167,13 +190,18 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   match.window = o.window ? *o.window : DefaultQualityWindow(o.ground_truth);
   match.keep_distances = !o.top_only;
   match.distance = DistanceFor(o.descriptor);
-  if (!o.top_only && queries.dim(0) * database.size() > kLargeMatrix) {
+  if (!o.top_only && num_queries * database.size() > kLargeMatrix) {
     Warn(o.warning, fmt::format("keeping the {} x {} distance matrix for distances.npy; top-only "
                                 "matching would hold one block of {} references at a time",
-                                queries.dim(0), database.size(), match.block_size));
+                                num_queries, database.size(), match.block_size));
   }
-  EvaluatedMatches evaluated = MatchAndEvaluate(database, queries, match, truth ? &*truth : nullptr,
-                                                o.warning, o.index_search);
+  TopMatchResult matches = match_on_ranks ? internal::MatchOnRanks(comm, database, queries,
+                                                                   static_cast<size_t>(num_queries),
+                                                                   match, o.index_search)
+                                          : database.Match(queries, match, o.index_search);
+  if (comm.rank() != 0) return result;
+  EvaluatedMatches evaluated =
+      EvaluateMatches(std::move(matches), truth ? &*truth : nullptr, o.warning);
   result.matches = std::move(evaluated.matches);
   result.evaluation = std::move(evaluated.evaluation);
 
@@ -220,9 +248,8 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
       WriteReport((dir / "report").string(), inputs);
     }
   } else {
-    result.summary = {{"num_references", database.size()},
-                      {"num_queries", queries.dim(0)},
-                      {"protocol", protocol}};
+    result.summary = {
+        {"num_references", database.size()}, {"num_queries", num_queries}, {"protocol", protocol}};
     WriteFileAtomically((dir / "summary.json").string(), result.summary.dump(2) + "\n");
   }
   if (o.sequence) {

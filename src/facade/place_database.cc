@@ -1,6 +1,9 @@
 #include "vprfilter/facade/place_database.h"
 
 #include <cmath>
+#include <utility>
+
+#include <fmt/format.h>
 
 #include "vprfilter/core/error.h"
 #include "vprfilter/matching/cosine_distance.h"
@@ -73,6 +76,17 @@ void PlaceDatabase::Add(const Tensor& descriptors, const std::vector<std::string
 void PlaceDatabase::BuildIndex(const PlaceIndexOptions& options) {
   if (size() == 0) throw Error("PlaceDatabase::BuildIndex: the database is empty");
   index_ = std::make_shared<const PlaceIndex>(PlaceIndex::Build(descriptors_, options));
+}
+
+void PlaceDatabase::AttachIndex(std::shared_ptr<const PlaceIndex> index) {
+  if (index == nullptr) throw Error("PlaceDatabase::AttachIndex: null index");
+  if (index->size() != size() || index->dim() != dim_) {
+    throw Error(fmt::format(
+        "PlaceDatabase::AttachIndex: the index holds {} references of length {}, the database {} "
+        "of length {}",
+        index->size(), index->dim(), size(), dim_));
+  }
+  index_ = std::move(index);
 }
 
 TopMatchResult PlaceDatabase::Match(const Tensor& queries, const TopMatchOptions& options,

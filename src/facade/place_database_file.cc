@@ -19,6 +19,8 @@
 #include <limits>
 #include <memory>
 
+#include <fmt/format.h>
+
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
@@ -240,9 +242,10 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
     if (!in) throw Error(where + ": read error in the index");
     auto index =
         std::make_shared<PlaceIndex>(PlaceIndex::Deserialize(std::move(bytes), index_info, where));
-    if (index->size() != n) {
-      throw Error(where + ": its index holds " + std::to_string(index->size()) +
-                  " references, the database " + std::to_string(n));
+    if (index->size() != n || index->dim() != dim) {
+      throw Error(fmt::format(
+          "{}: its index holds {} references of length {}, the database {} of length {}", where,
+          index->size(), index->dim(), n, dim));
     }
     database.index_ = std::move(index);
   }

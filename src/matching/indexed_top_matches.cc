@@ -1,6 +1,8 @@
 // Top matches through an approximate index (docs/index.md, "Candidates and quality"): the index
 // proposes candidates, their distances are recomputed exactly, so only the candidate set and the
-// farthest reference are approximate.
+// farthest candidates are approximate.
+
+#include <faiss/utils/distances.h>
 
 #include <algorithm>
 #include <cmath>
@@ -82,7 +84,14 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
       continue;
     }
     double max_d = sorted.back().first;
-    if (found.farthest[q] >= 0) max_d = std::max<double>(max_d, distance(found.farthest[q]));
+    // Hundreds of far candidates per query (an IVF list): SIMD float dot products, enough for
+    // the one distance they decide.
+    for (int64_t i = found.far_begin[q]; i < found.far_begin[q + 1]; ++i) {
+      const int64_t r = found.far[i];
+      if (r < 0) continue;
+      const float dot = faiss::fvec_inner_product(query, references.data() + r * d, d);
+      max_d = std::max<double>(max_d, 1.0f - dot * inv_q[q] * norms.inverse[r]);
+    }
     QueryMatch& m = result.matches[q];
     m.query = q;
     m.best = sorted.front().second;
@@ -96,7 +105,8 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
   if (short_query >= 0) {
     throw Error("matching: the index found " + std::to_string(short_found) + " of the " +
                 std::to_string(std::max<size_t>(top, 1)) + " references asked for query " +
-                std::to_string(short_query) + " (raise IndexSearchOptions::nprobe or ef_search)");
+                std::to_string(short_query) +
+                " (raise IndexSearchOptions::nprobe or IndexSearchOptions::ef_search)");
   }
   return result;
 }

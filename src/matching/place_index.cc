@@ -1,9 +1,11 @@
 #include "vprfilter/matching/place_index.h"
 
+#include <dnnl.h>
 #include <faiss/IVFlib.h>
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
+#include <faiss/IndexIVFFastScan.h>
 #include <faiss/IndexIVFPQ.h>
 #include <faiss/IndexPreTransform.h>
 #include <faiss/impl/FaissException.h>
@@ -13,6 +15,7 @@
 #include <faiss/utils/distances.h>
 
 #include <algorithm>
+#include <memory>
 #include <numeric>
 #include <random>
 
@@ -36,10 +39,20 @@ void IndexSearchOptions::Check() const {
   if (ef_search < 1) {
     throw Error("IndexSearchOptions::ef_search must be >= 1, got " + std::to_string(ef_search));
   }
+  if (far_lists < 1) {
+    throw Error("IndexSearchOptions::far_lists must be >= 1, got " + std::to_string(far_lists));
+  }
 }
 
 struct PlaceIndex::Impl {
   std::unique_ptr<faiss::Index> index;
+  // IVF indexes: the coarse centroids c as rows [-2 c, |c|^2] (nlist x (d' + 1)), so the largest
+  // inner product with [q', 1] is the centroid farthest from the query q' in the index's space.
+  std::vector<float> far_centroids;
+
+  void PrepareFarthest();
+  void SearchIvf(const std::vector<float>& queries, int64_t num_queries, int64_t k,
+                 const IndexSearchOptions& options, Candidates& out) const;
 };
 
 namespace {
@@ -70,7 +83,30 @@ struct CountingWriter : faiss::IOWriter {
   }
 };
 
+// Lists ranked by their centroids' distance beyond far_lists, so empty ones can be skipped.
+constexpr int64_t kSpareFarLists = 8;
+// Queries whose centroid scores are held at once (kCoarseChunk x nlist floats: 16 MiB at 4096).
+constexpr int64_t kCoarseChunk = 1024;
+
 }  // namespace
+
+void PlaceIndex::Impl::PrepareFarthest() {
+  far_centroids.clear();
+  const auto* ivf = dynamic_cast<const faiss::IndexIVF*>(Core(index.get()));
+  if (ivf == nullptr || !ivf->is_trained) return;
+  const int64_t nlist = static_cast<int64_t>(ivf->nlist), d = ivf->d;
+  std::vector<float> centroids(nlist * d);
+  ivf->quantizer->reconstruct_n(0, nlist, centroids.data());
+  far_centroids.resize(nlist * (d + 1));
+  for (int64_t l = 0; l < nlist; ++l) {
+    const float* c = centroids.data() + l * d;
+    float* row = far_centroids.data() + l * (d + 1);
+    double norm2 = 0;
+    for (int64_t j = 0; j < d; ++j)
+      row[j] = -2.0f * c[j], norm2 += static_cast<double>(c[j]) * c[j];
+    row[d] = static_cast<float>(norm2);
+  }
+}
 
 PlaceIndex::PlaceIndex() : impl_(std::make_unique<Impl>()) {}
 PlaceIndex::~PlaceIndex() = default;
@@ -78,6 +114,7 @@ PlaceIndex::PlaceIndex(PlaceIndex&&) noexcept = default;
 PlaceIndex& PlaceIndex::operator=(PlaceIndex&&) noexcept = default;
 
 int64_t PlaceIndex::size() const { return impl_->index ? impl_->index->ntotal : 0; }
+int64_t PlaceIndex::dim() const { return impl_->index ? impl_->index->d : 0; }
 
 PlaceIndex PlaceIndex::Build(const Tensor& references, const PlaceIndexOptions& options) {
   options.Check();
@@ -147,6 +184,7 @@ PlaceIndex PlaceIndex::Build(const Tensor& references, const PlaceIndexOptions& 
   result.info_ = {{"factory", factory},  {"pca_dim", options.pca_dim},
                   {"train_size", train}, {"seed", options.seed},
                   {"dim", dim},          {"metric", "L2 on L2-normalised descriptors"}};
+  result.impl_->PrepareFarthest();
   result.Add(references.data(), n);
   return result;
 }
@@ -174,12 +212,10 @@ PlaceIndex::Candidates PlaceIndex::Search(const float* queries, int64_t num_quer
   const faiss::Index* index = impl_->index.get();
   const int64_t dim = index->d;
   // Per-call parameters (never the index's own fields), so concurrent searches do not interfere.
-  faiss::SearchParametersIVF ivf;
-  ivf.nprobe = static_cast<size_t>(options.nprobe);
+  // IVF indexes take theirs in SearchIvf.
   faiss::SearchParametersHNSW hnsw;
   hnsw.efSearch = static_cast<int>(options.ef_search);
   faiss::SearchParameters* core = nullptr;
-  if (dynamic_cast<const faiss::IndexIVF*>(Core(index)) != nullptr) core = &ivf;
   if (dynamic_cast<const faiss::IndexHNSW*>(Core(index)) != nullptr) core = &hnsw;
   faiss::SearchParametersPreTransform pre;
   pre.index_params = core;
@@ -187,18 +223,108 @@ PlaceIndex::Candidates PlaceIndex::Search(const float* queries, int64_t num_quer
 
   Candidates out;
   out.nearest.resize(num_queries * k);
-  out.farthest.resize(num_queries);
+  out.far_begin.assign(num_queries + 1, 0);
   if (num_queries == 0) return out;
-  std::vector<float> q = Normalised(queries, num_queries, dim);
-  std::vector<float> distances(num_queries * k);
+  const std::vector<float> q = Normalised(queries, num_queries, dim);
   try {
+    if (!impl_->far_centroids.empty()) {
+      impl_->SearchIvf(q, num_queries, k, options, out);
+      return out;
+    }
+    std::vector<float> distances(num_queries * k);
     index->search(num_queries, q.data(), k, distances.data(), out.nearest.data(), params);
-    for (float& v : q) v = -v;
-    index->search(num_queries, q.data(), 1, distances.data(), out.farthest.data(), params);
+    std::vector<float> negated(q.size());
+    for (size_t i = 0; i < q.size(); ++i) negated[i] = -q[i];
+    out.far.resize(num_queries);
+    index->search(num_queries, negated.data(), 1, distances.data(), out.far.data(), params);
+    for (int64_t i = 0; i < num_queries; ++i) out.far_begin[i + 1] = out.far_begin[i] + 1;
   } catch (const faiss::FaissException& e) {
     throw Error("PlaceIndex::Search: FAISS failed: " + e.msg);
   }
   return out;
+}
+
+// IVF indexes: one product of the queries with the centroids gives both the lists to probe (the
+// nearest nprobe) and the far lists, whose members are the far candidates; the index then scans
+// the probed lists (search_preassigned), so the centroids are not compared twice.
+void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_queries, int64_t k,
+                                 const IndexSearchOptions& options, Candidates& out) const {
+  const faiss::Index* top = index.get();
+  const auto* ivf = dynamic_cast<const faiss::IndexIVF*>(Core(top));
+  const int64_t d = ivf->d, nlist = static_cast<int64_t>(ivf->nlist);
+  const int64_t nprobe = std::min(options.nprobe, nlist);
+  const int64_t ranked = std::min(options.far_lists + kSpareFarLists, nlist);
+  // Fast-scan IVF indexes scan only through their own search; they get the far lists alone.
+  const bool preassigned = dynamic_cast<const faiss::IndexIVFFastScan*>(ivf) == nullptr;
+  faiss::SearchParametersIVF params;
+  params.nprobe = static_cast<size_t>(nprobe);
+  faiss::SearchParametersPreTransform pre;
+  pre.index_params = &params;
+  const float* core = queries.data();
+  std::unique_ptr<const float[]> transformed;
+  if (const auto* chain = dynamic_cast<const faiss::IndexPreTransform*>(top)) {
+    core = chain->apply_chain(num_queries, queries.data());
+    if (core != queries.data()) transformed.reset(core);
+  }
+  const int64_t chunk = std::min(kCoarseChunk, num_queries);
+  std::vector<float> augmented(chunk * (d + 1)), scores(chunk * nlist);
+  std::vector<int64_t> assign(chunk * nprobe), far_lists(chunk * options.far_lists, -1);
+  std::vector<float> coarse(chunk * nprobe), distances(chunk * k);
+  for (int64_t start = 0; start < num_queries; start += chunk) {
+    const int64_t rows = std::min(chunk, num_queries - start);
+    for (int64_t i = 0; i < rows; ++i) {
+      std::copy_n(core + (start + i) * d, d, augmented.data() + i * (d + 1));
+      augmented[i * (d + 1) + d] = 1.0f;
+    }
+    // scores[i][l] = |c_l|^2 - 2 q_i.c_l = |q_i - c_l|^2 - |q_i|^2
+    if (dnnl_sgemm('N', 'T', rows, nlist, d + 1, 1.0f, augmented.data(), d + 1,
+                   far_centroids.data(), d + 1, 0.0f, scores.data(), nlist) != dnnl_success) {
+      throw Error("PlaceIndex::Search: the product with the IVF centroids failed");
+    }
+#pragma omp parallel for schedule(static)
+    for (int64_t i = 0; i < rows; ++i) {
+      const float* row = scores.data() + i * nlist;
+      const float* x = core + (start + i) * d;
+      double norm2 = 0;
+      for (int64_t j = 0; j < d; ++j) norm2 += static_cast<double>(x[j]) * x[j];
+      std::vector<std::pair<float, int64_t>> lists(nlist);
+      for (int64_t l = 0; l < nlist; ++l) lists[l] = {row[l], l};
+      std::partial_sort(lists.begin(), lists.begin() + nprobe, lists.end());
+      for (int64_t j = 0; j < nprobe; ++j) {
+        assign[i * nprobe + j] = lists[j].second;
+        coarse[i * nprobe + j] = lists[j].first + static_cast<float>(norm2);
+      }
+      // Farthest first; ties to the lower list.
+      std::partial_sort(lists.begin(), lists.begin() + ranked, lists.end(),
+                        [](const auto& a, const auto& b) {
+                          return a.first > b.first || (a.first == b.first && a.second < b.second);
+                        });
+      int64_t taken = 0;
+      for (int64_t j = 0; j < ranked && taken < options.far_lists; ++j) {
+        if (ivf->invlists->list_size(lists[j].second) > 0) {
+          far_lists[i * options.far_lists + taken++] = lists[j].second;
+        }
+      }
+      for (; taken < options.far_lists; ++taken) far_lists[i * options.far_lists + taken] = -1;
+    }
+    int64_t* nearest = out.nearest.data() + start * k;
+    if (preassigned) {
+      ivf->search_preassigned(rows, core + start * d, k, assign.data(), coarse.data(),
+                              distances.data(), nearest, false, &params);
+    } else {
+      top->search(rows, queries.data() + start * top->d, k, distances.data(), nearest,
+                  top == ivf ? static_cast<faiss::SearchParameters*>(&params) : &pre);
+    }
+    for (int64_t i = 0; i < rows; ++i) {
+      for (int64_t j = 0; j < options.far_lists; ++j) {
+        const int64_t list = far_lists[i * options.far_lists + j];
+        if (list < 0) break;
+        faiss::InvertedLists::ScopedIds ids(ivf->invlists, list);
+        out.far.insert(out.far.end(), ids.get(), ids.get() + ivf->invlists->list_size(list));
+      }
+      out.far_begin[start + i + 1] = static_cast<int64_t>(out.far.size());
+    }
+  }
 }
 
 std::vector<uint8_t> PlaceIndex::Serialize() const {
@@ -229,6 +355,7 @@ PlaceIndex PlaceIndex::Deserialize(std::vector<uint8_t> bytes, const nlohmann::j
     throw Error(what + ": its index has " + std::to_string(reader.data.size() - reader.rp) +
                 " bytes FAISS did not read");
   }
+  result.impl_->PrepareFarthest();
   result.info_ = info;
   result.info_["num_references"] = result.impl_->index->ntotal;
   return result;

@@ -13,6 +13,7 @@
 #include "vprfilter/core/json_file.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/matching/top_matches.h"
+#include "vprfilter/parallel/distribute.h"
 
 namespace vprfilter {
 namespace {
@@ -39,9 +40,13 @@ TEST(ShardRows, ContiguousWholeBatchesTilingTheRows) {
       }
     }
   }
-  // 13 batches of 16 over 3 shards: 4, 4 and 5 batches (the last one partial).
-  EXPECT_EQ(ShardRows(200, 16, {1, 3}).first, 64);
-  EXPECT_EQ(ShardRows(200, 16, {2, 3}).count, 72);
+  // 13 batches of 16 over 3 shards: 5, 4 and 4 batches (the last one partial), as 3 MPI ranks.
+  EXPECT_EQ(ShardRows(200, 16, {1, 3}).first, 80);
+  EXPECT_EQ(ShardRows(200, 16, {2, 3}).count, 56);
+  for (int64_t i = 0; i < 3; ++i) {
+    const ItemBlock rank = BlockOfRank(200, 16, static_cast<int>(i), 3);
+    EXPECT_EQ(ShardRows(200, 16, {i, 3}).first, static_cast<int64_t>(rank.begin));
+  }
 }
 
 TEST(ShardSpec, ParsesIOfNAndNamesBadText) {
@@ -99,7 +104,7 @@ class DescriptorStoreTest : public ::testing::Test {
 };
 
 TEST_F(DescriptorStoreTest, ShardsMapToTheConcatenatedRows) {
-  // 6 batches over 4 shards: 1, 2, 1 and 2 batches; the manifest appears with the last shard.
+  // 6 batches over 4 shards: 2, 2, 1 and 1 batches; the manifest appears with the last shard.
   for (int64_t i = 0; i < 4; ++i) {
     EXPECT_FALSE(fs::exists(manifest_));
     WriteShard({i, 4}, info_);
@@ -114,7 +119,7 @@ TEST_F(DescriptorStoreTest, ShardsMapToTheConcatenatedRows) {
   EXPECT_EQ(store.source(), info_.source);
   EXPECT_EQ(store.provenance(), info_.provenance);
   ASSERT_EQ(store.shards().size(), 4u);
-  EXPECT_EQ(store.shards()[1].first, 2);
+  EXPECT_EQ(store.shards()[1].first, 4);
   EXPECT_EQ(store.shards()[1].rows, 4);
   // The shard data are the mapped file's bytes, not a copy: equal to what ReadNpy reads.
   const Tensor second = ReadNpy(store.shards()[1].path);

@@ -135,12 +135,14 @@ TEST(GardensPointParityTest, FacadeEqualsMatch) {
     }
   }
 
-  // Through a FAISS index that examines every reference (IVF8,Flat probing all 8 lists): the
-  // exact search's matches (docs/index.md); distances recomputed per pair agree to rounding.
+  // Through a FAISS index that examines every reference (IVF8,Flat probing all 8 lists, and all
+  // 8 searched for the farthest reference): the exact search's matches (docs/index.md); distances
+  // recomputed per pair agree to rounding.
   PlaceIndexOptions index;
   index.factory = "IVF8,Flat";
   database->BuildIndex(index);
   so.index.nprobe = 8;
+  so.index.far_lists = 8;
   const PlaceSearchResult indexed = database->Search(descriptors.data(), descriptors.dim(0), so);
   EXPECT_EQ(indexed.indices, found.indices);
   for (size_t i = 0; i < found.distances.size(); ++i) {

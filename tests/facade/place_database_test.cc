@@ -265,6 +265,53 @@ TEST(PlaceDatabaseTest, VersionOneFilesLoad) {
   EXPECT_EQ(back.names(), db.names());
 }
 
+// A well-formed file whose index was built over descriptors of another length (a spliced file
+// with a valid checksum) is refused on loading, not at the first search.
+TEST(PlaceDatabaseTest, IndexOfAnotherLengthIsRefused) {
+  testing::TempDir tmp;
+  const auto saved = [&](int64_t d, const std::string& name) {
+    PlaceDatabase db(d, SomeIdentity(d));
+    db.Add(testing::RandomMatrix(200, d, 5));
+    PlaceIndexOptions build;
+    build.factory = "IVF4,Flat";
+    db.BuildIndex(build);
+    const std::string path = (tmp / name).string();
+    db.Save(path);
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const auto header_of = [](const std::string& bytes) {
+    uint64_t length = 0;
+    std::memcpy(&length, bytes.data() + 16, 8);
+    return std::make_pair(nlohmann::json::parse(bytes.substr(24, length)), length);
+  };
+  const std::string narrow = saved(8, "narrow.vpr"), wide = saved(16, "wide.vpr");
+  auto [header, length] = header_of(narrow);
+  const auto [wide_header, wide_length] = header_of(wide);
+  const uint64_t wide_index = wide_header.at("index_bytes").get<uint64_t>();
+  const std::string index = wide.substr(wide.size() - 32 - wide_index, wide_index);
+  const uint64_t data_start = 24 + length + (64 - (24 + length) % 64) % 64;
+  const std::string descriptors = narrow.substr(data_start, 200 * 8 * 4);
+  header["index_bytes"] = wide_index;
+  header["index"] = wide_header.at("index");
+  const std::string text = header.dump();
+  const uint64_t text_length = text.size();
+  std::string spliced = narrow.substr(0, 24);
+  std::memcpy(spliced.data() + 16, &text_length, 8);
+  spliced += text;
+  spliced += std::string((64 - (24 + text_length) % 64) % 64, '\0');
+  spliced += descriptors + index;
+  unsigned char digest[SHA256_DIGEST_LENGTH];
+  SHA256(reinterpret_cast<const unsigned char*>(spliced.data()), spliced.size(), digest);
+  spliced.append(reinterpret_cast<const char*>(digest), sizeof(digest));
+  const std::string path = (tmp / "spliced.vpr").string();
+  std::ofstream(path, std::ios::binary) << spliced;
+  const std::string message = testing::ErrorMessageOf([&] { PlaceDatabase::Load(path); });
+  EXPECT_NE(message.find("spliced.vpr"), std::string::npos) << message;
+  EXPECT_NE(message.find("of length 16, the database 200 of length 8"), std::string::npos)
+      << message;
+}
+
 TEST(PlaceDatabaseTest, ForeignIdentityIsAnError) {
   PlaceDatabase db(4, SomeIdentity(4));
   DescriptorIdentity other = SomeIdentity(4);

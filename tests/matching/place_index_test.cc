@@ -79,6 +79,7 @@ TEST(PlaceIndexTest, ExhaustiveIndexGivesTheExactMatchesTiesIncluded) {
   const PlaceIndex index = PlaceIndex::Build(references, build);
   IndexSearchOptions search;
   search.nprobe = 8;
+  search.far_lists = 8;
   const TopMatchResult found =
       IndexedTopMatches(index, queries, references, norms, options, search);
   ASSERT_EQ(found.matches.size(), exact.matches.size());
@@ -144,7 +145,8 @@ TEST(PlaceIndexTest, SerialisedIndexSearchesTheSame) {
   const PlaceIndex::Candidates a = index.Search(queries.data(), 50, 12, search);
   const PlaceIndex::Candidates b = copy.Search(queries.data(), 50, 12, search);
   EXPECT_EQ(a.nearest, b.nearest);
-  EXPECT_EQ(a.farthest, b.farthest);
+  EXPECT_EQ(a.far_begin, b.far_begin);
+  EXPECT_EQ(a.far, b.far);
   std::vector<uint8_t> broken = index.Serialize();
   broken.resize(broken.size() / 2);
   EXPECT_THROW(PlaceIndex::Deserialize(broken, index.info(), "test"), Error);

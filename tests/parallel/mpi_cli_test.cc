@@ -251,6 +251,15 @@ TEST_F(MpiCli, MatchOverRanksIsIdentical) {
       EXPECT_EQ(FileBytes(tmp_ / ("top" + n) / file), FileBytes(tmp_ / "one" / file)) << file;
     }
   }
+  // Through an index: rank 0 builds it and sends it to the ranks matching their queries.
+  const std::string indexed = " --top-only --index IVF2,Flat --nprobe 2";
+  const auto index1 = Run(match + Folder("index1") + indexed);
+  ASSERT_EQ(index1.exit_code, 0) << index1.output;
+  const auto index3 = Run(match + Folder("index3") + indexed, 3);
+  ASSERT_EQ(index3.exit_code, 0) << index3.output;
+  for (const char* file : {"matches.csv", "summary.json"}) {
+    EXPECT_EQ(FileBytes(tmp_ / "index3" / file), FileBytes(tmp_ / "index1" / file)) << file;
+  }
   const auto full = Run(match + Folder("full2"), 2);
   ASSERT_EQ(full.exit_code, 0) << full.output;
   EXPECT_EQ(FileBytes(tmp_ / "full2" / "distances.npy"),

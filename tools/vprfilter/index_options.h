@@ -25,6 +25,9 @@ inline void AddIndexSearchFlags(CLI::App& command, IndexSearchOptions& search) {
                  "IVF index: inverted lists visited per query (docs/index.md)");
   AddBoundOption(command, "--ef-search", search.ef_search, "IndexSearchOptions::ef_search",
                  "HNSW index: candidate list length of the graph search");
+  AddBoundOption(command, "--far-lists", search.far_lists, "IndexSearchOptions::far_lists",
+                 "IVF index: lists farthest from the query searched exactly for the quality's "
+                 "largest distance");
 }
 
 }  // namespace vprfilter::cli

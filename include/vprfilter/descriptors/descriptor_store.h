@@ -38,8 +38,8 @@ struct RowRange {
   int64_t count = 0;
 };
 // The rows of `shard` among `total`: contiguous blocks of whole batches of `batch` rows, the
-// ceil(total / batch) batches split as evenly as possible (shard I gets batches
-// [I * B / N, (I + 1) * B / N)). Whole batches keep every forward pass the same as in an
+// ceil(total / batch) batches split as the ranks of an MPI run split them (BlockOfRank: in order,
+// the first B mod N shards one batch more). Whole batches keep every forward pass the same as in an
 // unsharded describe, so the concatenated shards are bitwise its output. A shard may be empty
 // when there are fewer batches than shards.
 RowRange ShardRows(int64_t total, int64_t batch, const ShardSpec& shard);

@@ -59,8 +59,10 @@ struct MatchPipelineOptions {
   StageProgressCallback progress;  // in a parallel run: the images of the calling rank's share
   WarningCallback warning;         // e.g. queries without a true match, zero-norm descriptors
   // The ranks the reference and query images are described on (whole batches per rank, so the
-  // descriptors are the one-process ones; docs/scaling.md); null: this process. Rank 0 matches,
-  // evaluates and writes; on the other ranks the result holds only the image lists.
+  // descriptors are the one-process ones; docs/scaling.md); null: this process. With top_only
+  // each rank also matches the queries it described (against every reference, through rank 0's
+  // index if any); otherwise rank 0 matches. Rank 0 evaluates and writes; on the other ranks the
+  // result holds only the image lists.
   Communicator* communicator = nullptr;
 
   // Error naming the field for missing folders, top < 1, a negative window, report without a

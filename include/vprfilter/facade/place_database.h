@@ -74,6 +74,9 @@ class PlaceDatabase {
   // PlaceIndexOptions field); Search and Match without keep_distances then use it
   // (IndexedTopMatches: the candidates are approximate, their distances exact). Replaces any index.
   void BuildIndex(const PlaceIndexOptions& options);
+  // Uses an index built elsewhere over these references (e.g. by another process, sent as
+  // PlaceIndex::Serialize bytes). Error unless it holds size() references of length dim().
+  void AttachIndex(std::shared_ptr<const PlaceIndex> index);
   void DropIndex() { index_.reset(); }
   // The index, or null for exact search.
   const PlaceIndex* index() const { return index_.get(); }

@@ -39,8 +39,12 @@ struct IndexSearchOptions {
   int64_t nprobe = 32;
   // HNSW indexes: candidate list length of the graph search (FAISS efSearch).
   int64_t ef_search = 128;
+  // IVF indexes: inverted lists, those with the centroids farthest from the query first, whose
+  // members are the candidates for the farthest reference (the quality's largest distance; their
+  // distances are computed exactly). Every list: that distance is exact.
+  int64_t far_lists = 1;
 
-  // Error naming the field for nprobe < 1 or ef_search < 1.
+  // Error naming the field for nprobe, ef_search or far_lists < 1.
   void Check() const;
 };
 
@@ -66,12 +70,16 @@ class PlaceIndex {
   void Add(const float* references, int64_t count);
 
   // For each of `num_queries` queries (num_queries x dim): the `k` nearest candidates by the
-  // index's own (approximate) distances, -1 where it found fewer, and the index's farthest
-  // reference (the nearest to the negated query: on unit vectors |x + q| is smallest where the
-  // cosine distance to q is largest).
+  // index's own (approximate) distances, -1 where it found fewer, and candidates for the farthest
+  // reference (for the quality's largest distance; docs/index.md, "Candidates and quality"). IVF
+  // indexes: the members of the options.far_lists non-empty inverted lists whose centroids are
+  // farthest from the query; others: the nearest reference to the negated query (on unit vectors
+  // |x + q| is smallest where the cosine distance to q is largest).
   struct Candidates {
-    std::vector<int64_t> nearest;   // num_queries x k
-    std::vector<int64_t> farthest;  // num_queries (-1: none found)
+    std::vector<int64_t> nearest;  // num_queries x k
+    // Query q's farthest candidates: far[far_begin[q]] .. far[far_begin[q + 1] - 1].
+    std::vector<int64_t> far_begin;  // num_queries + 1
+    std::vector<int64_t> far;
   };
   Candidates Search(const float* queries, int64_t num_queries, int64_t k,
                     const IndexSearchOptions& options) const;
@@ -81,6 +89,8 @@ class PlaceIndex {
   // factory, pca_dim, train_size (the size used), seed, num_references, dim, memory_bytes.
   const nlohmann::json& info() const { return info_; }
   int64_t size() const;
+  // Length of the descriptors it indexes (before any PCA); 0 when default-made.
+  int64_t dim() const;
   // Bytes of the serialised index: codes, lists, graph and transforms (its memory, closely).
   int64_t MemoryBytes() const;
 
@@ -93,8 +103,8 @@ class PlaceIndex {
 // The top matches (TopMatchResult, as BlockedTopMatches) with `index` choosing the candidates:
 // each query asks the index for k' = max(top_n, 2 * window + 2) candidates, re-ranks them by
 // their exact distances to `references` (ties: lower index first) and takes the top_n; the
-// quality uses the smallest candidate distance as the minimum, the largest of the candidates' and
-// the index's farthest reference's exact distances as the maximum, and the first re-ranked
+// quality uses the smallest candidate distance as the minimum, the largest exact distance of the
+// candidates and the farthest candidates (Candidates::far) as the maximum, and the first re-ranked
 // candidate outside the window. Cosine only; keep_distances is refused (use BlockedTopMatches).
 TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
                                  const Tensor& references, const ReferenceNorms& norms,
