@@ -39,11 +39,6 @@ void PlaceDatabase::Add(const float* descriptors, int64_t count,
     throw Error("PlaceDatabase::Add: " + std::to_string(names.size()) + " names for " +
                 std::to_string(count) + " descriptors");
   }
-  if (index_) {
-    throw Error(
-        "PlaceDatabase::Add: the database has an index; add every reference first, then "
-        "build the index (BuildIndex)");
-  }
   if (count == 0) return;
   if (descriptors == nullptr) throw Error("PlaceDatabase::Add: null descriptors");
   const int64_t n = count * dim_;
@@ -53,8 +48,18 @@ void PlaceDatabase::Add(const float* descriptors, int64_t count,
                   std::to_string(i % dim_) + " is not finite");
     }
   }
+  // The index grows in a copy, so copies of this database that share the old one keep it, and a
+  // failure leaves this database as it was.
+  std::shared_ptr<const PlaceIndex> grown;
+  if (index_) {
+    auto copy = std::make_shared<PlaceIndex>(
+        PlaceIndex::Deserialize(index_->Serialize(), index_->info(), "PlaceDatabase::Add"));
+    copy->Add(descriptors, count);
+    grown = std::move(copy);
+  }
   std::vector<float>& values = descriptors_.values();
   values.insert(values.end(), descriptors, descriptors + n);
+  if (grown) index_ = std::move(grown);
   const int64_t first = size();
   for (int64_t i = 0; i < count; ++i) {
     names_.push_back(names.empty() ? std::to_string(first + i) : names[i]);

@@ -196,9 +196,6 @@ TEST(PlaceDatabaseTest, IndexRoundTripAndTampering) {
   build.train_size = 2000;
   db.BuildIndex(build);
   ASSERT_NE(db.index(), nullptr);
-  EXPECT_NE(
-      testing::ErrorMessageOf([&] { db.Add(testing::RandomMatrix(1, d, 1)); }).find("has an index"),
-      std::string::npos);
   const Tensor queries = testing::RandomMatrix(nq, d, 12);
   PlaceSearchOptions options;
   options.index.nprobe = 4;
@@ -225,6 +222,38 @@ TEST(PlaceDatabaseTest, IndexRoundTripAndTampering) {
   std::ofstream(tampered, std::ios::binary) << bytes;
   const std::string message = testing::ErrorMessageOf([&] { PlaceDatabase::Load(tampered); });
   EXPECT_NE(message.find("corrupt"), std::string::npos) << message;
+}
+
+// References added after the index was built go into it too; a copy made before keeps its own
+// index. With every list probed and searched for the farthest reference, the grown index gives the
+// exact matches of the whole map.
+TEST(PlaceDatabaseTest, AddingToADatabaseWithAnIndexGrowsTheIndex) {
+  const int64_t n = 1200, d = 24, nq = 30;
+  const Tensor all = ReferencesWithTies(n, d, 21);
+  const Tensor first({n / 2, d}, std::vector<float>(all.data(), all.data() + n / 2 * d));
+  const Tensor second({n / 2, d}, std::vector<float>(all.data() + n / 2 * d, all.data() + n * d));
+  PlaceDatabase db(d, SomeIdentity(d));
+  db.Add(first);
+  PlaceIndexOptions build;
+  build.factory = "IVF4,Flat";
+  db.BuildIndex(build);
+  const PlaceDatabase before = db;
+  db.Add(second);
+  ASSERT_NE(db.index(), nullptr);
+  EXPECT_EQ(db.index()->size(), n);
+  EXPECT_EQ(before.index()->size(), n / 2);
+  PlaceDatabase exact(d, SomeIdentity(d));
+  exact.Add(all);
+  const Tensor queries = testing::RandomMatrix(nq, d, 22);
+  PlaceSearchOptions options;
+  options.index.nprobe = 4;
+  options.index.far_lists = 4;
+  const PlaceSearchResult a = db.Search(queries.data(), nq, options);
+  const PlaceSearchResult e = exact.Search(queries.data(), nq, options);
+  EXPECT_EQ(a.indices, e.indices);
+  for (size_t i = 0; i < e.quality.size(); ++i) {
+    EXPECT_NEAR(a.quality[i], e.quality[i], 1e-3 * std::max(1.0, std::abs(e.quality[i])));
+  }
 }
 
 // A version 1 file (before indexes: no index fields, nothing after the descriptors) still loads.

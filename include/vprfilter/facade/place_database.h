@@ -55,8 +55,9 @@ class PlaceDatabase {
   PlaceDatabase() = default;
 
   // Appends `count` row-major descriptors (count x dim floats) with one name each; empty `names`
-  // names them by their index ("0", "1", ...). Error for a wrong name count, non-finite values, or
-  // a database with an index (add every reference first, then BuildIndex).
+  // names them by their index ("0", "1", ...). With an index they are added to it too, without
+  // retraining (it stays trained on the references it was built from: rebuild it with BuildIndex
+  // once the map has grown much). Error for a wrong name count or non-finite values.
   void Add(const float* descriptors, int64_t count, const std::vector<std::string>& names = {});
   void Add(const Tensor& descriptors, const std::vector<std::string>& names = {});
 
@@ -108,7 +109,7 @@ class PlaceDatabase {
   ReferenceNorms norms_;  // kept up to date by Add: a search must not recompute them
   std::vector<std::string> names_;
   nlohmann::json metadata_ = nlohmann::json::object();
-  // Immutable once built (Add refuses while there is one), so copies of a database may share it.
+  // Never changed once made (Add replaces it by a grown copy), so copies of a database share it.
   std::shared_ptr<const PlaceIndex> index_;
 };
 
