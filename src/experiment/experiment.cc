@@ -242,26 +242,24 @@ class ExperimentRunner {
   }
 
   // Baseline i under the grid's protocol: the same test queries, references, truth and window.
+  // Every rank describes its share of the baseline's images; rank 0 matches and evaluates.
   void BaselineRow(std::vector<ExperimentRow>& rows, size_t i) {
-    if (!root()) return;  // in one process: baselines are comparison rows, not the grid
     const ExperimentBaseline& b = c_.baselines[i];
+    const bool sequences = !c_.sequences.empty();
+    const internal::Baselines::Descriptors d =
+        sequences ? baselines_->Describe(i, test_set_.references, test_reference_images_, span_,
+                                         SpanImages())
+                  : baselines_->Describe(i, test_set_.references, test_reference_images_,
+                                         test_set_.queries, test_images_);
+    if (!root()) return;
     ExperimentRow row;
     row.kind = ExperimentRowKind::kBaseline;
     row.baseline = b.name;
     row.extraction_layer = b.layer;
-    if (c_.sequences.empty()) {
-      const internal::Baselines::Descriptors d = baselines_->Describe(
-          i, test_set_.references, test_reference_images_, test_set_.queries, test_images_);
-      row.metrics = MetricsToJson(*MatchTestSet(d.references, d.queries, d.distance).evaluation);
-      Done(rows, row);
-      return;
-    }
-    const internal::Baselines::Descriptors d =
-        baselines_->Describe(i, test_set_.references, test_reference_images_, span_, SpanImages());
-    row.metrics =
-        MetricsToJson(*MatchTestSet(d.references, TestRowsOf(d.queries), d.distance).evaluation);
+    const Tensor queries = sequences ? TestRowsOf(d.queries) : d.queries;
+    row.metrics = MetricsToJson(*MatchTestSet(d.references, queries, d.distance).evaluation);
     Done(rows, row);
-    SequenceTwins(rows, row, d.references, d.queries, d.distance);
+    if (sequences) SequenceTwins(rows, row, d.references, d.queries, d.distance);
   }
 
   void Done(std::vector<ExperimentRow>& rows, const ExperimentRow& row) {

@@ -12,6 +12,7 @@
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/descriptors/descriptor_store.h"
 #include "vprfilter/model/model_identity.h"
+#include "vprfilter/parallel/distribute.h"
 
 namespace vprfilter::internal {
 namespace {
@@ -197,21 +198,28 @@ Baselines::Baselines(const ExperimentConfig& config, const ExperimentOptions& op
 Tensor Baselines::DescribeImages(size_t i, const std::vector<std::string>& images,
                                  const std::string& what) const {
   const ExperimentBaseline& b = config_.baselines[i];
-  DescribeProgress p{what, b.source == BaselineSource::kModel ? b.layer : b.pixels.Describe(), 0,
-                     images.size()};
+  const bool pixels = b.source == BaselineSource::kPixels;
+  // Over the ranks in whole batches, as the grid's describes (a pixel descriptor depends on its
+  // image alone); rank 0 gets every row in order.
+  const size_t unit =
+      pixels ? 1 : static_cast<size_t>(std::max<int64_t>(config_.describe_batch, 1));
+  Communicator& comm = CommunicatorOrSingle(options_.communicator);
+  DescribeProgress p{what, pixels ? b.pixels.Describe() : b.layer, 0,
+                     BlockOfRank(images.size(), unit, comm.rank(), comm.size()).size()};
   if (options_.describe_progress) options_.describe_progress(p);
   const auto progress = [&](size_t done) {
     if (!options_.describe_progress) return;
     p.done = done;
     options_.describe_progress(p);
   };
-  if (b.source == BaselineSource::kPixels) {
-    return DescribePixelFiles(images, b.pixels, progress, options_.network.num_threads);
-  }
-  const Model& model = *models_[i];
-  DescribeOptions d{b.layer, static_cast<int>(config_.describe_batch), {}};
-  return DescribeImagesCached(*model.network, model.preprocessing, images, d, model_keys_[i],
-                              options_.cache, progress);
+  return RowsOnRanks(options_.communicator, images.size(), unit, [&](const ItemBlock& block) {
+    const std::vector<std::string> mine(images.begin() + block.begin, images.begin() + block.end);
+    if (pixels) return DescribePixelFiles(mine, b.pixels, progress, options_.network.num_threads);
+    const Model& model = *models_[i];
+    DescribeOptions d{b.layer, static_cast<int>(config_.describe_batch), {}};
+    return DescribeImagesCached(*model.network, model.preprocessing, mine, d, model_keys_[i],
+                                options_.cache, progress);
+  });
 }
 
 Baselines::Descriptors Baselines::Describe(

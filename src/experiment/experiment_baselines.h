@@ -30,7 +30,9 @@ class Baselines {
             size_t num_references);
 
   // The descriptors of baseline `i` for the test references and queries of the grid (indices
-  // into the folders, with their image files), and the distance to compare them with.
+  // into the folders, with their image files), and the distance to compare them with. Images are
+  // described over the ranks of options.communicator (collective; every rank calls it): rank 0
+  // returns them all, the other ranks empty tensors.
   struct Descriptors {
     Tensor references, queries;
     DistanceKind distance = DistanceKind::kCosine;

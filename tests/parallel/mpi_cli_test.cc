@@ -312,7 +312,11 @@ TEST_F(MpiCli, ExperimentOverRanksWritesTheSameTables) {
       "calibration": {"queries": [2, 6, 10], "hard_offset": 3, "negatives": 2,
                       "batch_size": 2},
       "extraction_layers": ["relu2"], "filter_layers": ["relu1"],
-      "calibration_counts": [1, 3]})";
+      "calibration_counts": [1, 3],
+      "baselines": [{"name": "relu1", "model": "tiny.prototxt", "weights": "tiny.caffemodel",
+                     "resize": "linear", "layer": "relu1"},
+                    {"name": "pixels", "descriptor": "seqslam-pixels", "width": 8,
+                     "height": 4, "patch_size": 2}]})";
   const std::string run =
       "experiment " + Folder("experiment.json") + " --threads 1 --no-cache " + "--quiet --out ";
   ASSERT_EQ(Run(run + Folder("one")).exit_code, 0);
