@@ -19,7 +19,7 @@ def test_load_descriptors_equals_the_unsharded_describe(cli, tiny_data, tmp_path
     assert loaded.dtype == np.float32
     assert np.array_equal(loaded, full)
     shards = vprfilter.load_descriptors(str(manifest), shards=True)
-    assert [len(s) for s in shards] == [4, 4, 6]  # 4 batches of 4 over 3 shards
+    assert [len(s) for s in shards] == [8, 4, 2]  # 4 batches of 4 (the last of 2) over 3 shards
     assert np.array_equal(np.concatenate(shards), full)
     assert not shards[0].flags.writeable
     with pytest.raises(ValueError):

@@ -85,8 +85,8 @@ struct CountingWriter : faiss::IOWriter {
 
 // Lists ranked by their centroids' distance beyond far_lists, so empty ones can be skipped.
 constexpr int64_t kSpareFarLists = 8;
-// Queries whose centroid scores are held at once (kCoarseChunk x nlist floats: 16 MiB at 4096).
-constexpr int64_t kCoarseChunk = 1024;
+// Centroid scores held at once (queries x nlist floats, 16 MiB: 1,024 queries at IVF4096).
+constexpr int64_t kCoarseScores = int64_t{1} << 22;
 
 }  // namespace
 
@@ -253,7 +253,8 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
   const auto* ivf = dynamic_cast<const faiss::IndexIVF*>(Core(top));
   const int64_t d = ivf->d, nlist = static_cast<int64_t>(ivf->nlist);
   const int64_t nprobe = std::min(options.nprobe, nlist);
-  const int64_t ranked = std::min(options.far_lists + kSpareFarLists, nlist);
+  const int64_t far = std::min(options.far_lists, nlist);
+  const int64_t ranked = std::min(far + kSpareFarLists, nlist);
   // Fast-scan IVF indexes scan only through their own search; they get the far lists alone.
   const bool preassigned = dynamic_cast<const faiss::IndexIVFFastScan*>(ivf) == nullptr;
   faiss::SearchParametersIVF params;
@@ -266,9 +267,9 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
     core = chain->apply_chain(num_queries, queries.data());
     if (core != queries.data()) transformed.reset(core);
   }
-  const int64_t chunk = std::min(kCoarseChunk, num_queries);
+  const int64_t chunk = std::clamp<int64_t>(kCoarseScores / nlist, 1, num_queries);
   std::vector<float> augmented(chunk * (d + 1)), scores(chunk * nlist);
-  std::vector<int64_t> assign(chunk * nprobe), far_lists(chunk * options.far_lists, -1);
+  std::vector<int64_t> assign(chunk * nprobe), far_list_ids(chunk * far, -1);
   std::vector<float> coarse(chunk * nprobe), distances(chunk * k);
   for (int64_t start = 0; start < num_queries; start += chunk) {
     const int64_t rows = std::min(chunk, num_queries - start);
@@ -300,12 +301,12 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
                           return a.first > b.first || (a.first == b.first && a.second < b.second);
                         });
       int64_t taken = 0;
-      for (int64_t j = 0; j < ranked && taken < options.far_lists; ++j) {
+      for (int64_t j = 0; j < ranked && taken < far; ++j) {
         if (ivf->invlists->list_size(lists[j].second) > 0) {
-          far_lists[i * options.far_lists + taken++] = lists[j].second;
+          far_list_ids[i * far + taken++] = lists[j].second;
         }
       }
-      for (; taken < options.far_lists; ++taken) far_lists[i * options.far_lists + taken] = -1;
+      for (; taken < far; ++taken) far_list_ids[i * far + taken] = -1;
     }
     int64_t* nearest = out.nearest.data() + start * k;
     if (preassigned) {
@@ -316,8 +317,8 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
                   top == ivf ? static_cast<faiss::SearchParameters*>(&params) : &pre);
     }
     for (int64_t i = 0; i < rows; ++i) {
-      for (int64_t j = 0; j < options.far_lists; ++j) {
-        const int64_t list = far_lists[i * options.far_lists + j];
+      for (int64_t j = 0; j < far; ++j) {
+        const int64_t list = far_list_ids[i * far + j];
         if (list < 0) break;
         faiss::InvertedLists::ScopedIds ids(ivf->invlists, list);
         out.far.insert(out.far.end(), ids.get(), ids.get() + ivf->invlists->list_size(list));
