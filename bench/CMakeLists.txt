@@ -44,6 +44,10 @@ target_compile_options(exact_search_bench PRIVATE ${VPRFILTER_WARNINGS})
 add_executable(index_bench index_bench.cc)
 target_link_libraries(index_bench PRIVATE vprfilter)
 target_compile_options(index_bench PRIVATE ${VPRFILTER_WARNINGS})
+# Memory of a loaded database, exact and with an index (docs/benchmarks.md).
+add_executable(database_memory_bench database_memory_bench.cc)
+target_link_libraries(database_memory_bench PRIVATE vprfilter)
+target_compile_options(database_memory_bench PRIVATE ${VPRFILTER_WARNINGS})
 
 add_executable(descriptor_store_bench descriptor_store_bench.cc)
 target_link_libraries(descriptor_store_bench PRIVATE vprfilter)

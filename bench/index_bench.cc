@@ -1,12 +1,10 @@
 // Approximate place indexes at scale (issue 10): exact BlockedTopMatches against FAISS indexes
-// behind IndexedTopMatches on clustered synthetic data. Recipe: `centres` Gaussian centres
-// (N(0, 1/D) values, norm ~1), each reference a uniformly drawn centre plus N(0, 0.6^2/D) noise,
-// each query a uniformly drawn reference plus N(0, 0.2^2/D) noise (seeds 1, 2, 3). Every method
-// returns top 10 with the quality window 10 (k' = 22 candidates). Prints per index and setting:
-// build seconds (train + add), index bytes (serialised), queries/s, recall@1 and recall@10 against
-// exact, for the re-ranked result and for the index's own ranking, and the quality's mean relative
-// error against exact's (queries with exact's best match).
-// Usage: index_bench [R [Q [D [centres [train [factory:param,param;...]]]]]]
+// behind IndexedTopMatches on clustered synthetic data (clustered_data.h; seeds 1 and 2). Every
+// method returns top 10 with the quality window 10 (k' = 22 candidates). Prints per index and
+// setting: build seconds (train + add), index bytes (serialised), queries/s, recall@1 and recall@10
+// against exact, for the re-ranked result and for the index's own ranking, and the quality's mean
+// relative error against exact's (queries with exact's best match). Usage: index_bench [R [Q [D
+// [centres [train [factory:param,param;...]]]]]]
 //   default 1000000 1000 256 10000 160000 "IVF4096,PQ32:16,32,64,128;HNSW32:64,128,256"
 //   (the parameter list is nprobe for IVF, ef_search for HNSW).
 
@@ -23,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "clustered_data.h"
 #include "vprfilter/matching/place_index.h"
 #include "vprfilter/matching/top_matches.h"
 
@@ -47,35 +46,6 @@ double PeakRssMiB() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_maxrss / 1024.0;
-}
-
-vprfilter::Tensor Clustered(int64_t n, int64_t d, int64_t centres, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  const float scale = 1.0f / std::sqrt(static_cast<float>(d));
-  std::vector<float> c(centres * d);
-  for (float& v : c) v = g(rng) * scale;
-  std::uniform_int_distribution<int64_t> pick(0, centres - 1);
-  vprfilter::Tensor t({n, d});
-  for (int64_t i = 0; i < n; ++i) {
-    const float* centre = c.data() + pick(rng) * d;
-    for (int64_t j = 0; j < d; ++j) t.data()[i * d + j] = centre[j] + 0.6f * scale * g(rng);
-  }
-  return t;
-}
-
-vprfilter::Tensor Queries(const vprfilter::Tensor& references, int64_t nq, uint64_t seed) {
-  const int64_t d = references.dim(1);
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  const float scale = 0.2f / std::sqrt(static_cast<float>(d));
-  std::uniform_int_distribution<int64_t> pick(0, references.dim(0) - 1);
-  vprfilter::Tensor q({nq, d});
-  for (int64_t i = 0; i < nq; ++i) {
-    const float* r = references.data() + pick(rng) * d;
-    for (int64_t j = 0; j < d; ++j) q.data()[i * d + j] = r[j] + scale * g(rng);
-  }
-  return q;
 }
 
 // recall@1: same best as exact; recall@10: share of exact's top 10 in the method's top 10.
@@ -128,8 +98,8 @@ int main(int argc, char** argv) {
   std::printf("references %lld x D %lld in %lld clusters, %lld queries, train %lld; load %.2f\n",
               static_cast<long long>(r), static_cast<long long>(d), static_cast<long long>(centres),
               static_cast<long long>(nq), static_cast<long long>(train), LoadAverage());
-  const vprfilter::Tensor references = Clustered(r, d, centres, 1);
-  const vprfilter::Tensor queries = Queries(references, nq, 2);
+  const vprfilter::Tensor references = vprfilter::bench::ClusteredReferences(r, d, centres, 1);
+  const vprfilter::Tensor queries = vprfilter::bench::NearQueries(references, nq, 2);
   const vprfilter::ReferenceNorms norms = vprfilter::ComputeReferenceNorms(references);
   vprfilter::TopMatchOptions options;
   options.top_n = 10;

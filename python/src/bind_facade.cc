@@ -347,15 +347,15 @@ void BindFacade(py::module_& m) {
           "descriptors",
           [](const std::shared_ptr<PlaceDatabase>& db) {
             // A read-only view of the database's own buffer, keeping the database alive.
-            const Tensor& t = db->descriptors();
             py::array_t<float> view(
                 {static_cast<py::ssize_t>(db->size()), static_cast<py::ssize_t>(db->dim())},
-                t.data(), py::cast(db));
+                db->descriptors(), py::cast(db));
             py::detail::array_proxy(view.ptr())->flags &=
                 ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
             return view;
           },
-          "size x dim float32, a read-only view of the database's memory")
+          "size x dim float32, a read-only view of the database's memory (for a loaded "
+          "database, of its memory-mapped file)")
       .def_property_readonly("identity",
                              [](const PlaceDatabase& db) {
                                return JsonToPython(DescriptorIdentityToJson(db.identity()));

@@ -3,18 +3,12 @@
 
 #include "vprfilter/descriptors/descriptor_store.h"
 
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <cerrno>
-#include <cstring>
 #include <filesystem>
 
 #include <fmt/format.h>
 
+#include "core/mapped_file.h"
 #include "descriptor_store_internal.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/json_file.h"
@@ -27,31 +21,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-// A whole file mapped read-only; unmapped on destruction.
-class MappedFile {
- public:
-  MappedFile(const std::string& path, size_t size) : size_(size) {
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) throw Error("cannot open " + path + ": " + std::strerror(errno));
-    void* addr = ::mmap(nullptr, size, PROT_READ, MAP_SHARED, fd, 0);
-    const int mmap_errno = errno;
-    ::close(fd);  // the mapping keeps the file
-    if (addr == MAP_FAILED) {
-      throw Error("cannot memory-map " + path + ": " + std::strerror(mmap_errno));
-    }
-    addr_ = addr;
-  }
-  ~MappedFile() {
-    if (addr_ != nullptr) ::munmap(addr_, size_);
-  }
-  MappedFile(const MappedFile&) = delete;
-  MappedFile& operator=(const MappedFile&) = delete;
-  const unsigned char* bytes() const { return static_cast<const unsigned char*>(addr_); }
-
- private:
-  void* addr_ = nullptr;
-  size_t size_ = 0;
-};
+using internal::MappedFile;
 
 // Checks one shard's .npy against its manifest entry and maps it.
 std::unique_ptr<MappedFile> MapShard(const std::string& npy, int64_t rows, int64_t dim,

@@ -57,6 +57,11 @@ void PlaceDatabase::Add(const float* descriptors, int64_t count,
     copy->Add(descriptors, count);
     grown = std::move(copy);
   }
+  if (mapped_ != nullptr) {  // a loaded database: its rows become its own before they grow
+    descriptors_ = Tensor({size(), dim_}, std::vector<float>(mapped_, mapped_ + size() * dim_));
+    mapped_ = nullptr;
+    mapping_.reset();
+  }
   std::vector<float>& values = descriptors_.values();
   values.insert(values.end(), descriptors, descriptors + n);
   if (grown) index_ = std::move(grown);
@@ -80,7 +85,13 @@ void PlaceDatabase::Add(const Tensor& descriptors, const std::vector<std::string
 
 void PlaceDatabase::BuildIndex(const PlaceIndexOptions& options) {
   if (size() == 0) throw Error("PlaceDatabase::BuildIndex: the database is empty");
-  index_ = std::make_shared<const PlaceIndex>(PlaceIndex::Build(descriptors_, options));
+  index_ = std::make_shared<const PlaceIndex>(PlaceIndex::Build(Rows(), options));
+}
+
+ReferenceRows PlaceDatabase::Rows() const {
+  ReferenceRows rows(dim_);
+  rows.Append(descriptors(), size());
+  return rows;
 }
 
 void PlaceDatabase::AttachIndex(std::shared_ptr<const PlaceIndex> index) {
@@ -102,9 +113,9 @@ TopMatchResult PlaceDatabase::Match(const Tensor& queries, const TopMatchOptions
                 ShapeToString(queries.shape()));
   }
   if (index_ && !options.keep_distances) {
-    return IndexedTopMatches(*index_, queries, descriptors_, norms_, options, search);
+    return IndexedTopMatches(*index_, queries, Rows(), norms_, options, search);
   }
-  return BlockedTopMatches(queries, descriptors_, norms_, options);
+  return BlockedTopMatches(queries, Rows(), norms_, options);
 }
 
 PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_queries,

@@ -8,10 +8,12 @@
 //              N*D*4    descriptors, float32 little endian, row-major
 //              B        version 2: the FAISS index (faiss::write_index), B = header index_bytes
 //   end - 32   32       SHA-256 of every byte before it
-// Sizes are checked against the file's length before anything is allocated.
+// Sizes are checked against the file's length before anything is allocated. Loading maps the
+// file; the descriptors are used where they are in it (hence their alignment).
 
 #include <openssl/evp.h>
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <filesystem>
@@ -21,10 +23,12 @@
 
 #include <fmt/format.h>
 
+#include "core/mapped_file.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
 #include "vprfilter/facade/place_database.h"
+#include "vprfilter/matching/cosine_distance.h"
 
 namespace vprfilter {
 namespace {
@@ -38,6 +42,8 @@ constexpr uint32_t kOldestVersion = 1;  // before indexes: read as a database wi
 constexpr uint64_t kFixedHeader = 24;
 constexpr uint64_t kAlignment = 64;
 constexpr uint64_t kDigestSize = 32;
+// Bytes a loading pass (checksum, norms) reads before releasing them.
+constexpr uint64_t kPassChunk = uint64_t{64} << 20;
 // A header beyond this is not a database of ours: refuse before allocating it.
 constexpr uint64_t kMaxHeader = uint64_t{1} << 30;
 
@@ -124,7 +130,7 @@ void PlaceDatabase::Save(const std::string& path) const {
   out.Write(text.data(), text.size());
   const std::string zeros(Padding(header_length), '\0');
   out.Write(zeros.data(), zeros.size());
-  out.Write(descriptors_.data(), static_cast<size_t>(descriptors_.size()) * sizeof(float));
+  out.Write(descriptors(), static_cast<size_t>(size() * dim_) * sizeof(float));
   out.Write(index_bytes.data(), index_bytes.size());
   const std::string digest = out.Digest();
   writer.stream().write(digest.data(), static_cast<std::streamsize>(digest.size()));
@@ -208,40 +214,47 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
     throw Error(where + " is truncated or corrupt: its header promises " +
                 std::to_string(expected) + " bytes, the file has " + std::to_string(file_size));
   }
-  // Verify the checksum over everything but the digest before trusting any value.
-  in.seekg(0);
+  in.close();
+  // The whole file mapped: the checksum is verified over the mapping before any value is trusted,
+  // and the descriptors stay there. Every pass releases its pages as it goes, so loading a map
+  // larger than memory does not leave it resident.
+  auto mapping = std::make_shared<const internal::MappedFile>(path, file_size);
+  const unsigned char* bytes = mapping->bytes();
   Sha256 hash;
-  std::vector<char> chunk(1 << 20);
-  uint64_t remaining = file_size - kDigestSize;
-  while (remaining > 0) {
-    const size_t take = static_cast<size_t>(std::min<uint64_t>(remaining, chunk.size()));
-    in.read(chunk.data(), static_cast<std::streamsize>(take));
-    if (!in) throw Error(where + ": read error");
-    hash.Update(chunk.data(), take);
-    remaining -= take;
+  for (uint64_t done = 0; done < file_size - kDigestSize;) {
+    const uint64_t take = std::min<uint64_t>(kPassChunk, file_size - kDigestSize - done);
+    hash.Update(bytes + done, take);
+    mapping->Release(done, take);
+    done += take;
   }
-  std::string stored(kDigestSize, '\0');
-  in.read(stored.data(), kDigestSize);
+  const std::string stored(reinterpret_cast<const char*>(bytes) + file_size - kDigestSize,
+                           kDigestSize);
   const std::string computed = hash.Final();
-  if (!in || stored != computed) {
+  if (stored != computed) {
     throw Error(where + " is corrupt: SHA-256 " + Hex(computed) + " differs from the stored " +
                 Hex(stored));
   }
   PlaceDatabase database(dim, identity);
   database.metadata_ = metadata.is_object() ? metadata : nlohmann::json::object();
   database.names_ = std::move(names);
-  database.descriptors_ = Tensor({n, dim});
-  in.seekg(static_cast<std::streamoff>(kFixedHeader + header_length + Padding(header_length)));
-  in.read(reinterpret_cast<char*>(database.descriptors_.data()),
-          static_cast<std::streamsize>(data_bytes));
-  if (!in) throw Error(where + ": read error in the descriptors");
-  database.norms_ = ComputeReferenceNorms(database.descriptors_);
+  const uint64_t data_offset = kFixedHeader + header_length + Padding(header_length);
+  // Rows at a 64-byte aligned offset of a page-aligned mapping: aligned floats.
+  database.mapped_ = reinterpret_cast<const float*>(bytes + data_offset);
+  database.mapping_ = mapping;
+  const int64_t rows_per_pass = std::max<int64_t>(1, kPassChunk / (dim * sizeof(float)));
+  for (int64_t first = 0; first < n; first += rows_per_pass) {
+    const int64_t count = std::min(rows_per_pass, n - first);
+    const std::vector<float> inverse = InverseRowNorms(database.mapped_ + first * dim, count, dim,
+                                                       database.norms_.zero_norm_count);
+    database.norms_.inverse.insert(database.norms_.inverse.end(), inverse.begin(), inverse.end());
+    mapping->Release(data_offset + first * dim * sizeof(float), count * dim * sizeof(float));
+  }
   if (index_bytes > 0) {
-    std::vector<uint8_t> bytes(index_bytes);
-    in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(index_bytes));
-    if (!in) throw Error(where + ": read error in the index");
-    auto index =
-        std::make_shared<PlaceIndex>(PlaceIndex::Deserialize(std::move(bytes), index_info, where));
+    const unsigned char* index_start = bytes + data_offset + data_bytes;
+    std::vector<uint8_t> index_copy(index_start, index_start + index_bytes);
+    mapping->Release(data_offset + data_bytes, index_bytes);
+    auto index = std::make_shared<PlaceIndex>(
+        PlaceIndex::Deserialize(std::move(index_copy), index_info, where));
     if (index->size() != n || index->dim() != dim) {
       throw Error(fmt::format(
           "{}: its index holds {} references of length {}, the database {} of length {}", where,

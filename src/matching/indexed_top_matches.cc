@@ -3,6 +3,7 @@
 // farthest candidates are approximate.
 
 #include <faiss/utils/distances.h>
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <cmath>
@@ -30,9 +31,19 @@ float CosineDistance(const float* q, const float* r, int64_t d, float inv_q, flo
 TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
                                  const Tensor& references, const ReferenceNorms& norms,
                                  const TopMatchOptions& options, const IndexSearchOptions& search) {
-  if (queries.rank() != 2 || references.rank() != 2 || queries.dim(1) != references.dim(1)) {
-    throw Error("descriptor matrices must be Q x D and R x D with the same D, got " +
-                ShapeToString(queries.shape()) + " and " + ShapeToString(references.shape()));
+  if (references.rank() != 2) {
+    throw Error("references must be R x D, got " + ShapeToString(references.shape()));
+  }
+  return IndexedTopMatches(index, queries, ReferenceRows(references), norms, options, search);
+}
+
+TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
+                                 const ReferenceRows& references, const ReferenceNorms& norms,
+                                 const TopMatchOptions& options, const IndexSearchOptions& search) {
+  if (queries.rank() != 2 || queries.dim(1) != references.dim()) {
+    throw Error(fmt::format(
+        "descriptor matrices must be Q x D and R x D with the same D, got {} and {} x {}",
+        ShapeToString(queries.shape()), references.rows(), references.dim()));
   }
   if (options.distance != DistanceKind::kCosine) {
     throw Error("an index searches by cosine distance; TopMatchOptions::distance is " +
@@ -49,7 +60,7 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
   if (options.top_n < 0) {
     throw Error("TopMatchOptions::top_n must be >= 0, got " + std::to_string(options.top_n));
   }
-  const int64_t nq = queries.dim(0), nr = references.dim(0), d = queries.dim(1);
+  const int64_t nq = queries.dim(0), nr = references.rows(), d = queries.dim(1);
   if (nr == 0 && nq > 0) throw Error("matching: there are no references");
   if (index.size() != nr || static_cast<int64_t>(norms.inverse.size()) != nr) {
     throw Error("matching: the index holds " + std::to_string(index.size()) + " references, " +
@@ -68,7 +79,7 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
   for (int64_t q = 0; q < nq; ++q) {
     const float* query = queries.data() + q * d;
     const auto distance = [&](int64_t r) {
-      return CosineDistance(query, references.data() + r * d, d, inv_q[q], norms.inverse[r]);
+      return CosineDistance(query, references.Row(r), d, inv_q[q], norms.inverse[r]);
     };
     std::vector<Candidate> sorted;
     sorted.reserve(keep);
@@ -89,7 +100,7 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
     for (int64_t i = found.far_begin[q]; i < found.far_begin[q + 1]; ++i) {
       const int64_t r = found.far[i];
       if (r < 0) continue;
-      const float dot = faiss::fvec_inner_product(query, references.data() + r * d, d);
+      const float dot = faiss::fvec_inner_product(query, references.Row(r), d);
       max_d = std::max<double>(max_d, 1.0f - dot * inv_q[q] * norms.inverse[r]);
     }
     QueryMatch& m = result.matches[q];

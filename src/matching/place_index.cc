@@ -117,12 +117,17 @@ int64_t PlaceIndex::size() const { return impl_->index ? impl_->index->ntotal : 
 int64_t PlaceIndex::dim() const { return impl_->index ? impl_->index->d : 0; }
 
 PlaceIndex PlaceIndex::Build(const Tensor& references, const PlaceIndexOptions& options) {
-  options.Check();
   if (references.rank() != 2 || references.dim(0) < 1) {
     throw Error("PlaceIndex: expected R x D references with R >= 1, got " +
                 ShapeToString(references.shape()));
   }
-  const int64_t n = references.dim(0), dim = references.dim(1);
+  return Build(ReferenceRows(references), options);
+}
+
+PlaceIndex PlaceIndex::Build(const ReferenceRows& references, const PlaceIndexOptions& options) {
+  options.Check();
+  if (references.rows() < 1) throw Error("PlaceIndex: expected at least one reference, got 0");
+  const int64_t n = references.rows(), dim = references.dim();
   const std::string& factory = options.factory;
   const std::string field = "PlaceIndexOptions::factory \"" + factory + "\"";
   if (factory.empty()) throw Error(field + ": empty (no index: search exactly)");
@@ -172,7 +177,7 @@ PlaceIndex PlaceIndex::Build(const Tensor& references, const PlaceIndexOptions& 
     if (!index->is_trained) {
       std::vector<float> sample(train * dim);
       for (int64_t i = 0; i < train; ++i) {
-        std::copy_n(references.data() + rows[i] * dim, dim, sample.data() + i * dim);
+        std::copy_n(references.Row(rows[i]), dim, sample.data() + i * dim);
       }
       faiss::fvec_renorm_L2(dim, train, sample.data());
       index->train(train, sample.data());
@@ -185,7 +190,9 @@ PlaceIndex PlaceIndex::Build(const Tensor& references, const PlaceIndexOptions& 
                   {"train_size", train}, {"seed", options.seed},
                   {"dim", dim},          {"metric", "L2 on L2-normalised descriptors"}};
   result.impl_->PrepareFarthest();
-  result.Add(references.data(), n);
+  for (const auto& [rows_of_segment, count] : references.segments()) {
+    result.Add(rows_of_segment, count);
+  }
   return result;
 }
 

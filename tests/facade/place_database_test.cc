@@ -9,6 +9,7 @@
 #include <cstring>
 
 #include <fstream>
+#include <optional>
 #include <random>
 
 #include "test_support.h"
@@ -29,6 +30,10 @@ Tensor ReferencesWithTies(int64_t n, int64_t d, uint64_t seed) {
     std::copy_n(t.data() + (i - 3) * d, d, t.data() + i * d);
   }
   return t;
+}
+
+std::vector<float> RowsOf(const PlaceDatabase& db) {
+  return {db.descriptors(), db.descriptors() + db.size() * db.dim()};
 }
 
 DescriptorIdentity SomeIdentity(int64_t dim) {
@@ -129,7 +134,7 @@ TEST(PlaceDatabaseTest, SaveLoadRoundTrip) {
   EXPECT_EQ(back.names(), db.names());
   EXPECT_EQ(back.names()[3], "3");
   EXPECT_EQ(back.names()[14], "b é.jpg");
-  EXPECT_EQ(back.descriptors().values(), db.descriptors().values());
+  EXPECT_EQ(RowsOf(back), RowsOf(db));
   EXPECT_EQ(back.identity().Difference(db.identity()), "");
   EXPECT_EQ(back.metadata()["images"], "/data/refs");
   for (const auto& entry : fs::directory_iterator(tmp.path())) {
@@ -256,6 +261,41 @@ TEST(PlaceDatabaseTest, AddingToADatabaseWithAnIndexGrowsTheIndex) {
   }
 }
 
+// A loaded database reads its rows from the mapped file: they stay valid in copies after the
+// original is gone and after the file is replaced by a newer save (rename keeps the old inode);
+// Add makes them its own first, and the saved result holds old and new rows.
+TEST(PlaceDatabaseTest, LoadedDatabaseUsesTheMappedFile) {
+  testing::TempDir tmp;
+  const int64_t d = 12;
+  PlaceDatabase db(d, SomeIdentity(d));
+  db.Add(testing::RandomMatrix(40, d, 31));
+  const std::string path = (tmp / "db.vpr").string();
+  db.Save(path);
+  const Tensor queries = testing::RandomMatrix(5, d, 32);
+  const PlaceSearchResult expected = db.Search(queries.data(), 5);
+  std::optional<PlaceDatabase> copy;
+  {
+    const PlaceDatabase loaded = PlaceDatabase::Load(path);
+    copy = loaded;
+  }
+  PlaceDatabase other(d, SomeIdentity(d));
+  other.Add(testing::RandomMatrix(3, d, 33));
+  other.Save(path);  // replaces the file the copy maps
+  EXPECT_EQ(RowsOf(*copy), RowsOf(db));
+  const PlaceSearchResult found = copy->Search(queries.data(), 5);
+  EXPECT_EQ(found.indices, expected.indices);
+  EXPECT_EQ(found.distances, expected.distances);
+  EXPECT_EQ(found.quality, expected.quality);
+  const Tensor more = testing::RandomMatrix(2, d, 34);
+  copy->Add(more);
+  ASSERT_EQ(copy->size(), 42);
+  const std::string grown = (tmp / "grown.vpr").string();
+  copy->Save(grown);
+  std::vector<float> rows = RowsOf(db);
+  rows.insert(rows.end(), more.data(), more.data() + more.size());
+  EXPECT_EQ(RowsOf(PlaceDatabase::Load(grown)), rows);
+}
+
 // A version 1 file (before indexes: no index fields, nothing after the descriptors) still loads.
 TEST(PlaceDatabaseTest, VersionOneFilesLoad) {
   testing::TempDir tmp;
@@ -290,7 +330,7 @@ TEST(PlaceDatabaseTest, VersionOneFilesLoad) {
   std::ofstream(old, std::ios::binary) << v1;
   const PlaceDatabase back = PlaceDatabase::Load(old);
   EXPECT_EQ(back.index(), nullptr);
-  EXPECT_EQ(back.descriptors().values(), db.descriptors().values());
+  EXPECT_EQ(RowsOf(back), RowsOf(db));
   EXPECT_EQ(back.names(), db.names());
 }
 

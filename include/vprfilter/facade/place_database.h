@@ -65,8 +65,9 @@ class PlaceDatabase {
   int64_t dim() const { return dim_; }
   const std::vector<std::string>& names() const { return names_; }
   const DescriptorIdentity& identity() const { return identity_; }
-  // size() x dim() descriptors, row-major.
-  const Tensor& descriptors() const { return descriptors_; }
+  // size() x dim() descriptors, row-major. For a loaded database they are the file's, memory-
+  // mapped (read on use, not copied; valid while this database or a copy of it lives).
+  const float* descriptors() const { return mapped_ != nullptr ? mapped_ : descriptors_.data(); }
   // Free-form provenance saved with the database (image folder, tool version, ...).
   nlohmann::json& metadata() { return metadata_; }
   const nlohmann::json& metadata() const { return metadata_; }
@@ -99,13 +100,22 @@ class PlaceDatabase {
   // Writes the file atomically (temporary name, then rename). Error naming the file.
   void Save(const std::string& path) const;
   // Reads and verifies a file (magic, version, sizes before allocating, SHA-256 checksum). Error
-  // naming the file and what is wrong (truncated, tampered, unsupported version, ...).
+  // naming the file and what is wrong (truncated, tampered, unsupported version, ...). The
+  // descriptors stay in the file, memory-mapped (descriptors()): a map larger than memory loads,
+  // and only the rows a search reads are paged in. Replace the file by renaming (as Save does),
+  // not by overwriting it in place, while a database loaded from it is in use.
   static PlaceDatabase Load(const std::string& path);
 
  private:
+  ReferenceRows Rows() const;
+
   int64_t dim_ = 0;
   DescriptorIdentity identity_;
+  // The rows: owned (descriptors_, what Add appends to) or, for a loaded database, the mapped
+  // file's (mapped_, kept alive by mapping_; shared by copies, never written).
   Tensor descriptors_;
+  std::shared_ptr<const void> mapping_;
+  const float* mapped_ = nullptr;
   ReferenceNorms norms_;  // kept up to date by Add: a search must not recompute them
   std::vector<std::string> names_;
   nlohmann::json metadata_ = nlohmann::json::object();

@@ -56,6 +56,7 @@ class PlaceIndex {
   // Samples options.train_size references, trains, and adds every reference. Error naming
   // PlaceIndexOptions::factory and the string for a string FAISS rejects, for "Flat", and for a
   // pca_dim not below the descriptor length.
+  static PlaceIndex Build(const ReferenceRows& references, const PlaceIndexOptions& options);
   static PlaceIndex Build(const Tensor& references, const PlaceIndexOptions& options);
   // Reads what Serialize wrote; error naming `what` (e.g. the database file) when FAISS cannot.
   static PlaceIndex Deserialize(std::vector<uint8_t> bytes, const nlohmann::json& info,
@@ -106,6 +107,9 @@ class PlaceIndex {
 // quality uses the smallest candidate distance as the minimum, the largest exact distance of the
 // candidates and the farthest candidates (Candidates::far) as the maximum, and the first re-ranked
 // candidate outside the window. Cosine only; keep_distances is refused (use BlockedTopMatches).
+TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
+                                 const ReferenceRows& references, const ReferenceNorms& norms,
+                                 const TopMatchOptions& options, const IndexSearchOptions& search);
 TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
                                  const Tensor& references, const ReferenceNorms& norms,
                                  const TopMatchOptions& options, const IndexSearchOptions& search);

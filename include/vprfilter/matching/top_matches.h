@@ -9,6 +9,7 @@
 // job (top k, the quality's candidates and the largest distance) in one pass where FAISS needs two,
 // and Debian's FAISS links the netlib reference BLAS. Approximate search is FAISS (place_index).
 
+#include <algorithm>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -62,6 +63,14 @@ class ReferenceRows {
   // span several segments, a copy into `scratch`. The same values either way, so a block search
   // is identical whatever the segments are.
   const float* Contiguous(int64_t start, int64_t count, std::vector<float>& scratch) const;
+  // Row r (0 <= r < rows(), not checked: for inner loops).
+  const float* Row(int64_t r) const {
+    if (segments_.size() == 1) return segments_[0].first + r * dim_;
+    const size_t s =
+        static_cast<size_t>(std::upper_bound(starts_.begin(), starts_.end(), r) - starts_.begin()) -
+        1;
+    return segments_[s].first + (r - starts_[s]) * dim_;
+  }
 
  private:
   int64_t dim_ = 0, rows_ = 0;
