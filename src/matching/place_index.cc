@@ -346,7 +346,13 @@ int64_t PlaceIndex::MemoryBytes() const {
   if (!impl_->index) return 0;
   CountingWriter counter;
   faiss::write_index(impl_->index.get(), &counter);
-  return static_cast<int64_t>(counter.bytes);
+  int64_t bytes = static_cast<int64_t>(counter.bytes);
+  // IVF-PQ's precomputed distance tables (nlist x M x 2^nbits floats) are rebuilt on loading, not
+  // serialised, but they are memory all the same.
+  if (const auto* ivfpq = dynamic_cast<const faiss::IndexIVFPQ*>(Core(impl_->index.get()))) {
+    bytes += static_cast<int64_t>(ivfpq->precomputed_table.nbytes());
+  }
+  return bytes + static_cast<int64_t>(impl_->far_centroids.size() * sizeof(float));
 }
 
 PlaceIndex PlaceIndex::Deserialize(std::vector<uint8_t> bytes, const nlohmann::json& info,

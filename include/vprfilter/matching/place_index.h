@@ -87,12 +87,13 @@ class PlaceIndex {
 
   // FAISS's own serialisation (faiss::write_index to memory).
   std::vector<uint8_t> Serialize() const;
-  // factory, pca_dim, train_size (the size used), seed, num_references, dim, memory_bytes.
+  // factory, pca_dim, train_size (the size used), seed, num_references, dim.
   const nlohmann::json& info() const { return info_; }
   int64_t size() const;
   // Length of the descriptors it indexes (before any PCA); 0 when default-made.
   int64_t dim() const;
-  // Bytes of the serialised index: codes, lists, graph and transforms (its memory, closely).
+  // Its memory: the bytes of the serialised index (codes, lists, graph, transforms), plus what is
+  // rebuilt on loading (IVF-PQ's precomputed distance tables, the centroid rows of the far search).
   int64_t MemoryBytes() const;
 
  private:
