@@ -59,3 +59,8 @@ target_link_libraries(mpi_calibration_bench PRIVATE vprfilter)
 target_compile_definitions(mpi_calibration_bench PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
 add_dependencies(mpi_calibration_bench vprfilter_cli)
 target_compile_options(mpi_calibration_bench PRIVATE ${VPRFILTER_WARNINGS})
+
+# Our forward pass on an ONNX model, against ONNX Runtime's in bench/ort_compare.sh.
+add_executable(onnx_forward_bench onnx_forward_bench.cc)
+target_link_libraries(onnx_forward_bench PRIVATE vprfilter)
+target_compile_options(onnx_forward_bench PRIVATE ${VPRFILTER_WARNINGS})

@@ -61,6 +61,18 @@ TEST_F(CliTest, HelpForEveryCommand) {
   }
 }
 
+// OpenMP threads wait passively unless the user chose a policy (spinning threads collapse when
+// other processes share the cores; docs/cli.md).
+TEST_F(CliTest, OpenMpThreadsWaitPassivelyUnlessTheUserChose) {
+  const Result unset =
+      testing::RunCommand(std::string("env -u OMP_WAIT_POLICY ") + VPRFILTER_CLI + " --version");
+  ASSERT_EQ(unset.exit_code, 0) << unset.output;
+  EXPECT_NE(unset.output.find("OpenMP wait policy: PASSIVE"), std::string::npos) << unset.output;
+  const Result chosen = testing::RunCommand(std::string("env OMP_WAIT_POLICY=ACTIVE ") +
+                                            VPRFILTER_CLI + " --version");
+  EXPECT_NE(chosen.output.find("OpenMP wait policy: ACTIVE"), std::string::npos) << chosen.output;
+}
+
 TEST_F(CliTest, InfoListsLayersWithShapes) {
   const Result r = RunCli("info " + prototxt_ + " --weights " + weights_);
   ASSERT_EQ(r.exit_code, 0) << r.output;

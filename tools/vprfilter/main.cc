@@ -1,5 +1,7 @@
 // vprfilter: visual place recognition with CNN feature-map filtering ("Filter Early, Match Late").
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -75,6 +77,14 @@ int ReportFailure(std::string text, bool agreed) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // OpenMP threads that spin while they wait collapse when other processes share the cores
+  // (a robot's other processes; measured in docs/benchmarks.md, "ort_compare.sh"). Unless the user
+  // chose a policy, run with passive waiting. libgomp reads the variable when it is loaded, so the
+  // process starts itself again once with it set (if that fails it goes on as it is).
+  if (std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    ::execv("/proc/self/exe", argv);
+  }
 #ifndef VPRFILTER_WITH_MPI
   if (std::getenv("OMPI_COMM_WORLD_SIZE") != nullptr || std::getenv("PMIX_RANK") != nullptr) {
     std::fprintf(stderr, "error: this vprfilter was built without MPI; run it without mpirun\n");
@@ -86,7 +96,9 @@ int main(int argc, char** argv) {
   // uses oneDNN's OpenMP threads; OpenCV's own pool would only add threads fighting for the cores.
   cv::setNumThreads(1);
   CLI::App app{"vprfilter: visual place recognition with CNN feature-map filtering"};
-  app.set_version_flag("--version", std::string("vprfilter ") + vprfilter::ToolkitVersion());
+  app.set_version_flag("--version", std::string("vprfilter ") + vprfilter::ToolkitVersion() +
+                                        "\nOpenMP wait policy: " + std::getenv("OMP_WAIT_POLICY") +
+                                        " (the OMP_WAIT_POLICY variable; PASSIVE unless set)");
   app.require_subcommand(1);
   vprfilter::cli::RegisterInfo(app);
   vprfilter::cli::RegisterDescribe(app);
