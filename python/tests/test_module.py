@@ -9,7 +9,8 @@ from conftest import cli_error
 
 def test_version_matches_cli(cli):
     from conftest import run_cli
-    assert run_cli(cli, "--version").stdout.strip() == "vprfilter " + vprfilter.__version__
+    # The first line; the second names the OpenMP wait policy (docs/cli.md).
+    assert run_cli(cli, "--version").stdout.splitlines()[0] == "vprfilter " + vprfilter.__version__
 
 
 def test_error_is_runtime_error():
