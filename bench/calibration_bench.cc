@@ -99,6 +99,10 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
   const auto t = Clock::now();
   const SetResult result = search.Run(images, set);
   const double fast = Seconds(t);
+  // Marks the end of the search in the output, for bench/calibration_profile.py, which reads
+  // oneDNN's verbose lines (ONEDNN_VERBOSE=1) printed before it.
+  fmt::print("-- end of the search ({:.3f} s)\n", fast);
+  std::fflush(stdout);
 
   // FLOPs of the hot loop: per candidate and image the convolutions after C1 up to E, plus the
   // correction of C1 from the changed channels (window x all outputs, as computed).
