@@ -17,6 +17,7 @@
 #include <random>
 #include <string>
 
+#include "bench_util.h"
 #include "vprfilter/descriptors/descriptor_store.h"
 #include "vprfilter/matching/top_matches.h"
 
@@ -35,14 +36,6 @@ double StatusMiB(const std::string& key) {
     if (line.rfind(key + ":", 0) == 0) return std::atof(line.c_str() + key.size() + 1) / 1024.0;
   }
   return -1;
-}
-
-vprfilter::Tensor Random(int64_t n, int64_t d, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  vprfilter::Tensor t({n, d});
-  for (int64_t i = 0; i < t.size(); ++i) t.data()[i] = u(rng);
-  return t;
 }
 
 bool Same(const vprfilter::TopMatchResult& a, const vprfilter::TopMatchResult& b) {
@@ -81,12 +74,13 @@ int main(int argc, char** argv) {
   auto start = Clock::now();
   for (int64_t i = 0; i < n; ++i) {
     const RowRange rows = ShardRows(r, info.batch_size, {i, n});
-    WriteDescriptorShard(manifest, {i, n}, info, Random(rows.count, d, 100 + i));
+    WriteDescriptorShard(manifest, {i, n}, info,
+                         vprfilter::bench::RandomUniform(rows.count, d, 100 + i));
   }
   if (!CompleteDescriptorManifest(manifest, n).empty()) return 1;
   std::printf("write %lld shards + manifest (with SHA-256): %.2f s\n", static_cast<long long>(n),
               Seconds(start));
-  const Tensor queries = Random(q, d, 2);
+  const Tensor queries = vprfilter::bench::RandomUniform(q, d, 2);
   const double anon_before = StatusMiB("RssAnon");
 
   start = Clock::now();

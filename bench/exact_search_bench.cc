@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "vprfilter/matching/top_matches.h"
 
 namespace {
@@ -59,23 +60,6 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-vprfilter::Tensor Random(int64_t n, int64_t d, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  vprfilter::Tensor t({n, d});
-  for (int64_t i = 0; i < t.size(); ++i) t.data()[i] = u(rng);
-  return t;
-}
-
-double LoadAverage() {
-  double load = -1;
-  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
-    if (std::fscanf(f, "%lf", &load) != 1) load = -1;
-    std::fclose(f);
-  }
-  return load;
 }
 
 struct FaissRun {
@@ -120,8 +104,8 @@ int main(int argc, char** argv) {
   std::printf(
       "references %lld x D %lld, uniform [0,1); top %lld + quality -> k' = %lld; load %.2f\n",
       static_cast<long long>(r), static_cast<long long>(d), static_cast<long long>(top_n),
-      static_cast<long long>(keep), LoadAverage());
-  const vprfilter::Tensor references = Random(r, d, 1);
+      static_cast<long long>(keep), vprfilter::bench::LoadAverage());
+  const vprfilter::Tensor references = vprfilter::bench::RandomUniform(r, d, 1);
   const vprfilter::ReferenceNorms norms = vprfilter::ComputeReferenceNorms(references);
   faiss::IndexFlatIP index(d);
   {
@@ -132,7 +116,7 @@ int main(int argc, char** argv) {
   std::printf("%8s %-34s %9s %9s %9s %9s\n", "queries", "method", "top k' s", "max s", "total s",
               "queries/s");
   for (const int64_t nq : query_counts) {
-    const vprfilter::Tensor queries = Random(nq, d, 2);
+    const vprfilter::Tensor queries = vprfilter::bench::RandomUniform(nq, d, 2);
     vprfilter::TopMatchOptions options;
     options.top_n = top_n;
     options.window = window;
@@ -142,7 +126,7 @@ int main(int argc, char** argv) {
     const double ours_s = Seconds(start);
     std::printf("%8lld %-34s %9.3f %9s %9.3f %9.1f   (load %.2f)\n", static_cast<long long>(nq),
                 "ours: BlockedTopMatches (oneDNN)", ours_s, "-", ours_s, nq / ours_s,
-                LoadAverage());
+                vprfilter::bench::LoadAverage());
     for (const bool onednn : {true, false}) {
       if (!onednn && nq > netlib_max) {
         std::printf("%8lld %-34s   skipped (above %lld queries)\n", static_cast<long long>(nq),
@@ -158,7 +142,8 @@ int main(int argc, char** argv) {
                   static_cast<long long>(nq),
                   onednn ? "FAISS IndexFlatIP, oneDNN sgemm" : "FAISS IndexFlatIP, netlib BLAS",
                   run.top_s, run.max_s, run.top_s + run.max_s, nq / (run.top_s + run.max_s),
-                  LoadAverage(), static_cast<long long>(same_best), static_cast<long long>(nq));
+                  vprfilter::bench::LoadAverage(), static_cast<long long>(same_best),
+                  static_cast<long long>(nq));
     }
   }
   return 0;

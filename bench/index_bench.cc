@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "clustered_data.h"
 #include "vprfilter/matching/place_index.h"
 #include "vprfilter/matching/top_matches.h"
@@ -31,15 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-double LoadAverage() {
-  double load = -1;
-  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
-    if (std::fscanf(f, "%lf", &load) != 1) load = -1;
-    std::fclose(f);
-  }
-  return load;
 }
 
 double PeakRssMiB() {
@@ -97,7 +89,8 @@ int main(int argc, char** argv) {
   const std::string plan = argc > 6 ? argv[6] : "IVF4096,PQ32:16,32,64,128;HNSW32:64,128,256";
   std::printf("references %lld x D %lld in %lld clusters, %lld queries, train %lld; load %.2f\n",
               static_cast<long long>(r), static_cast<long long>(d), static_cast<long long>(centres),
-              static_cast<long long>(nq), static_cast<long long>(train), LoadAverage());
+              static_cast<long long>(nq), static_cast<long long>(train),
+              vprfilter::bench::LoadAverage());
   const vprfilter::Tensor references = vprfilter::bench::ClusteredReferences(r, d, centres, 1);
   const vprfilter::Tensor queries = vprfilter::bench::NearQueries(references, nq, 2);
   const vprfilter::ReferenceNorms norms = vprfilter::ComputeReferenceNorms(references);
@@ -115,7 +108,8 @@ int main(int argc, char** argv) {
               "build s", "bytes", "mem %", "queries/s", "x", "R@1", "R@10", "idx R@1", "idx R@10",
               "qual e");
   std::printf("%-16s %7s %9s %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7s %7s %7s  %.2f\n", "exact",
-              "-", "-", exact_bytes, 100.0, exact_qps, 1.0, 1.0, 1.0, "-", "-", "-", LoadAverage());
+              "-", "-", exact_bytes, 100.0, exact_qps, 1.0, 1.0, 1.0, "-", "-", "-",
+              vprfilter::bench::LoadAverage());
   std::stringstream list(plan);
   for (std::string item; std::getline(list, item, ';');) {
     const size_t colon = item.rfind(':');
@@ -144,7 +138,8 @@ int main(int argc, char** argv) {
       std::printf("%-16s %7s %9.1f %11.0f %6.1f %9.1f %6.1f %7.3f %7.3f %7.3f %7.3f %7.4f  %.2f\n",
                   build.factory.c_str(), ((hnsw ? "ef=" : "np=") + p).c_str(), build_s, bytes,
                   100.0 * bytes / exact_bytes, qps, qps / exact_qps, reranked.at1, reranked.at10,
-                  alone.at1, alone.at10, QualityError(found, exact), LoadAverage());
+                  alone.at1, alone.at10, QualityError(found, exact),
+                  vprfilter::bench::LoadAverage());
       std::fflush(stdout);
     }
   }

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <random>
 
+#include "bench_util.h"
 #include "vprfilter/matching/top_matches.h"
 
 namespace {
@@ -27,14 +28,6 @@ double PeakRssMiB() {
   return usage.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
-vprfilter::Tensor Random(int64_t n, int64_t d, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  vprfilter::Tensor t({n, d});
-  for (int64_t i = 0; i < t.size(); ++i) t.data()[i] = u(rng);
-  return t;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -44,8 +37,8 @@ int main(int argc, char** argv) {
   const int64_t block = argc > 4 ? std::atoll(argv[4]) : vprfilter::kDefaultReferenceBlock;
   const vprfilter::DistanceKind distance =
       argc > 5 ? vprfilter::DistanceKindFromString(argv[5]) : vprfilter::DistanceKind::kCosine;
-  const vprfilter::Tensor references = Random(r, d, 1);
-  const vprfilter::Tensor queries = Random(q, d, 2);
+  const vprfilter::Tensor references = vprfilter::bench::RandomUniform(r, d, 1);
+  const vprfilter::Tensor queries = vprfilter::bench::RandomUniform(q, d, 2);
   const double inputs_mib = (r + q) * d * 4.0 / (1024 * 1024);
   std::printf("references %lld  queries %lld  D %lld  block %lld  distance %s  inputs %.0f MiB\n",
               static_cast<long long>(r), static_cast<long long>(q), static_cast<long long>(d),

@@ -24,6 +24,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bench_util.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/json_file.h"
 #include "vprfilter/core/paths.h"
@@ -35,11 +36,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-double LoadAverage() {
-  double load[1] = {0};
-  return getloadavg(load, 1) == 1 ? load[0] : -1;
-}
 
 struct RunTimes {
   double wall = 0;                  // the whole process (or mpirun job)
@@ -94,14 +90,14 @@ void Run(const std::string& keep, double cap) {
       prototxt.string(), weights, (gp / "night_right").string(), (gp / "day_left").string(), cap);
   for (const char* f : {"one.json", "two.json"}) fs::remove(dir / f);
 
-  const double load_before = LoadAverage();
+  const double load_before = vprfilter::bench::LoadAverage();
   const RunTimes one =
       Calibrate("OMP_WAIT_POLICY=passive ", args + " --threads 2", (dir / "one.json").string());
   const RunTimes two = Calibrate(
       "OMP_WAIT_POLICY=passive mpirun --allow-run-as-root --oversubscribe -x OMP_WAIT_POLICY "
       "-n 2 ",
       args + " --threads 1", (dir / "two.json").string());
-  const double load_after = LoadAverage();
+  const double load_after = vprfilter::bench::LoadAverage();
   const size_t sets = one.set_seconds.size();
   const bool identical = WithoutTimings(one.filter) == WithoutTimings(two.filter);
 
