@@ -32,6 +32,18 @@ Tensor ReferencesWithTies(int64_t n, int64_t d, uint64_t seed) {
   return t;
 }
 
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// Appends the SHA-256 of everything before it, as a database file ends.
+void AppendDigest(std::string& bytes) {
+  unsigned char digest[SHA256_DIGEST_LENGTH];
+  SHA256(reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size(), digest);
+  bytes.append(reinterpret_cast<const char*>(digest), sizeof(digest));
+}
+
 std::vector<float> RowsOf(const PlaceDatabase& db) {
   return {db.descriptors(), db.descriptors() + db.size() * db.dim()};
 }
@@ -148,11 +160,7 @@ TEST(PlaceDatabaseTest, DamagedFilesAreRefused) {
   db.Add(testing::RandomMatrix(9, 4, 7));
   const std::string path = (tmp / "db.vpr").string();
   db.Save(path);
-  std::string bytes;
-  {
-    std::ifstream in(path, std::ios::binary);
-    bytes.assign(std::istreambuf_iterator<char>(in), {});
-  }
+  std::string bytes = FileBytes(path);
   const auto write = [&](const std::string& name, const std::string& content) {
     const std::string p = (tmp / name).string();
     std::ofstream(p, std::ios::binary) << content;
@@ -217,11 +225,7 @@ TEST(PlaceDatabaseTest, IndexRoundTripAndTampering) {
   EXPECT_EQ(after.distances, before.distances);
   EXPECT_EQ(after.quality, before.quality);
 
-  std::string bytes;
-  {
-    std::ifstream in(path, std::ios::binary);
-    bytes.assign(std::istreambuf_iterator<char>(in), {});
-  }
+  std::string bytes = FileBytes(path);
   bytes[bytes.size() - 32 - 100] ^= 0x10;  // one bit of the index
   const std::string tampered = (tmp / "tampered.vpr").string();
   std::ofstream(tampered, std::ios::binary) << bytes;
@@ -303,11 +307,7 @@ TEST(PlaceDatabaseTest, VersionOneFilesLoad) {
   db.Add(testing::RandomMatrix(9, 4, 7));
   const std::string path = (tmp / "v2.vpr").string();
   db.Save(path);
-  std::string bytes;
-  {
-    std::ifstream in(path, std::ios::binary);
-    bytes.assign(std::istreambuf_iterator<char>(in), {});
-  }
+  std::string bytes = FileBytes(path);
   uint64_t header_length = 0;
   std::memcpy(&header_length, bytes.data() + 16, 8);
   nlohmann::json header = nlohmann::json::parse(bytes.substr(24, header_length));
@@ -323,9 +323,7 @@ TEST(PlaceDatabaseTest, VersionOneFilesLoad) {
   v1 += text;
   v1 += std::string((64 - (24 + length) % 64) % 64, '\0');
   v1 += bytes.substr(bytes.size() - 32 - 9 * 4 * 4, 9 * 4 * 4);  // the descriptors
-  unsigned char digest[SHA256_DIGEST_LENGTH];
-  SHA256(reinterpret_cast<const unsigned char*>(v1.data()), v1.size(), digest);
-  v1.append(reinterpret_cast<const char*>(digest), sizeof(digest));
+  AppendDigest(v1);
   const std::string old = (tmp / "v1.vpr").string();
   std::ofstream(old, std::ios::binary) << v1;
   const PlaceDatabase back = PlaceDatabase::Load(old);
@@ -346,8 +344,7 @@ TEST(PlaceDatabaseTest, IndexOfAnotherLengthIsRefused) {
     db.BuildIndex(build);
     const std::string path = (tmp / name).string();
     db.Save(path);
-    std::ifstream in(path, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
+    return FileBytes(path);
   };
   const auto header_of = [](const std::string& bytes) {
     uint64_t length = 0;
@@ -370,9 +367,7 @@ TEST(PlaceDatabaseTest, IndexOfAnotherLengthIsRefused) {
   spliced += text;
   spliced += std::string((64 - (24 + text_length) % 64) % 64, '\0');
   spliced += descriptors + index;
-  unsigned char digest[SHA256_DIGEST_LENGTH];
-  SHA256(reinterpret_cast<const unsigned char*>(spliced.data()), spliced.size(), digest);
-  spliced.append(reinterpret_cast<const char*>(digest), sizeof(digest));
+  AppendDigest(spliced);
   const std::string path = (tmp / "spliced.vpr").string();
   std::ofstream(path, std::ios::binary) << spliced;
   const std::string message = testing::ErrorMessageOf([&] { PlaceDatabase::Load(path); });
