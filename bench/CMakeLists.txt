@@ -10,7 +10,7 @@ target_link_libraries(describe_bench PRIVATE vprfilter_bench_support)
 target_compile_options(describe_bench PRIVATE ${VPRFILTER_WARNINGS})
 
 add_executable(calibration_bench calibration_bench.cc)
-target_link_libraries(calibration_bench PRIVATE vprfilter_bench_support)
+target_link_libraries(calibration_bench PRIVATE vprfilter_bench_support OpenMP::OpenMP_CXX)
 target_compile_options(calibration_bench PRIVATE ${VPRFILTER_WARNINGS})
 
 add_executable(evaluation_bench evaluation_bench.cc)

@@ -9,6 +9,7 @@
 // cap 0.5. SqueezeNet: fire3/concat -> fire9/concat. Images: Gardens Point from $VPRFILTER_SHARED.
 
 #include <fmt/format.h>
+#include <omp.h>
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -96,12 +97,20 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
       hybrid ? "HybridNet (random weights)" : "SqueezeNet v1.0", filter, extract, channels,
       iterations, evaluations, SearchStrategyName(search.strategy()), per_pass);
 
+  const auto cpu_seconds = [] {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+  };
+  const double cpu_before = cpu_seconds();
   const auto t = Clock::now();
   const SetResult result = search.Run(images, set);
   const double fast = Seconds(t);
   // Marks the end of the search in the output, for bench/calibration_profile.py, which reads
-  // oneDNN's verbose lines (ONEDNN_VERBOSE=1) printed before it.
-  fmt::print("-- end of the search ({:.3f} s)\n", fast);
+  // oneDNN's verbose lines (ONEDNN_VERBOSE=1) printed before it; the CPU seconds of all threads
+  // against wall x threads show how long the cores sat idle.
+  fmt::print("-- end of the search ({:.3f} s, {:.3f} CPU s on {} threads)\n", fast,
+             cpu_seconds() - cpu_before, omp_get_max_threads());
   std::fflush(stdout);
 
   // FLOPs of the hot loop: per candidate and image the convolutions after C1 up to E, plus the

@@ -1,11 +1,12 @@
 """Where one calibration set's time goes (issue 11, item 1), from oneDNN's own profiler.
 
-Runs build/bench/calibration_bench twice on the same set: once plain, for the search's wall time,
-and once with ONEDNN_VERBOSE=1, which makes oneDNN print every primitive it executes with its
-time. The primitives between the bench's header and its "-- end of the search" line are the
-search's. Prints the time per primitive kind (convolution, pooling, LRN, concat, reorder, ...),
-the convolutions per shape with their GFLOP/s, and what remains of the wall time outside oneDNN
-(our code: the C1 update's bookkeeping, descriptors, objective, copies, thread waits).
+Runs build/bench/calibration_bench twice on the same set: once plain, for the search's wall and
+CPU time (how busy the cores were), and once with ONEDNN_VERBOSE=1, which makes oneDNN print every
+primitive it executes with its time. The primitives between the bench's header and its "-- end of
+the search" line are the search's. Prints the time per primitive kind (convolution, pooling, LRN,
+concat, reorder, ...), the convolutions per shape with their GFLOP/s, and what remains of the
+profiled run's wall time outside oneDNN (our code: the C1 update's bookkeeping, descriptors,
+objective, copies, and threads waiting).
 
     /usr/bin/python3 bench/calibration_profile.py [--build build] [--model hybridnet|squeezenet]
                                                   [--cap 0.5]
@@ -49,10 +50,14 @@ def main():
         sys.exit("calibration_profile: {} is missing: cmake --build {} --target calibration_bench"
                  .format(bench, args.build))
 
-    plain = run(bench, args.model, args.cap, False)
-    wall = next(float(m.group(1)) for line in plain
-                for m in [re.match(r"-- end of the search \(([\d.]+) s\)", line)] if m)
+    def end_of_search(lines):
+        return next((float(m.group(1)), float(m.group(2)), int(m.group(3))) for line in lines
+                    for m in [re.match(r"-- end of the search \(([\d.]+) s, ([\d.]+) CPU s on "
+                                       r"(\d+) threads\)", line)] if m)
+
+    plain_wall, cpu, threads = end_of_search(run(bench, args.model, args.cap, False))
     lines = run(bench, args.model, args.cap, True)
+    wall = end_of_search(lines)[0]  # the profiled run's own, so that the shares add up
     start = next(i for i, line in enumerate(lines) if line.startswith("== "))
     end = next(i for i, line in enumerate(lines) if line.startswith("-- end of the search"))
     kinds = collections.defaultdict(lambda: [0.0, 0])
@@ -69,8 +74,9 @@ def main():
             convs[desc][1] += 1
     onednn = sum(t for t, _ in kinds.values()) / 1e3
     print(lines[start])
-    print("search wall time {:.1f} s (plain run); oneDNN primitives {:.1f} s (verbose run)"
-          .format(wall, onednn))
+    print("plain run: search {:.1f} s wall, {:.1f} CPU s on {} threads (cores busy {:.0f} %); "
+          "profiled run: search {:.1f} s wall, oneDNN primitives {:.1f} s"
+          .format(plain_wall, cpu, threads, 100 * cpu / (plain_wall * threads), wall, onednn))
     print("\n| phase | seconds | share of wall | executions |\n|---|---|---|---|")
     for kind, (ms, count) in sorted(kinds.items(), key=lambda kv: -kv[1][0]):
         print("| {} | {:.2f} | {:.1f} % | {} |".format(kind, ms / 1e3, 100 * ms / 1e3 / wall,
