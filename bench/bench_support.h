@@ -7,14 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "vprfilter/network/network_def.h"
 
 namespace vprfilter::bench {
-
-using Clock = std::chrono::steady_clock;
-inline double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
 
 struct ConvShape {
   std::string name;

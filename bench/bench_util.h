@@ -1,8 +1,11 @@
 #pragma once
 
-// Small helpers shared by the matching and index benchmarks (header-only: they link only the
-// library, not bench_support's OpenCV dnn).
+// Small helpers shared by the benchmarks (header-only, so benchmarks that link only the library,
+// not bench_support's OpenCV dnn, can use them).
 
+#include <sys/resource.h>
+
+#include <chrono>
 #include <cstdint>
 #include <cstdlib>
 #include <random>
@@ -10,6 +13,18 @@
 #include "vprfilter/core/tensor.h"
 
 namespace vprfilter::bench {
+
+using Clock = std::chrono::steady_clock;
+inline double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// Peak resident memory of this process so far (ru_maxrss is in KiB on Linux).
+inline double PeakRssMiB() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;
+}
 
 // The 1-minute load average, printed beside timings on this shared machine (-1 if unknown).
 inline double LoadAverage() {

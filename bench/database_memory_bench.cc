@@ -21,6 +21,7 @@
 #include <sstream>
 #include <string>
 
+#include "bench_util.h"
 #include "clustered_data.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/facade/place_database.h"
@@ -28,7 +29,7 @@
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
+using vprfilter::bench::Clock;
 
 // kB values of /proc/self/status (VmHWM, RssAnon).
 std::map<std::string, double> Status() {

@@ -23,11 +23,8 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
+using vprfilter::bench::Clock;
+using vprfilter::bench::Seconds;
 
 // A line of /proc/self/status in MiB ("RssAnon", "RssFile", "VmHWM").
 double StatusMiB(const std::string& key) {

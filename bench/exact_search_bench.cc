@@ -28,6 +28,9 @@
 
 namespace {
 
+using vprfilter::bench::Clock;
+using vprfilter::bench::Seconds;
+
 bool g_faiss_uses_onednn = false;
 
 }  // namespace
@@ -55,12 +58,6 @@ extern "C" int sgemm_(const char* transa, const char* transb, const int* m, cons
 }
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
 
 struct FaissRun {
   double top_s = 0, max_s = 0;

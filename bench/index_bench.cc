@@ -28,17 +28,9 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-double PeakRssMiB() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return usage.ru_maxrss / 1024.0;
-}
+using vprfilter::bench::Clock;
+using vprfilter::bench::PeakRssMiB;
+using vprfilter::bench::Seconds;
 
 // recall@1: same best as exact; recall@10: share of exact's top 10 in the method's top 10.
 struct Recall {

@@ -14,21 +14,9 @@
 #include "bench_util.h"
 #include "vprfilter/matching/top_matches.h"
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-double PeakRssMiB() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return usage.ru_maxrss / 1024.0;  // ru_maxrss is in KiB on Linux
-}
-
-}  // namespace
+using vprfilter::bench::Clock;
+using vprfilter::bench::PeakRssMiB;
+using vprfilter::bench::Seconds;
 
 int main(int argc, char** argv) {
   const int64_t r = argc > 1 ? std::atoll(argv[1]) : 100000;

@@ -8,17 +8,11 @@
 #include <cstdlib>
 #include <random>
 
+#include "bench_util.h"
 #include "vprfilter/sequence/sequence_matcher.h"
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
-}  // namespace
+using vprfilter::bench::Clock;
+using vprfilter::bench::Seconds;
 
 int main(int argc, char** argv) {
   const int64_t q = argc > 1 ? std::atoll(argv[1]) : 3576;
