@@ -1,2 +1,2 @@
-target_sources(vprfilter PRIVATE exec_graph.cc execution_plan.cc network.cc network_def.cc)
-target_sources(vprfilter PRIVATE random_weights.cc)
+target_sources(vprfilter PRIVATE exec_graph.cc execution_plan.cc input_gradient.cc
+                                 layer_geometry.cc network.cc network_def.cc random_weights.cc)

@@ -6,13 +6,13 @@
 #include <map>
 #include <set>
 
+#include "layer_geometry.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter::internal {
 namespace {
 
 using dnnl::memory;
-using Dims = memory::dims;
 
 memory::format_tag PlainTag(size_t rank) {
   switch (rank) {
@@ -57,22 +57,6 @@ std::shared_ptr<float> AllocateFloats(size_t bytes) {
   void* p = std::aligned_alloc(64, rounded);
   if (p == nullptr) throw Error("out of memory allocating " + std::to_string(bytes) + " bytes");
   return std::shared_ptr<float>(static_cast<float*>(p), std::free);
-}
-
-// Copies a weight tensor (C order) into a oneDNN memory of the layout the primitive wants.
-memory MakeWeights(const dnnl::engine& engine, dnnl::stream& stream, const Tensor& tensor,
-                   const Dims& dims, memory::format_tag plain_tag, const memory::desc& wanted) {
-  memory::desc plain(dims, memory::data_type::f32, plain_tag);
-  memory src(plain, engine, const_cast<float*>(tensor.data()));
-  if (plain == wanted) {
-    memory copy(wanted, engine);
-    std::memcpy(copy.get_data_handle(), tensor.data(), wanted.get_size());
-    return copy;
-  }
-  memory dst(wanted, engine);
-  dnnl::reorder(src, dst).execute(stream, src, dst);
-  stream.wait();
-  return dst;
 }
 
 }  // namespace
@@ -197,9 +181,7 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
   const auto& p = std::get<ConvolutionParams>(node.params);
   const Dims& in_dims = plan_.values_[in].md.dims();
   const bool grouped = p.groups > 1;
-  Dims w_dims = grouped ? Dims{p.groups, p.out_channels / p.groups, in_dims[1] / p.groups,
-                               p.kernel_h, p.kernel_w}
-                        : Dims{p.out_channels, in_dims[1], p.kernel_h, p.kernel_w};
+  const Dims w_dims = ConvolutionWeightDims(p, in_dims[1]);
   const bool has_bias = p.has_bias && node.blobs.size() > 1;
   memory::desc bias_md = has_bias ? PlainDesc({p.out_channels}) : memory::desc();
   dnnl::convolution_forward::desc desc(
@@ -208,15 +190,15 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
       {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
   dnnl::convolution_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
-  memory weights = MakeWeights(plan_.engine_, stream_, node.blobs.at(0), w_dims,
-                               grouped ? memory::format_tag::goihw : memory::format_tag::oihw,
-                               pd.weights_desc());
+  memory weights = WeightsMemory(plan_.engine_, stream_, node.blobs.at(0), w_dims,
+                                 grouped ? memory::format_tag::goihw : memory::format_tag::oihw,
+                                 pd.weights_desc());
   const int out = NewValue(pd.dst_desc());
   Step& step = AddStep(dnnl::convolution_forward(pd), pd.scratchpad_desc().get_size());
   step.args[DNNL_ARG_WEIGHTS] = weights;
   if (has_bias) {
-    step.args[DNNL_ARG_BIAS] = MakeWeights(plan_.engine_, stream_, node.blobs[1], {p.out_channels},
-                                           memory::format_tag::a, bias_md);
+    step.args[DNNL_ARG_BIAS] = WeightsMemory(plan_.engine_, stream_, node.blobs[1],
+                                             {p.out_channels}, memory::format_tag::a, bias_md);
   }
   step.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, out}};
   if (src != in) ReleaseLater(src);  // the reordered copy is read by this step only
@@ -242,13 +224,13 @@ int ExecutionPlan::Builder::InnerProduct(const LayerDef& node, int in, const Dim
   dnnl::inner_product_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
   memory weights =
-      MakeWeights(plan_.engine_, stream_, w, w_dims, PlainTag(w_dims.size()), pd.weights_desc());
+      WeightsMemory(plan_.engine_, stream_, w, w_dims, PlainTag(w_dims.size()), pd.weights_desc());
   const int out = NewValue(pd.dst_desc());
   Step& step = AddStep(dnnl::inner_product_forward(pd), pd.scratchpad_desc().get_size());
   step.args[DNNL_ARG_WEIGHTS] = weights;
   if (has_bias) {
-    step.args[DNNL_ARG_BIAS] = MakeWeights(plan_.engine_, stream_, node.blobs[1], {w.dim(0)},
-                                           memory::format_tag::a, bias_md);
+    step.args[DNNL_ARG_BIAS] = WeightsMemory(plan_.engine_, stream_, node.blobs[1], {w.dim(0)},
+                                             memory::format_tag::a, bias_md);
   }
   step.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, out}};
   if (src != in) ReleaseLater(src);
@@ -258,42 +240,16 @@ int ExecutionPlan::Builder::InnerProduct(const LayerDef& node, int in, const Dim
 int ExecutionPlan::Builder::Pooling(const LayerDef& node, int in, const Dims& out_dims) {
   const auto& p = std::get<PoolingParams>(node.params);
   const Dims& in_dims = plan_.values_[in].md.dims();
-  Dims kernel{p.kernel_h, p.kernel_w}, strides{p.stride_h, p.stride_w};
-  Dims pad_l{p.pad_top, p.pad_left}, pad_r{p.pad_bottom, p.pad_right};
-  if (p.global) {
-    kernel = {in_dims[2], in_dims[3]};
-    strides = {1, 1};
-    pad_l = pad_r = {0, 0};
-  }
-  // The right/bottom padding that makes oneDNN's floor formula give our (possibly ceil) size.
-  bool extended = false;
-  for (int d = 0; d < 2; ++d) {
-    const int64_t needed =
-        (out_dims[2 + d] - 1) * strides[d] + kernel[d] - in_dims[2 + d] - pad_l[d];
-    if (needed > pad_r[d]) extended = true;
-    pad_r[d] = needed;
-  }
-  dnnl::algorithm alg = dnnl::algorithm::pooling_max;
-  bool caffe_border = false;
-  if (p.method == PoolMethod::kAverage) {
-    const bool padded = pad_l[0] || pad_l[1] || p.pad_bottom || p.pad_right;
-    using Divisor = PoolingParams::AverageDivisor;
-    bool include = p.divisor == Divisor::kIncludePadding;
-    if (p.divisor == Divisor::kCaffe) {
-      // Caffe divides by the window clipped to the explicitly padded input.
-      include = padded;
-      caffe_border = padded && extended;  // the ceil-rounded border must not count
-    }
-    alg = include ? dnnl::algorithm::pooling_avg_include_padding
-                  : dnnl::algorithm::pooling_avg_exclude_padding;
-  }
-  dnnl::pooling_forward::desc desc(dnnl::prop_kind::forward_inference, alg, plan_.values_[in].md,
-                                   AnyDesc(out_dims), strides, kernel, pad_l, pad_r);
+  const PoolingWindow window = PoolingGeometry(p, in_dims, out_dims);
+  const Dims &kernel = window.kernel, &strides = window.strides, &pad_l = window.pad_l;
+  dnnl::pooling_forward::desc desc(dnnl::prop_kind::forward_inference, window.algorithm,
+                                   plan_.values_[in].md, AnyDesc(out_dims), strides, kernel, pad_l,
+                                   window.pad_r);
   dnnl::pooling_forward::primitive_desc pd(desc, Attr(), plan_.engine_);
   const int out = NewValue(pd.dst_desc());
   Step& step = AddStep(dnnl::pooling_forward(pd), pd.scratchpad_desc().get_size());
   step.value_args = {{DNNL_ARG_SRC, in}, {DNNL_ARG_DST, out}};
-  if (!caffe_border) return out;
+  if (!window.caffe_border) return out;
 
   // oneDNN divided every window by the full kernel; Caffe divides the windows that reach into
   // the ceil-rounded border by their part inside [-pad, size + pad_end): rescale per position.
@@ -417,10 +373,10 @@ int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs
     case LayerType::kChannelAffine: {
       const int64_t channels = out_dims[1];
       const memory::desc cmd = ChannelDesc(channels, out_dims.size());
-      memory scale = MakeWeights(plan_.engine_, stream_, node.blobs.at(0), cmd.dims(),
-                                 PlainTag(out_dims.size()), cmd);
-      memory shift = MakeWeights(plan_.engine_, stream_, node.blobs.at(1), cmd.dims(),
-                                 PlainTag(out_dims.size()), cmd);
+      memory scale = WeightsMemory(plan_.engine_, stream_, node.blobs.at(0), cmd.dims(),
+                                   PlainTag(out_dims.size()), cmd);
+      memory shift = WeightsMemory(plan_.engine_, stream_, node.blobs.at(1), cmd.dims(),
+                                   PlainTag(out_dims.size()), cmd);
       const int scaled = Binary(dnnl::algorithm::binary_mul, inputs[0], -1, scale);
       AddRefs(scaled, 1);
       const int out = Binary(dnnl::algorithm::binary_add, scaled, -1, shift);

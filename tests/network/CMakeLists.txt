@@ -5,3 +5,5 @@ target_link_libraries(opencv_parity_test PRIVATE onnx_proto protobuf::libprotobu
 vprfilter_add_test(network/network_layers_test)
 target_sources(network_layers_test PRIVATE reference_layers.cc)
 target_link_libraries(network_layers_test PRIVATE OpenMP::OpenMP_CXX)
+vprfilter_add_test(network/input_gradient_test)
+target_sources(input_gradient_test PRIVATE reference_layers.cc)

@@ -1,0 +1,62 @@
+#include "layer_geometry.h"
+
+#include <cstring>
+
+namespace vprfilter::internal {
+
+PoolingWindow PoolingGeometry(const PoolingParams& p, const Dims& in_dims, const Dims& out_dims) {
+  PoolingWindow w;
+  w.kernel = {p.kernel_h, p.kernel_w};
+  w.strides = {p.stride_h, p.stride_w};
+  w.pad_l = {p.pad_top, p.pad_left};
+  w.pad_r = {p.pad_bottom, p.pad_right};
+  if (p.global) {
+    w.kernel = {in_dims[2], in_dims[3]};
+    w.strides = {1, 1};
+    w.pad_l = w.pad_r = {0, 0};
+  }
+  bool extended = false;
+  for (int d = 0; d < 2; ++d) {
+    const int64_t needed =
+        (out_dims[2 + d] - 1) * w.strides[d] + w.kernel[d] - in_dims[2 + d] - w.pad_l[d];
+    if (needed > w.pad_r[d]) extended = true;
+    w.pad_r[d] = needed;
+  }
+  if (p.method == PoolMethod::kAverage) {
+    const bool padded = w.pad_l[0] || w.pad_l[1] || p.pad_bottom || p.pad_right;
+    using Divisor = PoolingParams::AverageDivisor;
+    bool include = p.divisor == Divisor::kIncludePadding;
+    if (p.divisor == Divisor::kCaffe) {
+      // Caffe divides by the window clipped to the explicitly padded input.
+      include = padded;
+      w.caffe_border = padded && extended;  // the ceil-rounded border must not count
+    }
+    w.algorithm = include ? dnnl::algorithm::pooling_avg_include_padding
+                          : dnnl::algorithm::pooling_avg_exclude_padding;
+  }
+  return w;
+}
+
+Dims ConvolutionWeightDims(const ConvolutionParams& p, int64_t in_channels) {
+  if (p.groups > 1) {
+    return {p.groups, p.out_channels / p.groups, in_channels / p.groups, p.kernel_h, p.kernel_w};
+  }
+  return {p.out_channels, in_channels, p.kernel_h, p.kernel_w};
+}
+
+dnnl::memory WeightsMemory(const dnnl::engine& engine, dnnl::stream& stream, const Tensor& tensor,
+                           const Dims& dims, dnnl::memory::format_tag plain_tag,
+                           const dnnl::memory::desc& wanted) {
+  const dnnl::memory::desc plain(dims, dnnl::memory::data_type::f32, plain_tag);
+  dnnl::memory src(plain, engine, const_cast<float*>(tensor.data()));
+  dnnl::memory dst(wanted, engine);
+  if (plain == wanted) {
+    std::memcpy(dst.get_data_handle(), tensor.data(), wanted.get_size());
+    return dst;
+  }
+  dnnl::reorder(src, dst).execute(stream, src, dst);
+  stream.wait();
+  return dst;
+}
+
+}  // namespace vprfilter::internal

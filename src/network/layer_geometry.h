@@ -1,0 +1,36 @@
+#pragma once
+
+// Internal: how a layer's parameters map onto oneDNN's descriptor arguments, shared by the
+// forward plans and the gradient pass so that both compute the same layer.
+
+#include <dnnl.hpp>
+
+#include "vprfilter/network/network_def.h"
+
+namespace vprfilter::internal {
+
+using Dims = dnnl::memory::dims;
+
+// A pooling layer as oneDNN computes it for the given input and output sizes (NCHW dims).
+struct PoolingWindow {
+  Dims kernel, strides, pad_l, pad_r;
+  dnnl::algorithm algorithm = dnnl::algorithm::pooling_max;
+  // Caffe's average pooling with windows reaching into the ceil-rounded border: oneDNN divides
+  // them by the full kernel, Caffe by their part inside [-pad, size + pad_end); the forward plan
+  // rescales those outputs afterwards.
+  bool caffe_border = false;
+};
+// pad_r is extended where our (possibly ceil-rounded) output size needs more than oneDNN's floor
+// formula gives.
+PoolingWindow PoolingGeometry(const PoolingParams& p, const Dims& in_dims, const Dims& out_dims);
+
+// Weight dims of a convolution with `in_channels` inputs: OIHW, or GOIHW when grouped.
+Dims ConvolutionWeightDims(const ConvolutionParams& p, int64_t in_channels);
+
+// A weight tensor (C order, `dims` in `plain_tag`) copied into a new memory of the layout
+// `wanted` that a primitive chose.
+dnnl::memory WeightsMemory(const dnnl::engine& engine, dnnl::stream& stream, const Tensor& tensor,
+                           const Dims& dims, dnnl::memory::format_tag plain_tag,
+                           const dnnl::memory::desc& wanted);
+
+}  // namespace vprfilter::internal
