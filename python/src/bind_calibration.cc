@@ -114,12 +114,13 @@ void BindCalibration(py::module_& m) {
          const std::optional<std::string>& sets, int64_t hard_offset, int64_t negatives,
          const std::optional<std::string>& neg_range, const std::optional<int64_t>& gt_tolerance,
          uint64_t seed, int64_t batch_size, double cap, const std::string& score, double vote,
-         const std::string& objective, const std::string& aggregate, const std::string& cut,
-         int64_t candidates_per_pass, const std::optional<std::string>& out,
-         const std::optional<std::string>& plots, bool resume, const py::object& progress,
-         int threads, const py::object& weights, const py::object& size, const py::object& mean,
-         const py::object& channel_order, const py::object& scale, const py::object& std,
-         const py::object& resize, const py::object& crop) {
+         const std::string& objective, const std::string& search, int64_t screen,
+         const std::string& aggregate, const std::string& cut, int64_t candidates_per_pass,
+         const std::optional<std::string>& out, const std::optional<std::string>& plots,
+         bool resume, const py::object& progress, int threads, const py::object& weights,
+         const py::object& size, const py::object& mean, const py::object& channel_order,
+         const py::object& scale, const py::object& std, const py::object& resize,
+         const py::object& crop) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
         CalibrateOptions o;
         o.model =
@@ -133,6 +134,8 @@ void BindCalibration(py::module_& m) {
         o.search.cap = cap;
         o.search.score = ParseScoreMode(score);
         o.search.objective = SearchObjectiveFromString(objective);
+        o.search.search = SearchModeFromString(search);
+        o.search.screen = screen;
         o.aggregate = AggregationModeFromString(aggregate);
         o.cut = CutModeFromString(cut);
         o.search.candidates_per_pass = candidates_per_pass;
@@ -167,6 +170,8 @@ void BindCalibration(py::module_& m) {
       py::arg("score") = ScoreModeName(kDefaults.search.score),
       py::arg("vote") = kDefaults.vote_threshold,
       py::arg("objective") = ToString(kDefaults.search.objective),
+      py::arg("search") = ToString(kDefaults.search.search),
+      py::arg("screen") = kDefaults.search.screen,
       py::arg("aggregate") = ToString(kDefaults.aggregate),
       py::arg("cut") = ToString(kDefaults.cut),
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
@@ -178,8 +183,8 @@ void BindCalibration(py::module_& m) {
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
       R"doc(Calibrates a feature map filter, as `vprfilter calibrate` (same arguments, without the
 leading dashes and with '_' for '-'): the greedy triplet-loss search on every calibration set,
-then the vote (method.md sections 4-5; objective='cosine', aggregate='joint' and cut='validated'
-are the variants of docs/calibration.md). Returns the filter record as a dict (the filter file's
+then the vote (method.md sections 4-5; objective='cosine', search='screened' with screen=M,
+aggregate='joint' and cut='validated' are the variants of docs/calibration.md). Returns the filter record as a dict (the filter file's
 JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
 during the run (resume=True continues from it). progress, if given, is called with a dict per
 greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), joint (True for the

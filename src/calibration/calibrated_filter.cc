@@ -47,6 +47,7 @@ IterationRecord IterationFromJson(const json& doc, const std::string& where) {
   record.positive_distance = NumberField(doc, "positive_distance", where);
   record.negative_distance = NumberField(doc, "negative_distance", where);
   record.best_single = NumberField(doc, "best_single", where);
+  if (doc.contains("screen_ranks")) record.screen_ranks = IntegerArray(doc, "screen_ranks", where);
   return record;
 }
 
@@ -112,6 +113,7 @@ json SetResultToJson(const SetResult& result) {
                    {"positive_distance", r.positive_distance},
                    {"negative_distance", r.negative_distance},
                    {"best_single", r.best_single}};
+    if (!r.screen_ranks.empty()) record["screen_ranks"] = r.screen_ranks;
     if (k < result.validation.size()) record["validation_objective"] = result.validation[k];
     curve.push_back(std::move(record));
   }

@@ -201,9 +201,15 @@ CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptio
 
 }  // namespace
 
-void RecordCalibrationModes(json& options, SearchObjective objective, AggregationMode aggregate,
+void RecordCalibrationModes(json& options, const SearchOptions& search, AggregationMode aggregate,
                             CutMode cut) {
-  if (objective != SearchObjective::kEuclidean) options["objective"] = ToString(objective);
+  if (search.objective != SearchObjective::kEuclidean) {
+    options["objective"] = ToString(search.objective);
+  }
+  if (search.search != SearchMode::kExact) {
+    options["search"] = ToString(search.search);
+    options["screen"] = search.screen;
+  }
   if (aggregate != AggregationMode::kVote) options["aggregate"] = ToString(aggregate);
   if (cut != CutMode::kOwn) options["cut"] = ToString(cut);
 }
@@ -231,7 +237,7 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   const auto start = Clock::now();
   const ModelIdentity identity = IdentifyModel(model);
   json recorded = options.options;
-  RecordCalibrationModes(recorded, options.search.objective, options.aggregate, options.cut);
+  RecordCalibrationModes(recorded, options.search, options.aggregate, options.cut);
   const json run_identity = RunIdentity(recorded, options, WeightsSha256(identity));
   FilterSearch search(*model.network, options.search);
 

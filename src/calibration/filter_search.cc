@@ -4,6 +4,7 @@
 
 #include "candidate_evaluators.h"
 #include "core/omp_threads.h"
+#include "gradient_screen.h"
 #include "greedy_search.h"
 #include "joint_search.h"
 #include "vprfilter/core/error.h"
@@ -31,6 +32,16 @@ SearchObjective SearchObjectiveFromString(const std::string& text) {
   throw Error("SearchOptions::objective '" + text + "': expected 'euclidean' or 'cosine'");
 }
 
+const char* ToString(SearchMode mode) {
+  return mode == SearchMode::kScreened ? "screened" : "exact";
+}
+
+SearchMode SearchModeFromString(const std::string& text) {
+  if (text == "exact") return SearchMode::kExact;
+  if (text == "screened") return SearchMode::kScreened;
+  throw Error("SearchOptions::search '" + text + "': expected 'exact' or 'screened'");
+}
+
 const char* SearchStrategyName(SearchStrategy strategy) {
   switch (strategy) {
     case SearchStrategy::kSameLayer:
@@ -45,9 +56,11 @@ const char* SearchStrategyName(SearchStrategy strategy) {
 
 namespace {
 
-internal::GreedyHooks ProgressOnly(const IterationCallback& progress) {
+internal::GreedyHooks ProgressAndScreen(const IterationCallback& progress,
+                                        internal::CandidateScreen* screen) {
   internal::GreedyHooks hooks;
   hooks.progress = progress;
+  hooks.screen = screen;
   return hooks;
 }
 
@@ -103,6 +116,19 @@ struct FilterSearch::Impl {
   SearchStrategy strategy = SearchStrategy::kSameLayer;
   int64_t channels = 0, iterations = 0;
   std::unique_ptr<internal::StackedEvaluator> stacked;
+  std::unique_ptr<internal::GradientScreen> screen;  // SearchMode::kScreened, per set size
+
+  // The screen for a set whose F activations are `activations`; null for the exact search.
+  internal::CandidateScreen* ScreenFor(const Tensor& activations) {
+    if (options.search != SearchMode::kScreened) return nullptr;
+    if (!screen || screen->filter_shape() != activations.shape()) {
+      screen = std::make_unique<internal::GradientScreen>(
+          network->def(), options.filter_layer, options.extract_layer, activations.shape(),
+          options.objective, network->options().num_threads);
+    }
+    screen->StartSet(activations);
+    return screen.get();
+  }
 };
 
 FilterSearch::FilterSearch(Network& network, SearchOptions options)
@@ -147,16 +173,20 @@ SetResult FilterSearch::Run(const Tensor& images, const CalibrationSet& set,
   CheckSetImages(images);
   const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
   SetResult result;
+  const bool screened = impl_->options.search == SearchMode::kScreened;
+  Tensor activations;
+  if (impl_->stacked || screened) {
+    activations = impl_->network->Forward(images, {impl_->options.filter_layer})[0];
+  }
+  const internal::GreedyHooks hooks = ProgressAndScreen(progress, impl_->ScreenFor(activations));
   if (impl_->stacked) {
-    impl_->stacked->StartSet(impl_->network->Forward(images, {impl_->options.filter_layer})[0]);
-    result = internal::GreedySearch(*impl_->stacked, impl_->channels, impl_->options,
-                                    ProgressOnly(progress));
+    impl_->stacked->StartSet(activations);
+    result = internal::GreedySearch(*impl_->stacked, impl_->channels, impl_->options, hooks);
   } else {
     internal::SetContext context{impl_->network, impl_->options.filter_layer,
                                  impl_->options.extract_layer, images, impl_->options.objective};
     auto evaluator = internal::MakeSameLayerEvaluator(context);
-    result =
-        internal::GreedySearch(*evaluator, impl_->channels, impl_->options, ProgressOnly(progress));
+    result = internal::GreedySearch(*evaluator, impl_->channels, impl_->options, hooks);
   }
   result.set = set;
   return result;
@@ -168,6 +198,11 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
   if (images.size() != sets.size()) {
     throw Error("the joint search needs the images of every set: " + std::to_string(images.size()) +
                 " image batches for " + std::to_string(sets.size()) + " sets");
+  }
+  if (impl_->options.search == SearchMode::kScreened) {
+    throw Error(
+        "SearchOptions::search 'screened' is not available for the joint search (aggregate "
+        "joint); use the exact search or aggregate 'vote'");
   }
   const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
   if (impl_->stacked) {
@@ -262,8 +297,10 @@ SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, cons
   internal::SetContext context{&network, options.filter_layer, options.extract_layer, images,
                                options.objective};
   auto evaluator = internal::MakeNaiveEvaluator(context);
+  SearchOptions exact = options;  // the reference is the exact search
+  exact.search = SearchMode::kExact;
   SetResult result =
-      internal::GreedySearch(*evaluator, network.OutputShape(options.filter_layer)[1], options, {});
+      internal::GreedySearch(*evaluator, network.OutputShape(options.filter_layer)[1], exact, {});
   result.set = set;
   return result;
 }

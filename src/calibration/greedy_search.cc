@@ -60,6 +60,11 @@ int64_t GreedyIterations(int64_t channels, const SearchOptions& options) {
   if (!(options.cap > 0 && options.cap <= 1)) {
     throw Error(fmt::format("SearchOptions::cap must be in (0, 1], got {}", options.cap));
   }
+  if (options.search == SearchMode::kScreened && options.screen < options.batch_size) {
+    throw Error(
+        fmt::format("SearchOptions::screen must be at least SearchOptions::batch_size {}, got {}",
+                    options.batch_size, options.screen));
+  }
   const int64_t cap = static_cast<int64_t>(std::floor(options.cap * channels));
   if (cap < options.batch_size) {
     throw Error("SearchOptions::cap " + std::to_string(options.cap) + " allows " +
@@ -107,6 +112,10 @@ SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
     hooks.after_step(state);
   }
 
+  const bool screened = options.search == SearchMode::kScreened;
+  if (screened && hooks.screen == nullptr) {
+    throw Error("the gradient-screened search needs the screen's estimates");
+  }
   std::vector<bool> is_removed(channels, false);
   for (int64_t j : state.removed) is_removed.at(j) = true;
   std::vector<double> scores;
@@ -116,6 +125,22 @@ SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
     std::vector<int64_t> candidates;
     for (int64_t j = 0; j < channels; ++j) {
       if (!is_removed[j]) candidates.push_back(j);
+    }
+    // Screened: rank[j] = j's place by the estimate; the best `screen` are evaluated, in
+    // channel order so that ties still go to the lower index.
+    std::vector<int64_t> rank;
+    if (screened) {
+      const std::vector<double> estimates = hooks.screen->Estimate(state.removed);
+      std::vector<int64_t> by_estimate = candidates;
+      std::stable_sort(by_estimate.begin(), by_estimate.end(),
+                       [&](int64_t a, int64_t b) { return estimates[a] > estimates[b]; });
+      rank.assign(channels, -1);
+      for (size_t i = 0; i < by_estimate.size(); ++i) rank[by_estimate[i]] = i;
+      if (static_cast<int64_t>(by_estimate.size()) > options.screen) {
+        by_estimate.resize(options.screen);
+        std::sort(by_estimate.begin(), by_estimate.end());
+        candidates = std::move(by_estimate);
+      }
     }
     evaluator.SetBase(state.removed);
     evaluator.Evaluate(candidates, scores);
@@ -130,6 +155,7 @@ SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
       const int64_t j = candidates[order[i]];
       state.removed.push_back(j);
       is_removed[j] = true;
+      if (screened) record.screen_ranks.push_back(rank[j]);
     }
     const ObjectiveTerms terms = evaluator.EvaluateSelection(state.removed);
     record.num_removed = static_cast<int64_t>(state.removed.size());

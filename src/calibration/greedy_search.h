@@ -39,6 +39,15 @@ class CandidateEvaluator {
   virtual ObjectiveTerms EvaluateSelection(const std::vector<int64_t>& removed) = 0;
 };
 
+// Estimates of s_j for the gradient-screened search.
+class CandidateScreen {
+ public:
+  virtual ~CandidateScreen() = default;
+  // An estimate of s_j = J(R + {j}) for every channel j of the filter layer (R = removed; the
+  // values of removed channels are not used).
+  virtual std::vector<double> Estimate(const std::vector<int64_t>& removed) = 0;
+};
+
 // Number of greedy iterations for C channels.
 int64_t GreedyIterations(int64_t channels, const SearchOptions& options);
 
@@ -57,6 +66,9 @@ struct GreedyHooks {
   std::function<void(const GreedyState&)> after_step;
   // Stop after this many iterations in this call (-1: never); the result is then the state's.
   int64_t stop_after = -1;
+  // SearchOptions::search kScreened: the estimates that choose the SearchOptions::screen
+  // candidates evaluated exactly (required then).
+  CandidateScreen* screen = nullptr;
 };
 
 // The earliest iteration with the largest score (method.md section 4).

@@ -35,6 +35,18 @@ float RegionMax(const float* map, int64_t width, int64_t r0, int64_t r1, int64_t
   return m;
 }
 
+// Row-major index within the map of the region's first maximum.
+int64_t RegionArgMax(const float* map, int64_t width, int64_t r0, int64_t r1, int64_t c0,
+                     int64_t c1) {
+  int64_t best = r0 * width + c0;
+  for (int64_t r = r0; r < r1; ++r) {
+    for (int64_t c = c0; c < c1; ++c) {
+      if (map[r * width + c] > map[best]) best = r * width + c;
+    }
+  }
+  return best;
+}
+
 }  // namespace
 
 int64_t DescriptorLength(const Shape& layer_shape) {
@@ -70,6 +82,36 @@ Tensor ComputeDescriptors(const Tensor& layer_output) {
   Tensor out({layer_output.dim(0), length});
   ComputeDescriptorsInto(layer_output, out.data());
   return out;
+}
+
+Tensor DescriptorGradient(const Tensor& layer_output, const Tensor& descriptor_gradient) {
+  const Shape& s = layer_output.shape();
+  const int64_t length = DescriptorLength(s);
+  if (descriptor_gradient.shape() != Shape{s[0], length}) {
+    throw Error("DescriptorGradient(descriptor_gradient) must be " + ShapeToString({s[0], length}) +
+                " for a layer output of shape " + ShapeToString(s) + ", got " +
+                ShapeToString(descriptor_gradient.shape()));
+  }
+  Tensor gradient(s);  // zeros
+  if (IsVectorShape(s)) {
+    std::memcpy(gradient.data(), descriptor_gradient.data(),
+                static_cast<size_t>(gradient.size()) * sizeof(float));
+    return gradient;
+  }
+  const int64_t channels = s[1], h = s[2], w = s[3];
+  const int64_t h2 = (h + 1) / 2, w2 = (w + 1) / 2;
+  const float* in = layer_output.data();
+  for (int64_t i = 0; i < s[0] * channels; ++i) {
+    const float* map = in + i * h * w;
+    const float* d = descriptor_gradient.data() + i * 5;
+    float* g = gradient.data() + i * h * w;
+    g[RegionArgMax(map, w, 0, h, 0, w)] += d[0];
+    g[RegionArgMax(map, w, 0, h2, 0, w2)] += d[1];
+    g[RegionArgMax(map, w, 0, h2, w2 - 1, w)] += d[2];
+    g[RegionArgMax(map, w, h2 - 1, h, 0, w2)] += d[3];
+    g[RegionArgMax(map, w, h2 - 1, h, w2 - 1, w)] += d[4];
+  }
+  return gradient;
 }
 
 }  // namespace vprfilter

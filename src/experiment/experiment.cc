@@ -147,7 +147,9 @@ class ExperimentRunner {
                     {"gt_tolerance", c_.gt_tolerance},
                     {"preprocessing", model_.preprocessing.Describe()}};
     // Only when not the paper's, so that filters calibrated before the keys existed still match.
-    RecordCalibrationModes(options, c_.objective, c_.aggregate, c_.cut);
+    SearchOptions search;
+    search.objective = c_.objective;
+    RecordCalibrationModes(options, search, c_.aggregate, c_.cut);
     // Only when set, so that filters calibrated before the key existed are still reused.
     if (c_.negative_range) {
       const IndexRange& n = *c_.negative_range;

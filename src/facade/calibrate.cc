@@ -84,7 +84,7 @@ nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& o,
                              {"filter_layer", o.search.filter_layer},
                              {"extract_layer", o.search.extract_layer},
                              {"preprocessing", preprocessing}};
-  RecordCalibrationModes(recorded, o.search.objective, o.aggregate, o.cut);
+  RecordCalibrationModes(recorded, o.search, o.aggregate, o.cut);
   return recorded;
 }
 

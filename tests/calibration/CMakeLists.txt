@@ -15,3 +15,8 @@ vprfilter_add_test(calibration/calibrate_command_test)
 target_compile_definitions(calibrate_command_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
 add_dependencies(calibrate_command_test vprfilter_cli)
 target_link_libraries(filter_search_test PRIVATE OpenMP::OpenMP_CXX)
+vprfilter_add_test(calibration/screened_search_test)
+# The screen's estimates are checked against the naive reference layers and their gradients.
+target_sources(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network/reference_gradients.cc
+                                            ${PROJECT_SOURCE_DIR}/tests/network/reference_layers.cc)
+target_include_directories(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)

@@ -52,7 +52,8 @@ SetResult SampleSet() {
     const double x = 4.0 * (k + 1);
     const double positive = 180 - 1.1 * x + 0.004 * x * x;
     const double negative = 205 - 0.9 * x + 0.002 * x * x;
-    r.curve.push_back({4 * (k + 1), negative - positive, positive, negative, negative - positive});
+    r.curve.push_back(
+        {4 * (k + 1), negative - positive, positive, negative, negative - positive, {}});
   }
   r.best_iteration = 20;
   return r;
@@ -91,7 +92,7 @@ TEST(CalibrationPlotsTest, VotesIsAReadablePng) {
 TEST(CalibrationPlotsTest, DegenerateInputStillPlotsOrFailsClearly) {
   testing::TempDir dir;
   SetResult flat;
-  flat.curve = {{4, 0, 1, 1, 0}};
+  flat.curve = {{4, 0, 1, 1, 0, {}}};
   PlotSetCurve(flat, (dir / "flat.png").string());  // one point, zero range
   EXPECT_TRUE(fs::exists(dir / "flat.png"));
   PlotVotes({0, 0, 0}, 1, 0.5, (dir / "zero.png").string());

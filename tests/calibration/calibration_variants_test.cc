@@ -346,15 +346,21 @@ TEST(CalibrationModes, NamesRoundTripAndErrorsNameTheField) {
 // match); the others add their key.
 TEST(CalibrationModes, RecordedOnlyWhenNotTheDefault) {
   nlohmann::json options = {{"vote", 0.66}};
-  RecordCalibrationModes(options, SearchObjective::kEuclidean, AggregationMode::kVote,
-                         CutMode::kOwn);
+  SearchOptions search;
+  RecordCalibrationModes(options, search, AggregationMode::kVote, CutMode::kOwn);
   EXPECT_EQ(options.dump(), R"({"vote":0.66})");
-  RecordCalibrationModes(options, SearchObjective::kCosine, AggregationMode::kJoint, CutMode::kOwn);
+  search.objective = SearchObjective::kCosine;
+  RecordCalibrationModes(options, search, AggregationMode::kJoint, CutMode::kOwn);
   EXPECT_EQ(options.dump(), R"({"aggregate":"joint","objective":"cosine","vote":0.66})");
   nlohmann::json cut = nlohmann::json::object();
-  RecordCalibrationModes(cut, SearchObjective::kEuclidean, AggregationMode::kVote,
-                         CutMode::kValidated);
+  RecordCalibrationModes(cut, SearchOptions{}, AggregationMode::kVote, CutMode::kValidated);
   EXPECT_EQ(cut.dump(), R"({"cut":"validated"})");
+  nlohmann::json screened = nlohmann::json::object();
+  search = SearchOptions{};
+  search.search = SearchMode::kScreened;
+  search.screen = 12;
+  RecordCalibrationModes(screened, search, AggregationMode::kVote, CutMode::kOwn);
+  EXPECT_EQ(screened.dump(), R"({"screen":12,"search":"screened"})");
 }
 
 }  // namespace

@@ -140,5 +140,56 @@ TEST(ComputeDescriptors, EmptyBatch) {
   EXPECT_THAT(ComputeDescriptors(Tensor({0, 4, 3, 3})).shape(), ElementsAre(0, 20));
 }
 
+TEST(DescriptorGradient, EachRegionsGradientGoesToItsMaximum) {
+  // 3 x 3: the centre is in every quadrant; the maximum 9 at the centre takes all five.
+  const Tensor map({1, 1, 3, 3}, {1, 2, 3, 4, 9, 5, 6, 7, 8});
+  const Tensor g = DescriptorGradient(map, Tensor({1, 5}, {1, 10, 100, 1000, 10000}));
+  EXPECT_EQ(g.values(), std::vector<float>({0, 0, 0, 0, 11111, 0, 0, 0, 0}));
+  // The centre is now small: the maxima are 9 (whole map and TL), 5 (TR), 7 (BL), 8 (BR).
+  const Tensor corners({1, 1, 3, 3}, {9, 2, 3, 4, 0, 5, 6, 7, 8});
+  const Tensor h = DescriptorGradient(corners, Tensor({1, 5}, {1, 10, 100, 1000, 10000}));
+  EXPECT_EQ(h.values(), std::vector<float>({11, 0, 0, 0, 0, 100, 0, 1000, 10000}));
+  // A fully connected output takes the descriptor gradient as it is.
+  const Tensor fc({2, 3}, {1, -2, 3, 4, 5, 6});
+  const Tensor d({2, 3}, {0.5f, 1, 2, 3, 4, 5});
+  EXPECT_EQ(DescriptorGradient(fc, d).values(), d.values());
+  EXPECT_THROW(DescriptorGradient(map, Tensor({1, 4})), Error);
+}
+
+TEST(DescriptorGradient, MatchesFiniteDifferencesOnRandomMaps) {
+  // Shuffled evenly spaced values: no step crosses another value, the descriptor is linear
+  // around them, so central differences are exact up to rounding.
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<float> uniform(-1.0f, 1.0f);
+  for (const auto& [h, w] : std::vector<std::pair<int64_t, int64_t>>{{13, 13}, {4, 6}, {2, 1}}) {
+    Tensor maps({2, 3, h, w});
+    for (int64_t i = 0; i < maps.size(); ++i) {
+      maps.data()[i] = -1.0f + 2.0f * (static_cast<float>(i) + 0.5f) / static_cast<float>(maps.size());
+    }
+    std::shuffle(maps.values().begin(), maps.values().end(), rng);
+    const int64_t length = DescriptorLength(maps.shape());
+    Tensor weights({2, length});
+    for (float& v : weights.values()) v = uniform(rng);
+    auto f = [&](const Tensor& x) {
+      const Tensor d = ComputeDescriptors(x);
+      double sum = 0;
+      for (int64_t i = 0; i < d.size(); ++i) sum += double(weights.data()[i]) * d.data()[i];
+      return sum;
+    };
+    const Tensor g = DescriptorGradient(maps, weights);
+    const float step = 1e-4f;
+    Tensor probe = maps;
+    for (int64_t i = 0; i < maps.size(); ++i) {
+      probe.data()[i] = maps.data()[i] + step;
+      const double up = f(probe);
+      probe.data()[i] = maps.data()[i] - step;
+      const double down = f(probe);
+      probe.data()[i] = maps.data()[i];
+      const double fd = (up - down) / (double(maps.data()[i] + step) - (maps.data()[i] - step));
+      EXPECT_NEAR(g.data()[i], fd, 1e-3) << h << "x" << w << " element " << i;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace vprfilter

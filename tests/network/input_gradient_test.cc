@@ -1,5 +1,5 @@
-// InputGradient against central finite differences of the naive reference layers, per layer type
-// and through small chains with branches; its errors.
+// InputGradient against the naive reference gradients and against central finite differences of
+// the naive reference layers, per layer type and through small chains with branches; its errors.
 
 #include "vprfilter/network/input_gradient.h"
 
@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "net_builder.h"
+#include "reference_gradients.h"
 #include "reference_layers.h"
 #include "vprfilter/core/error.h"
 
@@ -54,7 +55,7 @@ double Weighted(const NetworkDef& def, const std::string& output, const Tensor& 
 }
 
 // ||g - fd|| / ||fd|| of InputGradient's gradient g against central differences fd of f at
-// every input element.
+// every input element; also expects g to equal the naive reference gradient.
 double RelativeGradientError(const NetworkDef& def, const std::string& output, int64_t batch,
                              uint64_t seed = 5, float step = 2e-3f) {
   Rng rng(seed);
@@ -72,6 +73,13 @@ double RelativeGradientError(const NetworkDef& def, const std::string& output, i
   const Tensor w = RandomTensor(y.shape(), rng);
   const Tensor g = gradient.Backward(w);
   EXPECT_EQ(ShapeToString(g.shape()), ShapeToString(shape));
+  // Element by element against the naive backward pass.
+  const Tensor naive = testing::RunReferenceGradient(def, x, output, w);
+  float largest = 1;
+  for (float v : naive.values()) largest = std::max(largest, std::fabs(v));
+  for (int64_t i = 0; i < g.size(); ++i) {
+    EXPECT_NEAR(g.data()[i], naive.data()[i], 1e-4 * largest) << "gradient element " << i;
+  }
   double error = 0, norm = 0;
   Tensor probe = x;
   for (int64_t i = 0; i < x.size(); ++i) {

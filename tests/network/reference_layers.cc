@@ -90,9 +90,8 @@ Tensor RefClip(const Tensor& x, float min, float max) {
   return y;
 }
 
-Tensor RefPooling(const Tensor& x, const PoolingParams& p) {
-  RequireRank4(x, "pooling");
-  const int64_t n = x.dim(0), c = x.dim(1), h = x.dim(2), w = x.dim(3);
+std::vector<RefPoolWindow> RefPoolWindows(int64_t h, int64_t w, const PoolingParams& p, int64_t& oh,
+                                          int64_t& ow) {
   int64_t kh = p.kernel_h, kw = p.kernel_w, sh = p.stride_h, sw = p.stride_w;
   int64_t pt = p.pad_top, pl = p.pad_left, pb = p.pad_bottom, pr = p.pad_right;
   if (p.global) {
@@ -101,53 +100,59 @@ Tensor RefPooling(const Tensor& x, const PoolingParams& p) {
     sh = sw = 1;
     pt = pl = pb = pr = 0;
   }
-  const int64_t oh = PoolOutput(h, kh, sh, pt, pb, p.ceil_mode);
-  const int64_t ow = PoolOutput(w, kw, sw, pl, pr, p.ceil_mode);
+  oh = PoolOutput(h, kh, sh, pt, pb, p.ceil_mode);
+  ow = PoolOutput(w, kw, sw, pl, pr, p.ceil_mode);
   using Divisor = PoolingParams::AverageDivisor;
+  std::vector<RefPoolWindow> windows;
+  for (int64_t yy = 0; yy < oh; ++yy) {
+    for (int64_t xx = 0; xx < ow; ++xx) {
+      int64_t hstart = yy * sh - pt, wstart = xx * sw - pl;
+      int64_t hend = hstart + kh, wend = wstart + kw;
+      // Caffe's pool_size: the window clipped to the explicitly padded input.
+      const int64_t caffe_size =
+          (std::min(hend, h + pb) - hstart) * (std::min(wend, w + pr) - wstart);
+      hstart = std::max<int64_t>(hstart, 0);
+      wstart = std::max<int64_t>(wstart, 0);
+      hend = std::min(hend, h);
+      wend = std::min(wend, w);
+      Require(hend > hstart && wend > wstart, "pooling window outside the input");
+      double divisor = 0.0;
+      switch (p.divisor) {
+        case Divisor::kExcludePadding:
+          divisor = static_cast<double>((hend - hstart) * (wend - wstart));
+          break;
+        case Divisor::kIncludePadding:
+          divisor = static_cast<double>(kh * kw);
+          break;
+        case Divisor::kCaffe:
+          divisor = static_cast<double>(caffe_size);
+          break;
+      }
+      windows.push_back({hstart, hend, wstart, wend, divisor});
+    }
+  }
+  return windows;
+}
+
+Tensor RefPooling(const Tensor& x, const PoolingParams& p) {
+  RequireRank4(x, "pooling");
+  const int64_t n = x.dim(0), c = x.dim(1), h = x.dim(2), w = x.dim(3);
+  int64_t oh = 0, ow = 0;
+  const std::vector<RefPoolWindow> windows = RefPoolWindows(h, w, p, oh, ow);
   Tensor y({n, c, oh, ow});
   for (int64_t plane = 0; plane < n * c; ++plane) {
     const float* in = x.data() + plane * h * w;
-    for (int64_t yy = 0; yy < oh; ++yy) {
-      for (int64_t xx = 0; xx < ow; ++xx) {
-        int64_t hstart = yy * sh - pt, wstart = xx * sw - pl;
-        int64_t hend = hstart + kh, wend = wstart + kw;
-        // Caffe's pool_size: the window clipped to the explicitly padded input.
-        const int64_t caffe_size =
-            (std::min(hend, h + pb) - hstart) * (std::min(wend, w + pr) - wstart);
-        hstart = std::max<int64_t>(hstart, 0);
-        wstart = std::max<int64_t>(wstart, 0);
-        hend = std::min(hend, h);
-        wend = std::min(wend, w);
-        Require(hend > hstart && wend > wstart, "pooling window outside the input");
-        double result;
-        if (p.method == PoolMethod::kMax) {
-          result = -INFINITY;
-          for (int64_t iy = hstart; iy < hend; ++iy) {
-            for (int64_t ix = wstart; ix < wend; ++ix) {
-              result = std::max<double>(result, in[iy * w + ix]);
-            }
-          }
-        } else {
-          double sum = 0.0;
-          for (int64_t iy = hstart; iy < hend; ++iy) {
-            for (int64_t ix = wstart; ix < wend; ++ix) sum += in[iy * w + ix];
-          }
-          double divisor = 0.0;
-          switch (p.divisor) {
-            case Divisor::kExcludePadding:
-              divisor = (hend - hstart) * (wend - wstart);
-              break;
-            case Divisor::kIncludePadding:
-              divisor = kh * kw;
-              break;
-            case Divisor::kCaffe:
-              divisor = caffe_size;
-              break;
-          }
-          result = sum / divisor;
+    for (size_t o = 0; o < windows.size(); ++o) {
+      const RefPoolWindow& win = windows[o];
+      double result = p.method == PoolMethod::kMax ? -INFINITY : 0.0;
+      for (int64_t iy = win.h0; iy < win.h1; ++iy) {
+        for (int64_t ix = win.w0; ix < win.w1; ++ix) {
+          result = p.method == PoolMethod::kMax ? std::max<double>(result, in[iy * w + ix])
+                                                : result + in[iy * w + ix];
         }
-        y.data()[(plane * oh + yy) * ow + xx] = static_cast<float>(result);
       }
+      if (p.method == PoolMethod::kAverage) result /= win.divisor;
+      y.data()[plane * oh * ow + static_cast<int64_t>(o)] = static_cast<float>(result);
     }
   }
   return y;

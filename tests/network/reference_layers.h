@@ -25,6 +25,16 @@ Tensor RefClip(const Tensor& x, float min, float max);
 // kIncludePadding = the full kernel (kernel_h * kernel_w), kCaffe = the window clipped to
 // [-pad, H + pad_bottom) (Caffe's pool_size), the sum always over the window clipped to the input.
 Tensor RefPooling(const Tensor& x, const PoolingParams& p);
+// One output position of a pooling layer: its input window clipped to the input, rows [h0, h1)
+// x cols [w0, w1), and the divisor of average pooling.
+struct RefPoolWindow {
+  int64_t h0, h1, w0, w1;
+  double divisor;
+};
+// The windows of every output position in row-major order for an h x w input; oh, ow: the
+// output size.
+std::vector<RefPoolWindow> RefPoolWindows(int64_t h, int64_t w, const PoolingParams& p, int64_t& oh,
+                                          int64_t& ow);
 // Across channels: y = x / (k + alpha / n * sum_{c-(n-1)/2 .. c-(n-1)/2+n-1} x^2)^beta.
 Tensor RefLRN(const Tensor& x, const LRNParams& p);
 // x of any rank is flattened from axis 1; weights (O, I), bias (O) or nullptr.

@@ -21,6 +21,7 @@ struct CalibrateFlags {
   CalibrateOptions options;
   std::string score = ScoreModeName(SearchOptions{}.score);
   std::string objective = ToString(SearchOptions{}.objective);
+  std::string search = ToString(SearchOptions{}.search);
   std::string aggregate = ToString(CalibrateOptions{}.aggregate);
   std::string cut = ToString(CalibrateOptions{}.cut);
   bool quiet = false;
@@ -32,6 +33,7 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.num_threads = f.model.threads;
   o.search.score = ParseScoreMode(f.score);
   o.search.objective = SearchObjectiveFromString(f.objective);
+  o.search.search = SearchModeFromString(f.search);
   o.aggregate = AggregationModeFromString(f.aggregate);
   o.cut = CutModeFromString(f.cut);
   if (!f.quiet) o.progress = PrintCalibrationProgress;
@@ -44,10 +46,12 @@ void RunCalibrate(const CalibrateFlags& f) {
                CheckpointPathFor(o.out));
     return;
   }
-  fmt::print("calibrated {} -> {} on {} sets ({}): removes {} of {} maps; wrote {}\n",
+  const std::string search =
+      o.search.search == SearchMode::kScreened ? fmt::format(", screened {}", o.search.screen) : "";
+  fmt::print("calibrated {} -> {} on {} sets ({}{}): removes {} of {} maps; wrote {}\n",
              o.search.filter_layer, o.search.extract_layer, result.record.sets.size(),
-             result.record.options.value("strategy", ""), result.record.removed_channels.size(),
-             result.record.channels, o.out);
+             result.record.options.value("strategy", ""), search,
+             result.record.removed_channels.size(), result.record.channels, o.out);
 }
 
 }  // namespace
@@ -107,6 +111,8 @@ void RegisterCalibrate(CLI::App& app) {
            {"--aggregate", "CalibrateOptions::aggregate"},
            {"--cut", "CalibrateOptions::cut"},
            {"--objective", "CalibrateOptions::search.objective"},
+           {"--search", "CalibrateOptions::search.search"},
+           {"--screen", "CalibrateOptions::search.screen"},
            {"--out", "CalibrateOptions::out"},
            {"--plots", "CalibrateOptions::plots_dir"},
            {"--filter-layer", "CalibrateOptions::search.filter_layer"},
@@ -127,6 +133,14 @@ void RegisterCalibrate(CLI::App& app) {
                 "paper's), cosine = of the L2-normalised descriptors (as matching ranks)")
       ->capture_default_str();
   BindFlag(*c, "--objective", "SearchOptions::objective");
+  c->add_option("--search", f->search,
+                "How an iteration chooses: exact = every remaining map evaluated (the paper's), "
+                "screened = a forward and a backward pass estimate every map's objective to "
+                "first order and only the --screen best are evaluated exactly")
+      ->capture_default_str();
+  BindFlag(*c, "--search", "SearchOptions::search");
+  AddBoundOption(*c, "--screen", f->options.search.screen, "SearchOptions::screen",
+                 "--search screened: maps evaluated exactly per iteration");
   AddBoundOption(*c, "--vote", f->options.vote_threshold, "CalibrationRunOptions::vote_threshold",
                  "Remove the maps selected by more than this fraction of the sets");
   c->add_option("--aggregate", f->aggregate,

@@ -33,9 +33,10 @@ const char* ToString(CutMode mode);  // "own" | "validated"
 // Error naming CalibrationRunOptions::cut for anything else.
 CutMode CutModeFromString(const std::string& text);
 
-// Adds "objective", "aggregate" and "cut" to recorded options, each only when it is not the
-// paper's default, so that the paper's runs record (and match) the options they always did.
-void RecordCalibrationModes(nlohmann::json& options, SearchObjective objective,
+// Adds "objective", "search" (with "screen"), "aggregate" and "cut" to recorded options, each
+// only when it is not the paper's default, so that the paper's runs record (and match) the
+// options they always did.
+void RecordCalibrationModes(nlohmann::json& options, const SearchOptions& search,
                             AggregationMode aggregate, CutMode cut);
 
 // What a calibration run reports while it runs.

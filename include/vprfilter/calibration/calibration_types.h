@@ -20,6 +20,10 @@ struct IterationRecord {
   double positive_distance = 0;  // ||v(q) - v(r)|| under R_{k+1}
   double negative_distance = 0;  // mean_k ||v(r) - v(n_k)|| under R_{k+1}
   double best_single = 0;        // max_j s_j = max_j J(R_k + {j}) while choosing B_k
+  // Gradient-screened search only (empty otherwise): for each channel removed in this
+  // iteration, in removal order, its 0-based rank among the remaining channels by the
+  // first-order estimate of s_j (0 = the estimate's best).
+  std::vector<int64_t> screen_ranks;
 };
 
 // What the search found for one calibration set (or, for aggregate `joint`, the one search on

@@ -30,6 +30,18 @@ const char* ToString(SearchObjective objective);  // "euclidean" | "cosine"
 // Error naming SearchOptions::objective for anything else.
 SearchObjective SearchObjectiveFromString(const std::string& text);
 
+// How each greedy iteration chooses among the remaining channels.
+enum class SearchMode {
+  kExact,  // s_j = J(R_k + {j}) of every remaining channel j (method.md section 4; default)
+  // A forward and a backward pass from F to E give the first-order estimate of every s_j; the
+  // SearchOptions::screen best by the estimate are evaluated exactly and the iteration removes
+  // the best batch_size of those (method.md, "Gradient-screened search").
+  kScreened,
+};
+const char* ToString(SearchMode mode);  // "exact" | "screened"
+// Error naming SearchOptions::search for anything else.
+SearchMode SearchModeFromString(const std::string& text);
+
 // The greedy search of method.md section 4 for one calibration set.
 struct SearchOptions {
   std::string filter_layer;   // F (required)
@@ -39,6 +51,10 @@ struct SearchOptions {
   ScoreMode score = ScoreMode::kTrue;
   int64_t candidates_per_pass = 32;  // candidates stacked along the batch in one forward pass
   SearchObjective objective = SearchObjective::kEuclidean;  // d of J
+  SearchMode search = SearchMode::kExact;
+  // kScreened: candidates evaluated exactly per iteration (all of them when fewer remain; at
+  // least batch_size).
+  int64_t screen = 24;
 };
 
 // Called after every iteration with (iterations done, iterations in all).
@@ -93,6 +109,7 @@ class FilterSearch {
 
   // One greedy search on the sum of the sets' objectives (images[i]: set i's images, as for
   // Run), with the same batch size, cap and score rule. Keeps every set's activations of F.
+  // Exact search only (SearchOptions::search kScreened is an error).
   JointSearchResult RunJoint(const std::vector<Tensor>& images,
                              const std::vector<CalibrationSet>& sets,
                              const JointSearchHooks& hooks = {});

@@ -27,4 +27,11 @@ Tensor ComputeDescriptors(const Tensor& layer_output);
 // N * DescriptorLength(layer_output.shape()) floats). Avoids an allocation per batch.
 void ComputeDescriptorsInto(const Tensor& layer_output, float* out);
 
+// The gradient with respect to `layer_output` of a function of its descriptors, from the
+// function's gradient with respect to the descriptors (N x D): each region's maximum passes its
+// gradient to its position (the region's first maximum in row-major order when several are
+// equal); a fully connected output takes the descriptor gradient as it is. The gradient-screened
+// calibration search uses it to start the backward pass at the extraction layer.
+Tensor DescriptorGradient(const Tensor& layer_output, const Tensor& descriptor_gradient);
+
 }  // namespace vprfilter

@@ -62,7 +62,8 @@ struct CalibrateOptions {
 };
 
 // The options recorded in the filter file under "options", keyed as the CLI's flags are;
-// "objective", "aggregate" and "cut" only when they are not the defaults (RecordCalibrationModes).
+// "objective", "search", "aggregate" and "cut" only when they are not the defaults
+// (RecordCalibrationModes).
 nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& options,
                                         const std::string& preprocessing);
 

@@ -1,0 +1,121 @@
+#include "gradient_screen.h"
+
+#include <cmath>
+
+#include "candidate_evaluators.h"
+#include "subnetwork.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/descriptors/descriptor.h"
+
+namespace vprfilter::internal {
+namespace {
+
+// Adds weight * d(a, b)'s gradient with respect to a to ga and with respect to b to gb, and
+// returns d(a, b) (the distances of TripletObjective, here in double).
+double AddDistanceGradient(SearchObjective kind, const float* a, const float* b, int64_t length,
+                           double weight, double* ga, double* gb) {
+  if (kind == SearchObjective::kEuclidean) {
+    double sum = 0;
+    for (int64_t i = 0; i < length; ++i) {
+      const double diff = static_cast<double>(a[i]) - b[i];
+      sum += diff * diff;
+    }
+    const double d = std::sqrt(sum);
+    if (d == 0) return 0;  // d's subgradient 0 at a = b
+    for (int64_t i = 0; i < length; ++i) {
+      const double g = weight * (static_cast<double>(a[i]) - b[i]) / d;
+      ga[i] += g;
+      gb[i] -= g;
+    }
+    return d;
+  }
+  double aa = 0, bb = 0, ab = 0;
+  for (int64_t i = 0; i < length; ++i) {
+    aa += static_cast<double>(a[i]) * a[i];
+    bb += static_cast<double>(b[i]) * b[i];
+    ab += static_cast<double>(a[i]) * b[i];
+  }
+  const double d = CosineTripletDistance(aa, bb, ab);
+  // A zero descriptor is at sqrt(2) from everything whatever the other is: no gradient.
+  if (d == 0 || aa == 0 || bb == 0) return d;
+  // d = sqrt(2 - 2 cos): dd/da = -(1/d) (b / (|a||b|) - cos a / |a|^2), and symmetrically.
+  const double norms = std::sqrt(aa * bb), cosine = ab / norms;
+  for (int64_t i = 0; i < length; ++i) {
+    ga[i] -= weight / d * (b[i] / norms - cosine * a[i] / aa);
+    gb[i] -= weight / d * (a[i] / norms - cosine * b[i] / bb);
+  }
+  return d;
+}
+
+}  // namespace
+
+ObjectiveTerms TripletObjectiveGradient(SearchObjective kind, const float* descriptors,
+                                        int64_t rows, int64_t length, float* gradient) {
+  std::vector<double> g(static_cast<size_t>(rows * length), 0.0);
+  auto row = [&](int64_t r) { return descriptors + r * length; };
+  auto grad = [&](int64_t r) { return g.data() + r * length; };
+  const double negatives = static_cast<double>(rows - 2);
+  ObjectiveTerms t;
+  // J = mean_k d(r, n_k) - d(q, r); rows: 0 = q, 1 = r, 2.. = n_k.
+  t.positive = AddDistanceGradient(kind, row(0), row(1), length, -1.0, grad(0), grad(1));
+  for (int64_t n = 2; n < rows; ++n) {
+    t.negative +=
+        AddDistanceGradient(kind, row(1), row(n), length, 1.0 / negatives, grad(1), grad(n));
+  }
+  t.negative /= negatives;
+  t.objective = t.negative - t.positive;
+  for (size_t i = 0; i < g.size(); ++i) gradient[i] = static_cast<float>(g[i]);
+  return t;
+}
+
+GradientScreen::GradientScreen(const NetworkDef& def, const std::string& filter_layer,
+                               const std::string& extract_layer, const Shape& filter_shape,
+                               SearchObjective objective, int num_threads)
+    : extract_layer_(extract_layer), filter_shape_(filter_shape), objective_(objective) {
+  if (filter_shape.size() != 4) {
+    throw Error("SearchOptions::search 'screened' needs a filter layer with 4-D output; '" +
+                filter_layer + "' is " + ShapeToString(filter_shape));
+  }
+  if (filter_layer != extract_layer) {
+    tail_ =
+        std::make_unique<InputGradient>(Subnetwork(def, filter_layer, filter_shape, extract_layer),
+                                        extract_layer, filter_shape[0], num_threads);
+  }
+}
+
+void GradientScreen::StartSet(const Tensor& filter_activations) {
+  if (filter_activations.shape() != filter_shape_) {
+    throw Error("the gradient screen was built for activations " + ShapeToString(filter_shape_) +
+                ", got " + ShapeToString(filter_activations.shape()));
+  }
+  activations_ = filter_activations;
+}
+
+std::vector<double> GradientScreen::Estimate(const std::vector<int64_t>& removed) {
+  Tensor x(filter_shape_);
+  CopyWithZeroedChannels(activations_, removed, -1, x.data());
+  const Tensor y = tail_ ? tail_->Forward(x) : x;
+  const Tensor descriptors = ComputeDescriptors(y);
+  Tensor descriptor_gradient(descriptors.shape());
+  const ObjectiveTerms terms =
+      TripletObjectiveGradient(objective_, descriptors.data(), descriptors.dim(0),
+                               descriptors.dim(1), descriptor_gradient.data());
+  const Tensor y_gradient = DescriptorGradient(y, descriptor_gradient);
+  const Tensor x_gradient = tail_ ? tail_->Backward(y_gradient) : y_gradient;
+  // dJ/dm_c = sum over images and positions of X_c * dJ/dX_c.
+  const int64_t images = filter_shape_[0], channels = filter_shape_[1];
+  const int64_t positions = filter_shape_[2] * filter_shape_[3];
+  std::vector<double> estimates(channels, terms.objective);
+  for (int64_t c = 0; c < channels; ++c) {
+    double sum = 0;
+    for (int64_t n = 0; n < images; ++n) {
+      const float* a = x.data() + (n * channels + c) * positions;
+      const float* g = x_gradient.data() + (n * channels + c) * positions;
+      for (int64_t i = 0; i < positions; ++i) sum += static_cast<double>(a[i]) * g[i];
+    }
+    estimates[c] -= sum;
+  }
+  return estimates;
+}
+
+}  // namespace vprfilter::internal

@@ -1,0 +1,202 @@
+// The gradient-screened search: the objective's gradient against finite differences, the screen's
+// per-channel estimates against the naive reference layers' gradients, the search with every
+// channel screened against the exact search, determinism and errors.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "calibration/gradient_screen.h"
+#include "calibration/greedy_search.h"
+#include "calibration/subnetwork.h"
+#include "reference_gradients.h"
+#include "reference_layers.h"
+#include "search_test_networks.h"
+#include "test_support.h"
+#include "vprfilter/calibration/filter_search.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/descriptors/descriptor.h"
+
+namespace vprfilter {
+namespace {
+
+using testing::ExpectSameSearch;
+using ::testing::HasSubstr;
+using testing::kFire;
+using testing::kWithLrn;
+using testing::RandomImages;
+using testing::SmallNetwork;
+
+TEST(TripletObjectiveGradient, MatchesFiniteDifferencesAndTheObjective) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<float> uniform(0.0f, 2.0f);
+  const int64_t rows = 7, length = 10;
+  for (SearchObjective kind : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+    std::vector<float> d(rows * length);
+    for (float& v : d) v = uniform(rng);
+    std::vector<float> g(d.size());
+    const auto terms = internal::TripletObjectiveGradient(kind, d.data(), rows, length, g.data());
+    const auto expected = internal::TripletObjective(kind, d.data(), rows, length);
+    EXPECT_NEAR(terms.objective, expected.objective, 1e-9);
+    EXPECT_NEAR(terms.positive, expected.positive, 1e-9);
+    EXPECT_NEAR(terms.negative, expected.negative, 1e-9);
+    double error = 0, norm = 0;
+    for (size_t i = 0; i < d.size(); ++i) {
+      const float x = d[i], step = 1e-2f;
+      d[i] = x + step;
+      const double up = internal::TripletObjective(kind, d.data(), rows, length).objective;
+      d[i] = x - step;
+      const double down = internal::TripletObjective(kind, d.data(), rows, length).objective;
+      d[i] = x;
+      const double fd = (up - down) / (static_cast<double>(x + step) - (x - step));
+      error += (g[i] - fd) * (g[i] - fd);
+      norm += fd * fd;
+    }
+    EXPECT_LE(std::sqrt(error / norm), 1e-3) << ToString(kind);
+  }
+}
+
+// dJ/dm_c = sum over images and positions of X_c dJ/dX_c, with dJ/dX from the naive reference
+// layers: their forward pass from F to E, the descriptors' and the objective's gradients, and
+// the naive backward pass (no oneDNN involved).
+std::vector<double> NaiveMaskGradient(const Network& network, const std::string& filter,
+                                      const std::string& extract, const Tensor& activations,
+                                      SearchObjective kind) {
+  const NetworkDef tail = internal::Subnetwork(network.def(), filter, activations.shape(), extract);
+  const Tensor y =
+      filter == extract ? activations : testing::RunReference(tail, activations).at(extract);
+  const Tensor d = ComputeDescriptors(y);
+  Tensor d_gradient(d.shape());
+  internal::TripletObjectiveGradient(kind, d.data(), d.dim(0), d.dim(1), d_gradient.data());
+  const Tensor y_gradient = DescriptorGradient(y, d_gradient);
+  const Tensor x_gradient =
+      filter == extract ? y_gradient
+                        : testing::RunReferenceGradient(tail, activations, extract, y_gradient);
+  const int64_t channels = activations.dim(1), positions = activations.dim(2) * activations.dim(3);
+  std::vector<double> gradient(channels, 0.0);
+  for (int64_t i = 0; i < activations.size(); ++i) {
+    gradient[(i / positions) % channels] +=
+        static_cast<double>(activations.data()[i]) * x_gradient.data()[i];
+  }
+  return gradient;
+}
+
+struct ScreenCase {
+  const char* body;
+  std::string filter, extract;
+};
+
+TEST(GradientScreen, EstimatesAreTheFirstOrderTermsOfANaiveReference) {
+  const std::vector<ScreenCase> cases = {
+      {kWithLrn, "relu1", "relu3"},  // pool -> LRN -> conv -> ReLU -> grouped conv -> ReLU
+      {kFire, "relu1", "relu4"},     // strided grouped conv, fire-like concat, conv
+      {kWithLrn, "relu2", "relu2"},  // F = E: no layers between
+  };
+  for (const ScreenCase& c : cases) {
+    for (SearchObjective kind : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+      testing::TempDir tmp;
+      Network network = SmallNetwork(tmp, c.body, 3);
+      const Tensor images = RandomImages(7, 35, 8);
+      const Tensor activations = network.Forward(images, {c.filter})[0];
+      internal::GradientScreen screen(network.def(), c.filter, c.extract, activations.shape(), kind,
+                                      0);
+      screen.StartSet(activations);
+      const std::vector<double> estimates = screen.Estimate({});
+      const Tensor d = ComputeDescriptors(network.Forward(images, {c.extract})[0]);
+      const double j = internal::TripletObjective(kind, d.data(), d.dim(0), d.dim(1)).objective;
+      const std::vector<double> naive =
+          NaiveMaskGradient(network, c.filter, c.extract, activations, kind);
+      ASSERT_EQ(estimates.size(), naive.size());
+      double error = 0, norm = 0;
+      for (size_t i = 0; i < naive.size(); ++i) {
+        const double ours = j - estimates[i];  // estimate = J - dJ/dm_i
+        error += (ours - naive[i]) * (ours - naive[i]);
+        norm += naive[i] * naive[i];
+      }
+      const std::string what = c.filter + " -> " + c.extract + " " + ToString(kind);
+      EXPECT_GT(norm, 0) << what;
+      EXPECT_LE(std::sqrt(error / norm), 1e-4) << what;
+    }
+  }
+}
+
+SearchOptions Screened(const std::string& filter, const std::string& extract, int64_t screen) {
+  SearchOptions options;
+  options.filter_layer = filter;
+  options.extract_layer = extract;
+  options.batch_size = 2;
+  options.cap = 0.5;
+  options.candidates_per_pass = 5;
+  options.search = SearchMode::kScreened;
+  options.screen = screen;
+  return options;
+}
+
+TEST(ScreenedSearch, ScreeningEveryChannelIsTheExactSearch) {
+  for (const ScreenCase& c : std::vector<ScreenCase>{
+           {kWithLrn, "relu1", "relu3"}, {kFire, "relu1", "relu4"}, {kWithLrn, "relu2", "relu2"}}) {
+    testing::TempDir tmp;
+    Network network = SmallNetwork(tmp, c.body, 5);
+    const Tensor images = RandomImages(7, 35, 9);
+    const int64_t channels = network.OutputShape(c.filter)[1];
+    const SearchOptions options = Screened(c.filter, c.extract, channels);
+    const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
+    FilterSearch search(network, options);
+    const SetResult screened = search.Run(images, set);
+    ExpectSameSearch(screened, NaiveFilterSearch(network, options, images, set));
+    for (const IterationRecord& r : screened.curve) {
+      ASSERT_EQ(r.screen_ranks.size(), 2u) << c.filter;
+      for (int64_t rank : r.screen_ranks) {
+        EXPECT_GE(rank, 0);
+        EXPECT_LT(rank, channels);
+      }
+    }
+  }
+}
+
+TEST(ScreenedSearch, FewCandidatesAreDeterministicAndRankedWithinTheScreen) {
+  testing::TempDir tmp;
+  Network network = SmallNetwork(tmp, kWithLrn, 5, NetworkOptions{2});
+  const Tensor images = RandomImages(7, 35, 9);
+  const SearchOptions options = Screened("relu1", "relu3", 4);
+  const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
+  FilterSearch search(network, options);
+  const SetResult a = search.Run(images, set);
+  const SetResult b = FilterSearch(network, options).Run(images, set);
+  EXPECT_EQ(a.removal_order, b.removal_order);
+  EXPECT_EQ(a.selected_channels, b.selected_channels);
+  ASSERT_EQ(a.curve.size(), b.curve.size());
+  for (size_t k = 0; k < a.curve.size(); ++k) {
+    EXPECT_EQ(a.curve[k].objective, b.curve[k].objective);
+    EXPECT_EQ(a.curve[k].screen_ranks, b.curve[k].screen_ranks);
+    for (int64_t rank : a.curve[k].screen_ranks) EXPECT_LT(rank, 4);
+  }
+  // Every iteration records the exact J of its selection, as the naive evaluation gives it.
+  const std::vector<double> naive = NaiveValidationCurve(network, options, a, {images});
+  for (size_t k = 0; k < a.curve.size(); ++k) {
+    EXPECT_NEAR(a.curve[k].objective, naive[k], 1e-4 * std::max(1.0, std::abs(naive[k])));
+  }
+}
+
+TEST(ScreenedSearch, BadOptionsAreErrorsNamingTheField) {
+  testing::TempDir tmp;
+  Network network = SmallNetwork(tmp, kWithLrn, 5);
+  EXPECT_EQ(testing::ErrorMessageOf([&] { FilterSearch(network, Screened("relu1", "relu3", 1)); }),
+            "SearchOptions::screen must be at least SearchOptions::batch_size 2, got 1");
+  EXPECT_EQ(testing::ErrorMessageOf([] { SearchModeFromString("taylor"); }),
+            "SearchOptions::search 'taylor': expected 'exact' or 'screened'");
+  EXPECT_EQ(SearchModeFromString(ToString(SearchMode::kScreened)), SearchMode::kScreened);
+  FilterSearch search(network, Screened("relu1", "relu3", 8));
+  const Tensor images = RandomImages(7, 35, 9);
+  EXPECT_THAT(testing::ErrorMessageOf([&] {
+                search.RunJoint({images}, {CalibrationSet{0, 1, {2, 3, 4, 5, 6}}});
+              }),
+              HasSubstr("not available for the joint search"));
+}
+
+}  // namespace
+}  // namespace vprfilter
