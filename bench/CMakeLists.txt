@@ -45,3 +45,6 @@ add_dependencies(mpi_calibration_bench vprfilter_cli)
 
 # Our forward pass on an ONNX model, against ONNX Runtime's in bench/ort_compare.sh.
 vprfilter_add_bench(onnx_forward_bench vprfilter)
+
+# HybridNet ships without weights: bench/screened_agreement.sh writes random ones with this.
+vprfilter_add_bench(random_caffemodel vprfilter)

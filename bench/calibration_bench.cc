@@ -1,14 +1,19 @@
 // One calibration set with the fast exact search against the naive OpenCV dnn approach (the tail
 // of the network per candidate, 7 images a batch), measured in the same run, and the hot loop's
-// GFLOP/s against "peak": bare oneDNN fp32 convolutions with the same shapes and batch.
+// GFLOP/s against "peak": bare oneDNN fp32 convolutions with the same shapes and batch. Then the
+// gradient-screened search for each M of --screen beside the exact one: seconds, speed-up,
+// agreement (iterations removing exactly the exact search's maps, Jaccard index of the
+// selections), and, along the exact search's own path, the estimate's rank of its winners
+// (the M an iteration would have needed to find them).
 //
 //   calibration_bench [--model hybridnet|squeezenet] [--naive-samples 40] [--cap 0.5]
-//                     [--candidates 32]
+//                     [--candidates 32] [--screen 8,16,24,32] [--ranks 1]
 //
 // HybridNet: architecture prototxt with random weights, relu2 -> relu5, 227x227, batch size 4,
 // cap 0.5. SqueezeNet: fire3/concat -> fire9/concat. Images: Gardens Point from $VPRFILTER_SHARED.
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <omp.h>
 #include <sys/resource.h>
 
@@ -16,6 +21,8 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <sstream>
 
 #include <dnnl.hpp>
 #include <opencv2/dnn.hpp>
@@ -53,7 +60,69 @@ std::string TailPrototxt(const std::string& prototxt, const NetworkDef& def,
       input[0], input[1], input[2], input[3], tail);
 }
 
-void Run(const std::string& which, int naive_samples, double cap, int64_t per_pass) {
+double Jaccard(const std::vector<int64_t>& a, const std::vector<int64_t>& b) {
+  std::vector<int64_t> x = a, y = b, both, either;
+  std::sort(x.begin(), x.end());
+  std::sort(y.begin(), y.end());
+  std::set_intersection(x.begin(), x.end(), y.begin(), y.end(), std::back_inserter(both));
+  std::set_union(x.begin(), x.end(), y.begin(), y.end(), std::back_inserter(either));
+  return either.empty() ? 1.0 : static_cast<double>(both.size()) / either.size();
+}
+
+// The screened search beside the exact `exact` (timed `exact_seconds`) for every M.
+void CompareScreened(Network& network, const SearchOptions& exact_options, const Tensor& images,
+                     const CalibrationSet& set, const SetResult& exact, double exact_seconds,
+                     const std::vector<int64_t>& screens, bool ranks) {
+  const int64_t channels = network.OutputShape(exact_options.filter_layer)[1];
+  SearchOptions options = exact_options;
+  options.search = SearchMode::kScreened;
+  if (ranks) {
+    // Screening every map is the exact search, recording where the estimate ranked its winners.
+    options.screen = channels;
+    const SetResult path = FilterSearch(network, options).Run(images, set);
+    std::vector<int64_t> needed;
+    for (const IterationRecord& r : path.curve) {
+      needed.push_back(1 + *std::max_element(r.screen_ranks.begin(), r.screen_ranks.end()));
+    }
+    std::vector<int64_t> sorted = needed;
+    std::sort(sorted.begin(), sorted.end());
+    fmt::print(
+        "exact path: the estimate ranks the exact winners within the top M of the remaining maps "
+        "with M = {} (median over iterations), {} (90th percentile), {} (max); per iteration: "
+        "{}\n",
+        sorted[sorted.size() / 2], sorted[(sorted.size() * 9) / 10], sorted.back(),
+        fmt::join(needed, " "));
+  }
+  fmt::print("{:>8} {:>10} {:>9} {:>14} {:>8} {:>10} {:>10}\n", "screen M", "s per set", "speed-up",
+             "same removals", "Jaccard", "best J", "exact J");
+  for (int64_t m : screens) {
+    options.screen = m;
+    FilterSearch search(network, options);
+    const auto t = Clock::now();
+    const SetResult screened = search.Run(images, set);
+    const double seconds = Seconds(t);
+    // Iterations whose removed maps equal the exact search's in the same iteration.
+    int64_t same = 0;
+    const int64_t b = options.batch_size;
+    for (size_t k = 0; k < exact.curve.size(); ++k) {
+      std::vector<int64_t> x(exact.removal_order.begin() + k * b,
+                             exact.removal_order.begin() + (k + 1) * b);
+      std::vector<int64_t> y(screened.removal_order.begin() + k * b,
+                             screened.removal_order.begin() + (k + 1) * b);
+      std::sort(x.begin(), x.end());
+      std::sort(y.begin(), y.end());
+      same += x == y;
+    }
+    fmt::print("{:>8} {:>10.2f} {:>8.1f}x {:>8}/{:<5} {:>8.3f} {:>10.4f} {:>10.4f}\n", m, seconds,
+               exact_seconds / seconds, same, exact.curve.size(),
+               Jaccard(screened.selected_channels, exact.selected_channels),
+               screened.curve[screened.best_iteration].objective,
+               exact.curve[exact.best_iteration].objective);
+  }
+}
+
+void Run(const std::string& which, int naive_samples, double cap, int64_t per_pass,
+         const std::vector<int64_t>& screens, bool ranks) {
   const auto shared = SharedDataDir();
   const auto models = shared / "models";
   const auto gp = shared / "data/GardensPointWalking";
@@ -181,6 +250,9 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
   fmt::print("selected {} maps (best iteration {}), J {:.4f} -> {:.4f}; peak memory {:.2f} GiB\n",
              result.selected_channels.size(), result.best_iteration, result.objective_unfiltered,
              result.curve[result.best_iteration].objective, usage.ru_maxrss / (1024.0 * 1024.0));
+  if (!screens.empty() || ranks) {
+    CompareScreened(network, options, images, set, result, fast, screens, ranks);
+  }
 }
 
 }  // namespace
@@ -191,6 +263,8 @@ int main(int argc, char** argv) {
   int samples = 40;
   double cap = 0.5;
   int64_t per_pass = 32;
+  std::vector<int64_t> screens = {8, 16, 24, 32};
+  bool ranks = true;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
     if (flag == "--model")
@@ -201,13 +275,21 @@ int main(int argc, char** argv) {
       cap = std::stod(value);
     else if (flag == "--candidates")
       per_pass = std::stoll(value);
+    else if (flag == "--screen") {
+      screens.clear();
+      std::stringstream list(value);
+      for (std::string m; std::getline(list, m, ',');) {
+        if (!m.empty() && m != "0") screens.push_back(std::stoll(m));
+      }
+    } else if (flag == "--ranks")
+      ranks = value != "0";
     else {
       fmt::print(stderr, "unknown flag {}\n", flag);
       return 2;
     }
   }
   try {
-    vprfilter::Run(model, samples, cap, per_pass);
+    vprfilter::Run(model, samples, cap, per_pass, screens, ranks);
   } catch (const std::exception& e) {
     fmt::print(stderr, "error: {}\n", e.what());
     return 1;

@@ -73,9 +73,9 @@ def test_other_options_equal_the_cli(cli, tiny_data, tmp_path):
 
 
 @pytest.mark.parametrize("variant", [{"objective": "cosine"}, {"aggregate": "joint"},
-                                     {"cut": "validated"}])
+                                     {"cut": "validated"}, {"search": "screened", "screen": 4}])
 def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
-    extra = [arg for key, value in variant.items() for arg in ("--" + key, value)]
+    extra = [arg for key, value in variant.items() for arg in ("--" + key, str(value))]
     run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json", *extra))
     record = py_calibrate(tiny_data, **variant)
     expected = read_json(tmp_path / "cli.json")
@@ -86,6 +86,11 @@ def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
     assert without_timings(record) == without_timings(expected)
     for key, value in variant.items():
         assert record["options"][key] == value
+    if "screen" in variant:  # every iteration says where the estimate ranked its maps
+        for s in record["sets"]:
+            for it in s["curve"]:
+                assert len(it["screen_ranks"]) == record["options"]["batch_size"]
+                assert all(0 <= r < variant["screen"] for r in it["screen_ranks"])
 
 
 def test_variant_errors_name_the_fields(tiny_data):
@@ -95,6 +100,12 @@ def test_variant_errors_name_the_fields(tiny_data):
         py_calibrate(tiny_data, aggregate="sum")
     with pytest.raises(vprfilter.Error, match="CalibrateOptions::cut 'validated' cuts"):
         py_calibrate(tiny_data, aggregate="joint", cut="validated")
+    with pytest.raises(vprfilter.Error, match="SearchOptions::search 'taylor'"):
+        py_calibrate(tiny_data, search="taylor")
+    with pytest.raises(vprfilter.Error, match="SearchOptions::screen must be at least"):
+        py_calibrate(tiny_data, search="screened", screen=1)
+    with pytest.raises(vprfilter.Error, match="not available for the joint search"):
+        py_calibrate(tiny_data, search="screened", aggregate="joint")
 
 
 def test_sets_csv_and_plots(cli, tiny_data, tmp_path):

@@ -201,8 +201,8 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
   }
   if (impl_->options.search == SearchMode::kScreened) {
     throw Error(
-        "SearchOptions::search 'screened' is not available for the joint search (aggregate "
-        "joint); use the exact search or aggregate 'vote'");
+        "SearchOptions::search 'screened' is not available for the joint search "
+        "(CalibrationRunOptions::aggregate 'joint')");
   }
   const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
   if (impl_->stacked) {

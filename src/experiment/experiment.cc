@@ -147,15 +147,22 @@ class ExperimentRunner {
                     {"gt_tolerance", c_.gt_tolerance},
                     {"preprocessing", model_.preprocessing.Describe()}};
     // Only when not the paper's, so that filters calibrated before the keys existed still match.
-    SearchOptions search;
-    search.objective = c_.objective;
-    RecordCalibrationModes(options, search, c_.aggregate, c_.cut);
+    RecordCalibrationModes(options, SearchFields(), c_.aggregate, c_.cut);
     // Only when set, so that filters calibrated before the key existed are still reused.
     if (c_.negative_range) {
       const IndexRange& n = *c_.negative_range;
       options["negative_range"] = fmt::format("{}:{}:{}", n.start, n.step, n.end);
     }
     return options;
+  }
+
+  // The config's search modes, as the calibrations use them.
+  SearchOptions SearchFields() const {
+    SearchOptions search;
+    search.objective = c_.objective;
+    search.search = c_.search;
+    search.screen = c_.screen;
+    return search;
   }
 
   // The filter file for F -> E from the first `sets` sets: reused when an earlier run wrote it
@@ -183,6 +190,8 @@ class ExperimentRunner {
     run.query_images = queries_;
     run.reference_images = references_;
     run.search.objective = c_.objective;
+    run.search.search = c_.search;
+    run.search.screen = c_.screen;
     run.vote_threshold = c_.vote;
     run.aggregate = c_.aggregate;
     run.cut = c_.cut;

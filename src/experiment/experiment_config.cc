@@ -102,6 +102,8 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   };
   c.objective = mode("objective", ToString(c.objective), "'euclidean' or 'cosine'",
                      SearchObjectiveFromString);
+  c.search = mode("search", ToString(c.search), "'exact' or 'screened'", SearchModeFromString);
+  c.screen = r.Get<int64_t>(calibration, "screen", "calibration.", c.screen);
   c.aggregate =
       mode("aggregate", ToString(c.aggregate), "'vote' or 'joint'", AggregationModeFromString);
   c.cut = mode("cut", ToString(c.cut), "'own' or 'validated'", CutModeFromString);

@@ -99,7 +99,7 @@ TEST_F(CalibrateCommand, WritesTheFilterFile) {
   EXPECT_TRUE(doc["model"]["files"][1]["sha256"].is_string());
   EXPECT_EQ(doc["options"]["strategy"], "incremental");
   // The paper's modes are not recorded, so filters of earlier runs still match.
-  for (const char* key : {"objective", "aggregate", "cut"}) {
+  for (const char* key : {"objective", "search", "screen", "aggregate", "cut"}) {
     EXPECT_FALSE(doc["options"].contains(key)) << key;
   }
   EXPECT_FALSE(doc.contains("joint"));
@@ -176,6 +176,31 @@ TEST_F(CalibrateCommand, CosineObjective) {
   }
   EXPECT_NE(Curve(doc["sets"][0], "objective"),
             Curve(ReadJsonObject(euclidean, "filter")["sets"][0], "objective"));
+}
+
+TEST_F(CalibrateCommand, ScreenedSearch) {
+  const std::string exact = (tmp_ / "exact.json").string();
+  const std::string all = (tmp_ / "all.json").string();
+  const std::string few = (tmp_ / "few.json").string();
+  ASSERT_EQ(Run(Calibrate(exact)).exit_code, 0);
+  // Screening all 16 maps is the exact search; 4 of them is another search, recorded as such.
+  const auto r = Run(Calibrate(all, "--search screened --screen 16"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_THAT(r.output, HasSubstr("(incremental, screened 16)"));
+  ASSERT_EQ(Run(Calibrate(few, "--search screened --screen 4")).exit_code, 0);
+  const json e = ReadJsonObject(exact, "filter"), a = ReadJsonObject(all, "filter");
+  const json f = ReadJsonObject(few, "filter");
+  EXPECT_EQ(a["options"]["search"], "screened");
+  EXPECT_EQ(a["options"]["screen"], 16);
+  EXPECT_EQ(f["options"]["screen"], 4);
+  EXPECT_EQ(a["removed_channels"], e["removed_channels"]);
+  for (size_t i = 0; i < e["sets"].size(); ++i) {
+    EXPECT_EQ(a["sets"][i]["selected_channels"], e["sets"][i]["selected_channels"]);
+    for (const json& it : f["sets"][i]["curve"]) {
+      for (const json& rank : it["screen_ranks"]) EXPECT_LT(rank.get<int64_t>(), 4);
+    }
+    EXPECT_FALSE(e["sets"][i]["curve"][0].contains("screen_ranks"));
+  }
 }
 
 TEST_F(CalibrateCommand, JointAggregation) {
@@ -304,6 +329,11 @@ TEST_F(CalibrateCommand, ErrorsNameTheFlags) {
            {args + " --objective cos", "--objective 'cos': expected 'euclidean' or 'cosine'"},
            {args + " --aggregate sum", "--aggregate 'sum': expected 'vote' or 'joint'"},
            {args + " --cut loo", "--cut 'loo': expected 'own' or 'validated'"},
+           {args + " --search taylor", "--search 'taylor': expected 'exact' or 'screened'"},
+           {args + " --search screened --screen 1",
+            "--screen must be at least --batch-size 2, got 1"},
+           {args + " --search screened --aggregate joint",
+            "--search 'screened' is not available for the joint search (--aggregate 'joint')"},
            {args + " --cut validated --aggregate joint",
             "--cut 'validated' cuts the per-set searches of --aggregate 'vote'"},
            {with("--calib 1:3:10", "--calib 1:3:1") + " --cut validated",

@@ -54,7 +54,7 @@ struct SearchOptions {
   SearchMode search = SearchMode::kExact;
   // kScreened: candidates evaluated exactly per iteration (all of them when fewer remain; at
   // least batch_size).
-  int64_t screen = 24;
+  int64_t screen = 16;
 };
 
 // Called after every iteration with (iterations done, iterations in all).

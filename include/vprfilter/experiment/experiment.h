@@ -67,6 +67,9 @@ struct ExperimentConfig {
   // "calibration.objective" / "aggregate" / "cut": the variants of docs/calibration.md (defaults:
   // the paper's). calibration_counts needs aggregate vote and cut own.
   SearchObjective objective = SearchOptions{}.objective;
+  // "calibration.search" / "screen": the gradient-screened search and its M (default: exact).
+  SearchMode search = SearchOptions{}.search;
+  int64_t screen = SearchOptions{}.screen;
   AggregationMode aggregate = CalibrationRunOptions{}.aggregate;
   CutMode cut = CalibrationRunOptions{}.cut;
   std::vector<std::string> extraction_layers;  // "extraction_layers"
