@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -69,6 +70,34 @@ void RunCase(Case& c, const std::vector<std::string>& images, int batch, int rep
     DescribeImages(network, c.preprocessing, images, options);
     ours_path = std::min(ours_path, Seconds(t));
   }
+  // Ours, whole path with JPEG decoding at reduced size (PreprocessOptions::fast_decode), and how
+  // much its descriptors differ from the full decode's.
+  PreprocessOptions fast_preprocessing = c.preprocessing;
+  fast_preprocessing.fast_decode = true;
+  const Tensor full_descriptors = DescribeImages(network, c.preprocessing, images, options);
+  Tensor fast_descriptors = DescribeImages(network, fast_preprocessing, images, options);
+  double ours_fast = 1e30;
+  for (int r = 0; r < repeats; ++r) {
+    const auto t = Clock::now();
+    fast_descriptors = DescribeImages(network, fast_preprocessing, images, options);
+    ours_fast = std::min(ours_fast, Seconds(t));
+  }
+  double relative = 0, cosine = 0;
+  const int64_t length = full_descriptors.dim(1);
+  for (int64_t i = 0; i < n; ++i) {
+    const float* a = full_descriptors.data() + i * length;
+    const float* b = fast_descriptors.data() + i * length;
+    double diff = 0, aa = 0, bb = 0, ab = 0;
+    for (int64_t k = 0; k < length; ++k) {
+      diff += (double(a[k]) - b[k]) * (double(a[k]) - b[k]);
+      aa += double(a[k]) * a[k];
+      bb += double(b[k]) * b[k];
+      ab += double(a[k]) * b[k];
+    }
+    relative += std::sqrt(diff / aa) / n;
+    cosine += ab / std::sqrt(aa * bb) / n;
+  }
+
   // Ours and OpenCV, forward only, on preloaded batches.
   std::vector<Tensor> batches;
   for (int64_t s = 0; s < n; s += batch) {
@@ -124,6 +153,8 @@ void RunCase(Case& c, const std::vector<std::string>& images, int batch, int rep
   fmt::print("{:<34} {:>10} {:>10}\n", "", "img/s", "ratio");
   fmt::print("{:<34} {:>10.1f} {:>10.2f}\n", "vprfilter describe (whole path)", n / ours_path,
              cv_path / ours_path);
+  fmt::print("{:<34} {:>10.1f} {:>10.2f}\n", "vprfilter describe, --fast-decode", n / ours_fast,
+             cv_path / ours_fast);
   fmt::print("{:<34} {:>10.1f} {:>10}\n", "OpenCV dnn (whole path)", n / cv_path, "1.00");
   fmt::print("{:<34} {:>10.1f} {:>10.2f}\n", "vprfilter forward only", n / ours_forward,
              cv_forward / ours_forward);
@@ -132,6 +163,10 @@ void RunCase(Case& c, const std::vector<std::string>& images, int batch, int rep
       "forward: {:.2f} GFLOP/image over {} convolutions, {:.1f} GFLOP/s; "
       "peak (bare oneDNN convs, batch {}): {:.1f} GFLOP/s; fraction of peak {:.0f} %\n",
       flops_per_image / 1e9, convs.size(), ours_gflops, batch, peak, 100 * ours_gflops / peak);
+  fmt::print(
+      "whole path at {:.0f} % of the forward-only rate ({:.0f} % with --fast-decode); "
+      "--fast-decode descriptors: mean relative L2 difference {:.4f}, mean cosine {:.5f}\n",
+      100 * ours_forward / ours_path, 100 * ours_forward / ours_fast, relative, cosine);
 }
 
 }  // namespace

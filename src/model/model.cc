@@ -31,6 +31,7 @@ void ApplyOverrides(const ModelSource& source, PreprocessOptions& p) {
   if (source.std) p.std = *source.std;
   if (source.resize) p.resize = *source.resize;
   if (source.crop) p.crop = *source.crop;
+  if (source.fast_decode) p.fast_decode = *source.fast_decode;
 }
 
 }  // namespace

@@ -1,1 +1,1 @@
-target_sources(vprfilter PRIVATE image_folder.cc preprocessing.cc)
+target_sources(vprfilter PRIVATE fast_decode.cc image_folder.cc preprocessing.cc)

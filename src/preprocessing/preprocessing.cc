@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "fast_decode.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/importers/caffe_importer.h"
@@ -123,7 +124,8 @@ std::string PreprocessOptions::Describe() const {
   return std::to_string(width) + "x" + std::to_string(height) + " crop=" + CropText(crop) +
          " resize=" + ResizeMethodName(resize) +
          " order=" + (channel_order == ChannelOrder::kBGR ? "BGR" : "RGB") +
-         " mean=" + FloatList(mean) + " scale=" + FloatText(scale) + " std=" + FloatList(this->std);
+         " mean=" + FloatList(mean) + " scale=" + FloatText(scale) +
+         " std=" + FloatList(this->std) + (fast_decode ? " fast_decode" : "");
 }
 
 cv::Mat ReadImage(const std::string& path) {
@@ -213,8 +215,15 @@ Tensor LoadBatch(const std::vector<std::string>& paths, const PreprocessOptions&
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t i = 0; i < n; ++i) {
     try {
-      const cv::Mat image = ReadImage(paths[i]);
-      PreprocessImage(image, options, batch.data() + i * per_image);
+      Crop crop;
+      const cv::Mat image = internal::ReadImageForInput(paths[i], options, crop);
+      if (crop == options.crop) {
+        PreprocessImage(image, options, batch.data() + i * per_image);
+      } else {  // decoded at reduced size: the crop in its pixels
+        PreprocessOptions reduced = options;
+        reduced.crop = crop;
+        PreprocessImage(image, reduced, batch.data() + i * per_image);
+      }
     } catch (const std::exception& e) {
       failed[i] = 1;
       errors[i] = e.what();

@@ -1,2 +1,3 @@
 vprfilter_add_test(preprocessing/image_folder_test)
 vprfilter_add_test(preprocessing/preprocessing_test)
+vprfilter_add_test(preprocessing/fast_decode_test)

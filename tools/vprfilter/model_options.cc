@@ -58,6 +58,9 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
   command.add_option("--resize", flags.resize,
                      "lanczos (default, as in the paper) | linear | area");
   command.add_option("--crop", flags.crop, "Pixels cropped from the original: T,B,L,R");
+  command.add_flag("--fast-decode", flags.fast_decode,
+                   "Decode JPEG files at 1/2, 1/4 or 1/8 size (DCT scaling) when still at least "
+                   "the network input: faster, slightly different pixels");
   command.add_option("--threads", flags.threads,
                      "Threads for the forward pass (default: all cores)");
 }
@@ -165,6 +168,7 @@ ModelSource ModelFlags::ToSource() const {
   if (!std.empty()) source.std = ParseFloats(std, "--std", 3);
   if (!resize.empty()) source.resize = ParseResizeMethod(resize);
   if (!crop.empty()) source.crop = ParseCrop(crop);
+  if (fast_decode) source.fast_decode = true;
   return source;
 }
 

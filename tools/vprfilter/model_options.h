@@ -17,7 +17,7 @@ struct ModelFlags {
   std::string model, weights, size, mean, channel_order, std, resize, crop;
   float scale = 1;
   CLI::Option* scale_option = nullptr;  // to tell a given --scale from the default
-  bool bgr = false, rgb = false;
+  bool bgr = false, rgb = false, fast_decode = false;
   int threads = 0;
 
   // Turns the flags into a ModelSource; Error naming the flag for malformed values.

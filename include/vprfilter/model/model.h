@@ -24,6 +24,7 @@ struct ModelSource {
   std::optional<std::vector<float>> std;
   std::optional<ResizeMethod> resize;
   std::optional<Crop> crop;
+  std::optional<bool> fast_decode;  // PreprocessOptions::fast_decode (default false)
 };
 
 struct Model {

@@ -21,6 +21,7 @@ enum class ChannelOrder { kBGR, kRGB };
 
 struct Crop {
   int top = 0, bottom = 0, left = 0, right = 0;  // pixels removed from each side of the original
+  bool operator==(const Crop&) const = default;
 };
 Crop ParseCrop(const std::string& text);  // "T,B,L,R"
 
@@ -37,6 +38,11 @@ struct PreprocessOptions {
   std::vector<float> mean = {0, 0, 0};  // default 0
   float scale = 1.0f;                   // default 1
   std::vector<float> std = {1, 1, 1};   // default 1
+  // JPEG files read by LoadBatch: decode at 1/2, 1/4 or 1/8 of the size by libjpeg's DCT
+  // scaling (OpenCV's IMREAD_REDUCED_COLOR_*), the largest factor that still leaves the cropped
+  // image at least width x height and divides the crop; then resize as usual. Faster, and not the
+  // same pixels as a full decode (default false; method.md section 1, "Fast decoding").
+  bool fast_decode = false;
 
   std::string Describe() const;  // one line for logs and cache keys
 };
@@ -49,7 +55,8 @@ cv::Mat ReadImage(const std::string& path);
 void PreprocessImage(const cv::Mat& bgr, const PreprocessOptions& options, float* out);
 
 // Reads and preprocesses the images into one N x 3 x H x W batch (images decoded in parallel with
-// OpenMP). Error naming the first file (in list order) that cannot be read or preprocessed.
+// OpenMP; JPEG files at reduced size with options.fast_decode). Error naming the first file (in
+// list order) that cannot be read or preprocessed.
 Tensor LoadBatch(const std::vector<std::string>& paths, const PreprocessOptions& options);
 
 // Per-channel means of a mean image, in the file's channel order (a Caffe mean image is BGR, as
