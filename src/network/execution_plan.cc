@@ -14,37 +14,6 @@ namespace {
 
 using dnnl::memory;
 
-memory::format_tag PlainTag(size_t rank) {
-  switch (rank) {
-    case 1:
-      return memory::format_tag::a;
-    case 2:
-      return memory::format_tag::ab;
-    case 3:
-      return memory::format_tag::abc;
-    case 4:
-      return memory::format_tag::abcd;
-    case 5:
-      return memory::format_tag::abcde;
-    default:
-      throw Error("tensors of rank " + std::to_string(rank) + " are not supported");
-  }
-}
-
-memory::desc PlainDesc(const Dims& dims) {
-  return memory::desc(dims, memory::data_type::f32, PlainTag(dims.size()));
-}
-
-memory::desc AnyDesc(const Dims& dims) {
-  return memory::desc(dims, memory::data_type::f32, memory::format_tag::any);
-}
-
-Dims WithBatch(const Shape& shape, int64_t batch) {
-  Dims dims(shape.begin(), shape.end());
-  dims[0] = batch;
-  return dims;
-}
-
 // A 1 x C x 1 x ... x 1 per-channel operand for a tensor of `rank`.
 memory::desc ChannelDesc(int64_t channels, size_t rank) {
   Dims dims(rank, 1);

@@ -16,26 +16,15 @@ namespace vprfilter {
 namespace {
 
 using dnnl::memory;
+using internal::AnyDesc;
 using internal::Dims;
+using internal::PlainDesc;
+using internal::WithBatch;
 
 // Every activation and gradient is kept channels-last: oneDNN's forward and backward kernels take
 // it directly, so the pass needs no reorders between layers.
 memory::desc ActivationDesc(const Dims& dims) {
   return memory::desc(dims, memory::data_type::f32, memory::format_tag::nhwc);
-}
-
-memory::desc PlainDesc(const Dims& dims) {
-  return memory::desc(dims, memory::data_type::f32, memory::format_tag::nchw);
-}
-
-memory::desc AnyDesc(const Dims& dims) {
-  return memory::desc(dims, memory::data_type::f32, memory::format_tag::any);
-}
-
-Dims WithBatch(const Shape& shape, int64_t batch) {
-  Dims dims(shape.begin(), shape.end());
-  dims[0] = batch;
-  return dims;
 }
 
 struct Op {

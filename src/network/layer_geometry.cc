@@ -2,7 +2,40 @@
 
 #include <cstring>
 
+#include "vprfilter/core/error.h"
+
 namespace vprfilter::internal {
+
+dnnl::memory::format_tag PlainTag(size_t rank) {
+  switch (rank) {
+    case 1:
+      return dnnl::memory::format_tag::a;
+    case 2:
+      return dnnl::memory::format_tag::ab;
+    case 3:
+      return dnnl::memory::format_tag::abc;
+    case 4:
+      return dnnl::memory::format_tag::abcd;
+    case 5:
+      return dnnl::memory::format_tag::abcde;
+    default:
+      throw Error("tensors of rank " + std::to_string(rank) + " are not supported");
+  }
+}
+
+dnnl::memory::desc PlainDesc(const Dims& dims) {
+  return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, PlainTag(dims.size()));
+}
+
+dnnl::memory::desc AnyDesc(const Dims& dims) {
+  return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, dnnl::memory::format_tag::any);
+}
+
+Dims WithBatch(const Shape& shape, int64_t batch) {
+  Dims dims(shape.begin(), shape.end());
+  dims[0] = batch;
+  return dims;
+}
 
 PoolingWindow PoolingGeometry(const PoolingParams& p, const Dims& in_dims, const Dims& out_dims) {
   PoolingWindow w;
