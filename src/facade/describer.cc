@@ -292,20 +292,23 @@ nlohmann::json Describer::ToJson() const {
               {"removed_channels", s.filter->removed_channels},
               {"file", s.options.filter_path}};
   }
-  return {{"model", absolute(s.options.model.model)},
-          {"weights", absolute(s.options.model.weights)},
-          {"layer", s.options.layer},
-          {"filter", filter},
-          {"preprocessing",
-           {{"width", p.width},
-            {"height", p.height},
-            {"crop", {p.crop.top, p.crop.bottom, p.crop.left, p.crop.right}},
-            {"resize", ResizeMethodName(p.resize)},
-            {"channel_order", ChannelOrderText(p.channel_order)},
-            {"mean", p.mean},
-            {"scale", p.scale},
-            {"std", p.std}}},
-          {"batch_size", s.options.batch_size}};
+  nlohmann::json doc = {{"model", absolute(s.options.model.model)},
+                        {"weights", absolute(s.options.model.weights)},
+                        {"layer", s.options.layer},
+                        {"filter", filter},
+                        {"preprocessing",
+                         {{"width", p.width},
+                          {"height", p.height},
+                          {"crop", {p.crop.top, p.crop.bottom, p.crop.left, p.crop.right}},
+                          {"resize", ResizeMethodName(p.resize)},
+                          {"channel_order", ChannelOrderText(p.channel_order)},
+                          {"mean", p.mean},
+                          {"scale", p.scale},
+                          {"std", p.std}}},
+                        {"batch_size", s.options.batch_size}};
+  // Only when set, so that the files written before the option existed read back unchanged.
+  if (p.fast_decode) doc["preprocessing"]["fast_decode"] = true;
+  return doc;
 }
 
 DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std::string& where) {
@@ -330,6 +333,7 @@ DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std
     o.model.mean = p.at("mean").get<std::vector<float>>();
     o.model.scale = p.at("scale").get<float>();
     o.model.std = p.at("std").get<std::vector<float>>();
+    if (p.contains("fast_decode")) o.model.fast_decode = p.at("fast_decode").get<bool>();
     const nlohmann::json& filter = doc.at("filter");
     if (!filter.is_null()) {
       FeatureMapFilter f;

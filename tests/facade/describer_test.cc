@@ -168,6 +168,14 @@ TEST(DescriberTest, ReopensFromItsJson) {
   const Describer second(again);
   EXPECT_EQ(first.identity().Difference(second.identity()), "");
   ExpectBitwiseEqual(first.DescribeFiles(fx.images), second.DescribeFiles(fx.images));
+  EXPECT_FALSE(first.ToJson()["preprocessing"].contains("fast_decode"));
+  // Fast decoding is part of how the descriptors were made: kept and told apart.
+  o.model.fast_decode = true;
+  const Describer fast(o);
+  ASSERT_EQ(fast.ToJson()["preprocessing"]["fast_decode"], true);
+  const Describer reopened(Describer::OptionsFromJson(fast.ToJson(), "test"));
+  EXPECT_EQ(fast.identity().Difference(reopened.identity()), "");
+  EXPECT_NE(fast.identity().Difference(first.identity()), "");
   EXPECT_NE(testing::ErrorMessageOf([] {
               Describer::OptionsFromJson(nlohmann::json::object(), "db.vpr");
             }).find("db.vpr"),
