@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -113,6 +114,17 @@ class ExecutionPlan::Builder {
 
   // --- layers -------------------------------------------------------------------------------
   int Convolution(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops);
+  // A channel-concatenation kept as its parts (value, channels) instead of copied into one
+  // tensor: what its readers compute per part.
+  struct Part {
+    int value;
+    int64_t channels;
+  };
+  // A convolution (groups 1) of the concatenation of `parts`: one convolution per part with its
+  // slice of the input channels, the later ones adding into the first's output (post-op sum);
+  // `ops` (the fused activation) after the last.
+  int SplitConvolution(const LayerDef& node, const std::vector<Part>& parts, const Dims& out_dims,
+                       const dnnl::post_ops& ops);
   int InnerProduct(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops);
   int Pooling(const LayerDef& node, int in, const Dims& out_dims);
   int Eltwise(dnnl::algorithm alg, float alpha, float beta, int in);
@@ -171,6 +183,61 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
   }
   step.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, out}};
   if (src != in) ReleaseLater(src);  // the reordered copy is read by this step only
+  return out;
+}
+
+int ExecutionPlan::Builder::SplitConvolution(const LayerDef& node, const std::vector<Part>& parts,
+                                             const Dims& out_dims, const dnnl::post_ops& ops) {
+  const auto& p = std::get<ConvolutionParams>(node.params);
+  const Tensor& w = node.blobs.at(0);  // O x I x KH x KW
+  const int64_t in_channels = w.dim(1), kernel = w.dim(2) * w.dim(3);
+  const bool has_bias = p.has_bias && node.blobs.size() > 1;
+  int out = -1;
+  memory::desc dst_md;
+  int64_t offset = 0;
+  for (size_t k = 0; k < parts.size(); ++k) {
+    const Part& part = parts[k];
+    Dims in_dims = plan_.values_[part.value].md.dims();
+    const Dims w_dims{p.out_channels, part.channels, p.kernel_h, p.kernel_w};
+    Tensor slice({p.out_channels, part.channels, p.kernel_h, p.kernel_w});
+    for (int64_t o = 0; o < p.out_channels; ++o) {
+      std::memcpy(slice.data() + o * part.channels * kernel,
+                  w.data() + (o * in_channels + offset) * kernel,
+                  static_cast<size_t>(part.channels * kernel) * sizeof(float));
+    }
+    offset += part.channels;
+    dnnl::post_ops part_ops;
+    if (k > 0) part_ops.append_sum(1.0f);
+    if (k + 1 == parts.size()) {
+      for (int i = 0; i < ops.len(); ++i) {
+        float scale = 0, alpha = 0, beta = 0;
+        dnnl::algorithm alg;
+        ops.get_params_eltwise(i, scale, alg, alpha, beta);
+        part_ops.append_eltwise(scale, alg, alpha, beta);
+      }
+    }
+    const bool bias = has_bias && k == 0;
+    const memory::desc bias_md = bias ? PlainDesc({p.out_channels}) : memory::desc();
+    dnnl::convolution_forward::desc desc(
+        dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, AnyDesc(in_dims),
+        AnyDesc(w_dims), bias_md, k == 0 ? AnyDesc(out_dims) : dst_md, {p.stride_h, p.stride_w},
+        {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
+    dnnl::convolution_forward::primitive_desc pd(desc, Attr(part_ops), plan_.engine_);
+    if (k == 0) {
+      dst_md = pd.dst_desc();
+      out = NewValue(dst_md);
+    }
+    const int src = Reordered(part.value, pd.src_desc());
+    Step& step = AddStep(dnnl::convolution_forward(pd), pd.scratchpad_desc().get_size());
+    step.args[DNNL_ARG_WEIGHTS] = WeightsMemory(plan_.engine_, stream_, slice, w_dims,
+                                                memory::format_tag::oihw, pd.weights_desc());
+    if (bias) {
+      step.args[DNNL_ARG_BIAS] = WeightsMemory(plan_.engine_, stream_, node.blobs[1],
+                                               {p.out_channels}, memory::format_tag::a, bias_md);
+    }
+    step.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, out}};
+    if (src != part.value) ReleaseLater(src);
+  }
   return out;
 }
 
@@ -445,6 +512,38 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
   const std::set<int> outputs(output_nodes.begin(), output_nodes.end());
   const std::set<int> zeroed(zeroing_nodes.begin(), zeroing_nodes.end());
 
+  // Concatenations along channels whose readers all work per part (convolutions of one group,
+  // through pooling) are never copied into one tensor: a fire module's expand convolutions feed
+  // the next squeeze convolution directly (memory-bound copies of the largest tensors saved).
+  // Not for a requested or filtered tensor, which must exist whole.
+  std::vector<int> readers_take_parts(n, -1);  // memo: -1 unknown, 0 no, 1 yes
+  std::function<bool(int)> readers_take = [&](int i) {
+    if (readers_take_parts[i] >= 0) return readers_take_parts[i] == 1;
+    bool ok = !needed_consumers[i].empty();
+    for (int c : needed_consumers[i]) {
+      const LayerDef& reader = graph_.nodes[c];
+      if (reader.type == LayerType::kConvolution) {
+        ok = ok && std::get<ConvolutionParams>(reader.params).groups == 1;
+      } else if (reader.type == LayerType::kPooling) {
+        ok = ok && !outputs.count(c) && !zeroed.count(c) && readers_take(c);
+      } else {
+        ok = false;
+      }
+    }
+    readers_take_parts[i] = ok ? 1 : 0;
+    return ok;
+  };
+  auto kept_in_parts = [&](int i) {
+    const LayerDef& node = graph_.nodes[i];
+    if (outputs.count(i) || zeroed.count(i) || graph_.shapes[i].size() != 4) return false;
+    if (node.type == LayerType::kConcat) {
+      const int64_t axis = std::get<ConcatParams>(node.params).axis;
+      return (axis == 1 || axis == -3) && readers_take(i);
+    }
+    return false;
+  };
+  std::vector<std::vector<Part>> parts_of(n + 1);  // index i + 1: node i kept in parts
+
   // Steps that copy a value into the caller's output buffer, or zero masked channels in place.
   auto emit_output = [&](int node, int value) {
     for (size_t k = 0; k < output_nodes.size(); ++k) {
@@ -476,8 +575,45 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
   for (int i = 0; i < n; ++i) {
     if (!needed[i] || fused_away[i]) continue;
     const LayerDef& node = graph_.nodes[i];
-    std::vector<int> inputs;
-    for (const std::string& in : node.inputs) inputs.push_back(value_of[graph_.InputNode(in) + 1]);
+    std::vector<int> inputs;  // every value this node reads (each part of a split input)
+    std::vector<Part> input_parts;
+    for (const std::string& in : node.inputs) {
+      const int p = graph_.InputNode(in) + 1;
+      if (parts_of[p].empty()) {
+        inputs.push_back(value_of[p]);
+        const Dims& dims = plan_.values_[value_of[p]].md.dims();
+        input_parts.push_back({value_of[p], dims.size() > 1 ? dims[1] : 0});
+      } else {
+        for (const Part& part : parts_of[p]) inputs.push_back(part.value);
+        input_parts.insert(input_parts.end(), parts_of[p].begin(), parts_of[p].end());
+      }
+    }
+    const bool split_input = inputs.size() > node.inputs.size();
+    if (split_input && node.type != LayerType::kConvolution && node.type != LayerType::kPooling) {
+      throw Error("internal: layer '" + node.name + "' reads a concatenation kept in parts");
+    }
+    // A concatenation kept in parts, or a pooling of one computed per part.
+    if (kept_in_parts(i) || (split_input && node.type == LayerType::kPooling && !outputs.count(i) &&
+                             !zeroed.count(i) && readers_take(i))) {
+      std::vector<Part> parts = input_parts;
+      if (node.type == LayerType::kPooling) {
+        for (Part& part : parts) {
+          Dims dims = WithBatch(graph_.shapes[i], batch_);
+          dims[1] = part.channels;
+          part.value = Pooling(node, part.value, dims);
+          AddRefs(part.value, 1);
+          for (int v : pending_release_) Release(v);
+          pending_release_.clear();
+        }
+      }
+      for (const Part& part : parts) AddRefs(part.value, uses[i + 1]);
+      for (int v : inputs) Release(v);
+      if (node.type == LayerType::kPooling) {
+        for (const Part& part : parts) Release(part.value);  // the pin above
+      }
+      parts_of[i + 1] = std::move(parts);
+      continue;
+    }
 
     // A ReLU/Clip that is the only reader of a convolution/inner product whose own output is not
     // wanted runs as a post-op of it.
@@ -491,7 +627,9 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
         result_node = c;
       }
     }
-    int out = Layer(i, inputs, fused);
+    int out = split_input
+                  ? SplitConvolution(node, input_parts, WithBatch(graph_.shapes[i], batch_), fused)
+                  : Layer(i, inputs, fused);
     AddRefs(out, 1);  // pinned while this node's steps are emitted
     for (int v : pending_release_) Release(v);
     pending_release_.clear();

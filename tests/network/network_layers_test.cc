@@ -358,6 +358,37 @@ TEST(NetworkLayersTest, ConcatChannels) {
   Check(b.def(), {"after"});
 }
 
+// Fire modules: a concatenation read only by convolutions (directly or through pooling) is kept
+// in parts and each reader convolution runs per part, adding up; the results must not change,
+// whatever else reads or filters the concatenation.
+TEST(NetworkLayersTest, ConcatenationsReadByConvolutionsAndPooling) {
+  NetBuilder b({2, 8, 11, 11});
+  auto fire = [&](const std::string& name, const std::string& input, int64_t squeeze,
+                  int64_t expand) {
+    const std::string s =
+        b.ReLU(name + "/squeeze_relu", b.Conv(name + "/squeeze", input, squeeze, 1));
+    const std::string e1 = b.ReLU(name + "/e1_relu", b.Conv(name + "/e1", s, expand, 1));
+    const std::string e3 = b.ReLU(name + "/e3_relu", b.Conv(name + "/e3", s, expand, 3, 1));
+    return b.Layer(name + "/concat", LayerType::kConcat, {e1, e3}, ConcatParams{1});
+  };
+  const std::string f2 = fire("fire2", "data", 4, 16);
+  const std::string f3 = fire("fire3", f2, 6, 8);
+  const std::string both = b.Layer("both", LayerType::kConcat, {f2, f3}, ConcatParams{1});
+  const std::string pool = b.Pool("pool", both, Pooling(PoolMethod::kMax, 3, 2, 0, true));
+  const std::string f4 = fire("fire4", pool, 5, 12);
+  ConvolutionParams grouped;
+  grouped.out_channels = 8;
+  grouped.groups = 2;
+  const std::string g = b.Conv("grouped", f4, grouped);  // two groups: read whole
+  const std::string last = b.ReLU("last_relu", b.Conv("last", f4, 7, 3, 1));
+  Check(b.def(), {last, g});
+  Check(b.def(), {last});
+  Check(b.def(), {last, pool});            // the pooling requested: whole
+  Check(b.def(), {last, f3});              // a concatenation requested: whole
+  Check(b.def(), {last}, {{f3, {1, 5}}});  // filtered: whole
+  Check(b.def(), {last}, {{pool, {0, 30}}});
+}
+
 TEST(NetworkLayersTest, ConcatOtherAxes) {
   NetBuilder b({2, 20, 7, 9});
   b.Conv("a", "data", 20, 3, 1);
