@@ -164,7 +164,8 @@ TEST(DescriptorGradient, MatchesFiniteDifferencesOnRandomMaps) {
   for (const auto& [h, w] : std::vector<std::pair<int64_t, int64_t>>{{13, 13}, {4, 6}, {2, 1}}) {
     Tensor maps({2, 3, h, w});
     for (int64_t i = 0; i < maps.size(); ++i) {
-      maps.data()[i] = -1.0f + 2.0f * (static_cast<float>(i) + 0.5f) / static_cast<float>(maps.size());
+      maps.data()[i] =
+          -1.0f + 2.0f * (static_cast<float>(i) + 0.5f) / static_cast<float>(maps.size());
     }
     std::shuffle(maps.values().begin(), maps.values().end(), rng);
     const int64_t length = DescriptorLength(maps.shape());

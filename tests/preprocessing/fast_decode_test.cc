@@ -22,9 +22,9 @@ cv::Mat Picture(int rows, int cols) {
   cv::Mat m(rows, cols, CV_8UC3);
   for (int y = 0; y < rows; ++y) {
     for (int x = 0; x < cols; ++x) {
-      m.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uchar>(255 * x / cols),
-                                        static_cast<uchar>(255 * y / rows),
-                                        static_cast<uchar>(128 + 100 * std::sin(x * 0.05)));
+      m.at<cv::Vec3b>(y, x) =
+          cv::Vec3b(static_cast<uchar>(255 * x / cols), static_cast<uchar>(255 * y / rows),
+                    static_cast<uchar>(128 + 100 * std::sin(x * 0.05)));
     }
   }
   cv::circle(m, {cols / 3, rows / 2}, rows / 4, {20, 200, 60}, -1);
