@@ -120,11 +120,11 @@ void BindCalibration(py::module_& m) {
          bool resume, const py::object& progress, int threads, const py::object& weights,
          const py::object& size, const py::object& mean, const py::object& channel_order,
          const py::object& scale, const py::object& std, const py::object& resize,
-         const py::object& crop) {
+         const py::object& crop, bool fast_decode) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
         CalibrateOptions o;
-        o.model =
-            MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize, crop);
+        o.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
+                                  crop, fast_decode);
         o.num_threads = threads;
         o.query_dir = query;
         o.reference_dir = reference;
@@ -181,11 +181,12 @@ void BindCalibration(py::module_& m) {
       py::arg("size") = py::none(), py::arg("mean") = py::none(),
       py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
+      py::arg("fast_decode") = false,
       R"doc(Calibrates a feature map filter, as `vprfilter calibrate` (same arguments, without the
 leading dashes and with '_' for '-'): the greedy triplet-loss search on every calibration set,
 then the vote (method.md sections 4-5; objective='cosine', search='screened' with screen=M,
-aggregate='joint' and cut='validated' are the variants of docs/calibration.md). Returns the filter record as a dict (the filter file's
-JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
+aggregate='joint' and cut='validated' are the variants of docs/calibration.md). Returns the
+filter record as a dict (the filter file's JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
 during the run (resume=True continues from it). progress, if given, is called with a dict per
 greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), joint (True for the
 one search of aggregate='joint': set is then 0), set, sets, sets_done, query, reference,

@@ -93,10 +93,10 @@ std::shared_ptr<Describer> MakeDescriber(const std::string& model, const std::st
                                          const py::object& size, const py::object& mean,
                                          const py::object& channel_order, const py::object& scale,
                                          const py::object& std, const py::object& resize,
-                                         const py::object& crop) {
+                                         const py::object& crop, bool fast_decode) {
   DescriberOptions options;
-  options.model =
-      MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize, crop);
+  options.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
+                                  crop, fast_decode);
   options.layer = layer;
   if (py::isinstance<FeatureMapFilter>(filter)) {
     options.filter = filter.cast<FeatureMapFilter>();
@@ -221,7 +221,8 @@ void BindFacade(py::module_& m) {
            py::arg("weights") = py::none(), py::arg("size") = py::none(),
            py::arg("mean") = py::none(), py::arg("channel_order") = py::none(),
            py::arg("scale") = py::none(), py::arg("std") = py::none(),
-           py::arg("resize") = py::none(), py::arg("crop") = py::none())
+           py::arg("resize") = py::none(), py::arg("crop") = py::none(),
+           py::arg("fast_decode") = false)
       .def("describe", &Describe, py::arg("images"), py::kw_only(), py::arg("rgb") = false,
            py::arg("format") = py::none(), py::arg("progress") = py::none(),
            "N x D float32 descriptors of a list of image files or of a uint8 array N x H x W x 3 "

@@ -108,19 +108,20 @@ void BindMatch(py::module_& m) {
          int batch_size, int threads, bool cache, const std::optional<std::string>& cache_dir,
          const py::object& weights, const py::object& size, const py::object& mean,
          const py::object& channel_order, const py::object& scale, const py::object& std,
-         const py::object& resize, const py::object& crop, const std::string& descriptor,
-         const std::optional<std::pair<int, int>>& pixel_size, const std::optional<int>& patch_size,
-         const std::optional<py::dict>& sequence) {
+         const py::object& resize, const py::object& crop, bool fast_decode,
+         const std::string& descriptor, const std::optional<std::pair<int, int>>& pixel_size,
+         const std::optional<int>& patch_size, const std::optional<py::dict>& sequence) {
         MatchPipelineOptions o;
         bool model_arguments_given = model || layer || !filter.is_none();
         for (const py::object* a :
              {&weights, &size, &mean, &channel_order, &scale, &std, &resize, &crop}) {
           model_arguments_given = model_arguments_given || !a->is_none();
         }
+        model_arguments_given = model_arguments_given || fast_decode;
         SetDescriptor(o, descriptor, pixel_size, patch_size, model_arguments_given);
         if (model) {
-          o.describer.model =
-              MakeModelSource(*model, weights, size, mean, channel_order, scale, std, resize, crop);
+          o.describer.model = MakeModelSource(*model, weights, size, mean, channel_order, scale,
+                                              std, resize, crop, fast_decode);
         }
         o.describer.layer = layer.value_or("");
         if (!filter.is_none()) {
@@ -200,8 +201,9 @@ void BindMatch(py::module_& m) {
       py::arg("weights") = py::none(), py::arg("size") = py::none(), py::arg("mean") = py::none(),
       py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
-      py::arg("descriptor") = ToString(kDefaults.descriptor), py::arg("pixel_size") = py::none(),
-      py::arg("patch_size") = py::none(), py::arg("sequence") = py::none(),
+      py::arg("fast_decode") = false, py::arg("descriptor") = ToString(kDefaults.descriptor),
+      py::arg("pixel_size") = py::none(), py::arg("patch_size") = py::none(),
+      py::arg("sequence") = py::none(),
       R"doc(Describes a reference and a query folder, matches every query and, with a ground truth,
 evaluates: `vprfilter match` as a function (the same arguments without the leading dashes, '_'
 for '-'; gt_gps is a (reference_csv, query_csv) pair; pixel_size a (width, height) pair).

@@ -27,8 +27,8 @@ std::vector<float> ThreeFloats(const py::object& value, const std::string& argum
 ModelSource MakeModelSource(const std::string& model, const py::object& weights,
                             const py::object& size, const py::object& mean,
                             const py::object& channel_order, const py::object& scale,
-                            const py::object& std, const py::object& resize,
-                            const py::object& crop) {
+                            const py::object& std, const py::object& resize, const py::object& crop,
+                            bool fast_decode) {
   ModelSource source;
   source.model = model;
   if (!weights.is_none()) source.weights = weights.cast<std::string>();
@@ -95,6 +95,7 @@ ModelSource MakeModelSource(const std::string& model, const py::object& weights,
       source.crop = Crop{c[0], c[1], c[2], c[3]};
     }
   }
+  if (fast_decode) source.fast_decode = true;
   return source;
 }
 

@@ -17,12 +17,12 @@ namespace py = pybind11;
 // Python arguments (None = the model's default):
 //   weights: str; size: "WxH" or (width, height); mean: (b, g, r) or a .npy/.binaryproto path;
 //   channel_order: "bgr" | "rgb"; scale: float; std: 3 floats; resize: "lanczos" | "linear" |
-//   "area"; crop: "T,B,L,R" or 4 ints.
+//   "area"; crop: "T,B,L,R" or 4 ints; fast_decode: bool (False leaves the model's setting).
 // TypeError/ValueError naming the argument for malformed values.
 ModelSource MakeModelSource(const std::string& model, const py::object& weights,
                             const py::object& size, const py::object& mean,
                             const py::object& channel_order, const py::object& scale,
-                            const py::object& std, const py::object& resize,
-                            const py::object& crop);
+                            const py::object& std, const py::object& resize, const py::object& crop,
+                            bool fast_decode);
 
 }  // namespace vprfilter::python

@@ -228,3 +228,23 @@ def test_localizer(tiny_data, describer):
                                 weights=tiny_data["weights"], cache=False)
     with pytest.raises(vprfilter.Error, match="layer"):
         vprfilter.Localizer(other, db)
+
+
+def test_fast_decode_equals_the_cli(cli, tiny_data, tmp_path):
+    import cv2
+    folder = tmp_path / "jpeg"
+    folder.mkdir()
+    rng = np.random.default_rng(3)
+    for i in range(3):  # smooth pictures 4x the network input: decoded at 1/4 with fast_decode
+        small = rng.integers(0, 256, size=(6, 8, 3), dtype=np.uint8)
+        picture = cv2.resize(small, (96, 96), interpolation=cv2.INTER_CUBIC)
+        assert cv2.imwrite(str(folder / "img{}.jpg".format(i)), picture)
+    paths = [str(folder / "img{}.jpg".format(i)) for i in range(3)]
+    common = dict(layer="relu2", weights=tiny_data["weights"], cache=False, size="24x24")
+    full = vprfilter.Describer(tiny_data["prototxt"], **common).describe(paths)
+    fast = vprfilter.Describer(tiny_data["prototxt"], fast_decode=True, **common).describe(paths)
+    assert not np.array_equal(full, fast)
+    run_cli(cli, "describe", "--model", tiny_data["prototxt"], "--weights", tiny_data["weights"],
+            "--layer", "relu2", "--size", "24x24", "--fast-decode", "--images", folder,
+            "--out", tmp_path / "d.npy", "--no-cache", "--quiet")
+    np.testing.assert_array_equal(fast, np.load(tmp_path / "d.npy"))
