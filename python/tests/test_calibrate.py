@@ -73,7 +73,8 @@ def test_other_options_equal_the_cli(cli, tiny_data, tmp_path):
 
 
 @pytest.mark.parametrize("variant", [{"objective": "cosine"}, {"aggregate": "joint"},
-                                     {"cut": "validated"}, {"search": "screened", "screen": 4}])
+                                     {"cut": "validated"}, {"search": "screened", "screen": 4},
+                                     {"search": "screened", "screen": 4, "aggregate": "joint"}])
 def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
     extra = [arg for key, value in variant.items() for arg in ("--" + key, str(value))]
     run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json", *extra))
@@ -87,7 +88,8 @@ def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
     for key, value in variant.items():
         assert record["options"][key] == value
     if "screen" in variant:  # every iteration says where the estimate ranked its maps
-        for s in record["sets"]:
+        searches = [record["joint"]] if "aggregate" in variant else record["sets"]
+        for s in searches:
             for it in s["curve"]:
                 assert len(it["screen_ranks"]) == record["options"]["batch_size"]
                 assert all(0 <= r < variant["screen"] for r in it["screen_ranks"])
@@ -104,8 +106,6 @@ def test_variant_errors_name_the_fields(tiny_data):
         py_calibrate(tiny_data, search="taylor")
     with pytest.raises(vprfilter.Error, match="SearchOptions::screen must be at least"):
         py_calibrate(tiny_data, search="screened", screen=1)
-    with pytest.raises(vprfilter.Error, match="not available for the joint search"):
-        py_calibrate(tiny_data, search="screened", aggregate="joint")
 
 
 def test_sets_csv_and_plots(cli, tiny_data, tmp_path):

@@ -87,12 +87,6 @@ void CheckRunOptions(const CalibrationRunOptions& options) {
         "CalibrationRunOptions::vote_threshold must be a fraction of the sets in [0, 1], got {}",
         options.vote_threshold));
   }
-  if (options.search.search == SearchMode::kScreened &&
-      options.aggregate == AggregationMode::kJoint) {
-    throw Error(
-        "SearchOptions::search 'screened' is not available for the joint search "
-        "(CalibrationRunOptions::aggregate 'joint')");
-  }
   if (options.cut == CutMode::kValidated) {
     if (options.aggregate != AggregationMode::kVote) {
       throw Error(

@@ -199,15 +199,21 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
     throw Error("the joint search needs the images of every set: " + std::to_string(images.size()) +
                 " image batches for " + std::to_string(sets.size()) + " sets");
   }
-  if (impl_->options.search == SearchMode::kScreened) {
-    throw Error(
-        "SearchOptions::search 'screened' is not available for the joint search "
-        "(CalibrationRunOptions::aggregate 'joint')");
-  }
   const internal::ScopedOmpThreads threads(impl_->network->options().num_threads);
-  if (impl_->stacked) {
-    std::vector<Tensor> activations;
+  const bool screened = impl_->options.search == SearchMode::kScreened;
+  std::vector<Tensor> activations;
+  if (impl_->stacked || screened) {
     for (const Tensor& batch : images) activations.push_back(FilterActivations(batch));
+  }
+  // Screened: the estimates of the summed objective are the sums of the sets' estimates.
+  std::unique_ptr<internal::SummedScreen> screen;
+  if (screened && !activations.empty()) {
+    std::vector<const Tensor*> sets_activations;
+    for (const Tensor& a : activations) sets_activations.push_back(&a);
+    impl_->ScreenFor(activations.front());
+    screen = std::make_unique<internal::SummedScreen>(*impl_->screen, sets_activations);
+  }
+  if (impl_->stacked) {
     // One evaluator (and its plans) for all sets: switched to set i when another used it last.
     size_t current = sets.size();
     auto select = [&](size_t i) -> internal::CandidateEvaluator& {
@@ -215,7 +221,8 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
       current = i;
       return *impl_->stacked;
     };
-    return internal::JointGreedySearch(select, impl_->channels, impl_->options, sets, hooks);
+    return internal::JointGreedySearch(select, impl_->channels, impl_->options, sets, hooks,
+                                       screen.get());
   }
   std::vector<std::unique_ptr<internal::CandidateEvaluator>> evaluators;
   for (const Tensor& batch : images) {
@@ -226,7 +233,7 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
   }
   return internal::JointGreedySearch(
       [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; }, impl_->channels,
-      impl_->options, sets, hooks);
+      impl_->options, sets, hooks, screen.get());
 }
 
 Tensor FilterSearch::FilterActivations(const Tensor& images) {
@@ -315,9 +322,11 @@ JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& option
     evaluators.push_back(internal::MakeNaiveEvaluator(
         {&network, options.filter_layer, options.extract_layer, batch, options.objective}));
   }
+  SearchOptions exact = options;  // the reference is the exact search
+  exact.search = SearchMode::kExact;
   return internal::JointGreedySearch(
       [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; },
-      network.OutputShape(options.filter_layer)[1], options, sets, {});
+      network.OutputShape(options.filter_layer)[1], exact, sets, {});
 }
 
 std::vector<double> NaiveValidationCurve(Network& network, const SearchOptions& options,

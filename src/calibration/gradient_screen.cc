@@ -118,4 +118,15 @@ std::vector<double> GradientScreen::Estimate(const std::vector<int64_t>& removed
   return estimates;
 }
 
+std::vector<double> SummedScreen::Estimate(const std::vector<int64_t>& removed) {
+  std::vector<double> sum;
+  for (const Tensor* activations : activations_) {
+    screen_.StartSet(*activations);
+    const std::vector<double> one = screen_.Estimate(removed);
+    if (sum.empty()) sum.assign(one.size(), 0.0);
+    for (size_t j = 0; j < one.size(); ++j) sum[j] += one[j];
+  }
+  return sum;
+}
+
 }  // namespace vprfilter::internal

@@ -44,4 +44,17 @@ class GradientScreen : public CandidateScreen {
   Tensor activations_;
 };
 
+// The estimates of a sum of sets' objectives (aggregate joint): the sum of each set's, from one
+// screen started on each set's activations in turn.
+class SummedScreen : public CandidateScreen {
+ public:
+  SummedScreen(GradientScreen& screen, std::vector<const Tensor*> activations)
+      : screen_(screen), activations_(std::move(activations)) {}
+  std::vector<double> Estimate(const std::vector<int64_t>& removed) override;
+
+ private:
+  GradientScreen& screen_;
+  std::vector<const Tensor*> activations_;
+};
+
 }  // namespace vprfilter::internal

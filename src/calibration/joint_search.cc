@@ -45,7 +45,7 @@ ObjectiveTerms SummedEvaluator::EvaluateSelection(const std::vector<int64_t>& re
 JointSearchResult JointGreedySearch(const SummedEvaluator::Select& select, int64_t channels,
                                     const SearchOptions& options,
                                     const std::vector<CalibrationSet>& sets,
-                                    const JointSearchHooks& hooks) {
+                                    const JointSearchHooks& hooks, CandidateScreen* screen) {
   const size_t n = sets.size();
   if (n == 0) throw Error("the joint search needs at least one calibration set");
   SummedEvaluator summed(n, select);
@@ -77,6 +77,7 @@ JointSearchResult JointGreedySearch(const SummedEvaluator::Select& select, int64
     }
   };
   greedy.progress = hooks.progress;
+  greedy.screen = screen;
   greedy.stop_after = hooks.stop_after;
   greedy.after_step = [&](const GreedyState& state) {
     if (state.curve.empty()) {  // J({})

@@ -332,8 +332,6 @@ TEST_F(CalibrateCommand, ErrorsNameTheFlags) {
            {args + " --search taylor", "--search 'taylor': expected 'exact' or 'screened'"},
            {args + " --search screened --screen 1",
             "--screen must be at least --batch-size 2, got 1"},
-           {args + " --search screened --aggregate joint",
-            "--search 'screened' is not available for the joint search (--aggregate 'joint')"},
            {args + " --cut validated --aggregate joint",
             "--cut 'validated' cuts the per-set searches of --aggregate 'vote'"},
            {with("--calib 1:3:10", "--calib 1:3:1") + " --cut validated",

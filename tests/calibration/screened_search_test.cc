@@ -190,12 +190,30 @@ TEST(ScreenedSearch, BadOptionsAreErrorsNamingTheField) {
   EXPECT_EQ(testing::ErrorMessageOf([] { SearchModeFromString("taylor"); }),
             "SearchOptions::search 'taylor': expected 'exact' or 'screened'");
   EXPECT_EQ(SearchModeFromString(ToString(SearchMode::kScreened)), SearchMode::kScreened);
-  FilterSearch search(network, Screened("relu1", "relu3", 8));
-  const Tensor images = RandomImages(7, 35, 9);
-  EXPECT_THAT(testing::ErrorMessageOf([&] {
-                search.RunJoint({images}, {CalibrationSet{0, 1, {2, 3, 4, 5, 6}}});
-              }),
-              HasSubstr("not available for the joint search"));
+}
+
+TEST(ScreenedSearch, JointScreeningEveryChannelIsTheExactJointSearch) {
+  for (const ScreenCase& c :
+       std::vector<ScreenCase>{{kWithLrn, "relu1", "relu3"}, {kWithLrn, "relu2", "relu2"}}) {
+    testing::TempDir tmp;
+    Network network = SmallNetwork(tmp, c.body, 5);
+    const std::vector<Tensor> images = {RandomImages(7, 35, 9), RandomImages(7, 35, 10)};
+    const std::vector<CalibrationSet> sets = {{0, 1, {2, 3, 4, 5, 6}}, {1, 0, {2, 3, 4, 5, 6}}};
+    const int64_t channels = network.OutputShape(c.filter)[1];
+    const JointSearchResult screened =
+        FilterSearch(network, Screened(c.filter, c.extract, channels)).RunJoint(images, sets);
+    const JointSearchResult exact =
+        NaiveJointSearch(network, Screened(c.filter, c.extract, channels), images, sets);
+    ExpectSameSearch(screened.joint, exact.joint);
+    EXPECT_EQ(screened.joint.removal_order, exact.joint.removal_order);
+    for (const IterationRecord& r : screened.joint.curve) EXPECT_EQ(r.screen_ranks.size(), 2u);
+    // A small screen: ranks within it, the records' objectives exact.
+    const JointSearchResult few =
+        FilterSearch(network, Screened(c.filter, c.extract, 4)).RunJoint(images, sets);
+    for (const IterationRecord& r : few.joint.curve) {
+      for (int64_t rank : r.screen_ranks) EXPECT_LT(rank, 4);
+    }
+  }
 }
 
 }  // namespace

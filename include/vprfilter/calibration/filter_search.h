@@ -109,7 +109,8 @@ class FilterSearch {
 
   // One greedy search on the sum of the sets' objectives (images[i]: set i's images, as for
   // Run), with the same batch size, cap and score rule. Keeps every set's activations of F.
-  // Exact search only (SearchOptions::search kScreened is an error).
+  // Screened: the candidates are ranked by the sum of the sets' estimates (the sets' images
+  // must then have the same count).
   JointSearchResult RunJoint(const std::vector<Tensor>& images,
                              const std::vector<CalibrationSet>& sets,
                              const JointSearchHooks& hooks = {});
