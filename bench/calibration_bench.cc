@@ -70,9 +70,16 @@ double Jaccard(const std::vector<int64_t>& a, const std::vector<int64_t>& b) {
 }
 
 // The screened search beside the exact `exact` (timed `exact_seconds`) for every M.
+// FLOPs of the screened search: the exact evaluations of the hot loop (`per_candidate` each) and
+// per iteration one forward and one backward-data pass through every convolution from F to E
+// (`tail_flops` for the set's images; backward data costs what forward does).
+struct ScreenedFlops {
+  double per_candidate = 0, tail_flops = 0, peak_gflops = 0;
+};
+
 void CompareScreened(Network& network, const SearchOptions& exact_options, const Tensor& images,
                      const CalibrationSet& set, const SetResult& exact, double exact_seconds,
-                     const std::vector<int64_t>& screens, bool ranks) {
+                     const std::vector<int64_t>& screens, bool ranks, const ScreenedFlops& flops) {
   const int64_t channels = network.OutputShape(exact_options.filter_layer)[1];
   SearchOptions options = exact_options;
   options.search = SearchMode::kScreened;
@@ -93,8 +100,8 @@ void CompareScreened(Network& network, const SearchOptions& exact_options, const
         sorted[sorted.size() / 2], sorted[(sorted.size() * 9) / 10], sorted.back(),
         fmt::join(needed, " "));
   }
-  fmt::print("{:>8} {:>10} {:>9} {:>14} {:>8} {:>10} {:>10}\n", "screen M", "s per set", "speed-up",
-             "same removals", "Jaccard", "best J", "exact J");
+  fmt::print("{:>8} {:>10} {:>9} {:>9} {:>8} {:>14} {:>8} {:>10} {:>10}\n", "screen M", "s per set",
+             "speed-up", "GFLOP/s", "of peak", "same removals", "Jaccard", "best J", "exact J");
   for (int64_t m : screens) {
     options.screen = m;
     FilterSearch search(network, options);
@@ -113,11 +120,20 @@ void CompareScreened(Network& network, const SearchOptions& exact_options, const
       std::sort(y.begin(), y.end());
       same += x == y;
     }
-    fmt::print("{:>8} {:>10.2f} {:>8.1f}x {:>8}/{:<5} {:>8.3f} {:>10.4f} {:>10.4f}\n", m, seconds,
-               exact_seconds / seconds, same, exact.curve.size(),
-               Jaccard(screened.selected_channels, exact.selected_channels),
-               screened.curve[screened.best_iteration].objective,
-               exact.curve[exact.best_iteration].objective);
+    // J({}), then per iteration the screened candidates and the stored selection.
+    double evaluations = 1;
+    for (size_t k = 0; k < exact.curve.size(); ++k) {
+      evaluations += std::min<double>(m, channels - static_cast<double>(k * b)) + 1;
+    }
+    const double gflops = (evaluations * flops.per_candidate +
+                           static_cast<double>(exact.curve.size()) * 2 * flops.tail_flops) /
+                          seconds / 1e9;
+    fmt::print(
+        "{:>8} {:>10.2f} {:>8.1f}x {:>9.1f} {:>7.0f}% {:>8}/{:<5} {:>8.3f} {:>10.4f} {:>10.4f}\n",
+        m, seconds, exact_seconds / seconds, gflops, 100 * gflops / flops.peak_gflops, same,
+        exact.curve.size(), Jaccard(screened.selected_channels, exact.selected_channels),
+        screened.curve[screened.best_iteration].objective,
+        exact.curve[exact.best_iteration].objective);
   }
 }
 
@@ -251,7 +267,10 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
              result.selected_channels.size(), result.best_iteration, result.objective_unfiltered,
              result.curve[result.best_iteration].objective, usage.ru_maxrss / (1024.0 * 1024.0));
   if (!screens.empty() || ranks) {
-    CompareScreened(network, options, images, set, result, fast, screens, ranks);
+    double tail_flops = 0;
+    for (const Conv& conv : convs) tail_flops += 7 * conv.Flops();
+    CompareScreened(network, options, images, set, result, fast, screens, ranks,
+                    {per_candidate, tail_flops, peak});
   }
 }
 
