@@ -515,7 +515,8 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
   // Concatenations along channels whose readers all work per part (convolutions of one group,
   // through pooling) are never copied into one tensor: a fire module's expand convolutions feed
   // the next squeeze convolution directly (memory-bound copies of the largest tensors saved).
-  // Not for a requested or filtered tensor, which must exist whole.
+  // A requested one is copied into the caller's output part by part; a filtered one must exist
+  // whole.
   std::vector<int> readers_take_parts(n, -1);  // memo: -1 unknown, 0 no, 1 yes
   std::function<bool(int)> readers_take = [&](int i) {
     if (readers_take_parts[i] >= 0) return readers_take_parts[i] == 1;
@@ -535,10 +536,11 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
   };
   auto kept_in_parts = [&](int i) {
     const LayerDef& node = graph_.nodes[i];
-    if (outputs.count(i) || zeroed.count(i) || graph_.shapes[i].size() != 4) return false;
+    if (zeroed.count(i) || graph_.shapes[i].size() != 4) return false;
     if (node.type == LayerType::kConcat) {
       const int64_t axis = std::get<ConcatParams>(node.params).axis;
-      return (axis == 1 || axis == -3) && readers_take(i);
+      const bool only_requested = needed_consumers[i].empty() && outputs.count(i);
+      return (axis == 1 || axis == -3) && (only_requested || readers_take(i));
     }
     return false;
   };
@@ -554,6 +556,25 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
       Step& step = AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size());
       step.value_args = {{DNNL_ARG_FROM, value}};
       step.args[DNNL_ARG_TO] = plan_.output_memories_[k];
+    }
+  };
+  // A requested concatenation kept in parts: each part copied into its channels of the output.
+  auto emit_output_parts = [&](int node, const std::vector<Part>& parts) {
+    for (size_t k = 0; k < output_nodes.size(); ++k) {
+      if (output_nodes[k] != node) continue;
+      const memory::desc whole = plan_.output_memories_[k].get_desc();
+      int64_t offset = 0;
+      for (const Part& part : parts) {
+        const memory::desc slice =
+            whole.submemory_desc(plan_.values_[part.value].md.dims(), {0, offset, 0, 0});
+        offset += part.channels;
+        dnnl::reorder::primitive_desc pd(plan_.engine_, plan_.values_[part.value].md, plan_.engine_,
+                                         slice, Attr());
+        plan_.output_views_.emplace_back(memory(slice, plan_.engine_, nullptr), k);
+        Step& step = AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size());
+        step.value_args = {{DNNL_ARG_FROM, part.value}};
+        step.args[DNNL_ARG_TO] = plan_.output_views_.back().first;
+      }
     }
   };
   for (int o : output_nodes) {
@@ -611,6 +632,7 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
       if (node.type == LayerType::kPooling) {
         for (const Part& part : parts) Release(part.value);  // the pin above
       }
+      emit_output_parts(i, parts);
       parts_of[i + 1] = std::move(parts);
       continue;
     }
@@ -681,6 +703,7 @@ void ExecutionPlan::Run(dnnl::stream& stream, const float* input,
                         const std::vector<std::vector<float>>& masks) {
   for (memory& m : input_memories_) m.set_data_handle(const_cast<float*>(input));
   for (size_t k = 0; k < outputs.size(); ++k) output_memories_[k].set_data_handle(outputs[k]);
+  for (auto& [view, k] : output_views_) view.set_data_handle(outputs[k]);
   for (size_t k = 0; k < masks.size(); ++k) {
     std::memcpy(mask_memories_[k].get_data_handle(), masks[k].data(),
                 masks[k].size() * sizeof(float));

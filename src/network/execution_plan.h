@@ -51,6 +51,8 @@ class ExecutionPlan {
   std::vector<dnnl::memory> value_memories_;
   std::vector<dnnl::memory> input_memories_;  // the caller's input and views of it
   std::vector<dnnl::memory> output_memories_;
+  // Channel slices of output k (a concatenation written part by part): (view, k).
+  std::vector<std::pair<dnnl::memory, size_t>> output_views_;
   std::vector<dnnl::memory> mask_memories_;
   dnnl::memory scratchpad_;
   size_t activation_bytes_ = 0;

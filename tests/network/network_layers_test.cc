@@ -384,7 +384,9 @@ TEST(NetworkLayersTest, ConcatenationsReadByConvolutionsAndPooling) {
   Check(b.def(), {last, g});
   Check(b.def(), {last});
   Check(b.def(), {last, pool});            // the pooling requested: whole
-  Check(b.def(), {last, f3});              // a concatenation requested: whole
+  Check(b.def(), {last, f3});              // a concatenation read by another: whole
+  Check(b.def(), {f4});                    // requested only: copied out part by part
+  Check(b.def(), {last, f4, both});        // requested and read by convolutions
   Check(b.def(), {last}, {{f3, {1, 5}}});  // filtered: whole
   Check(b.def(), {last}, {{pool, {0, 30}}});
 }
