@@ -57,10 +57,10 @@ cv::Mat ReadImageForInput(const std::string& path, const PreprocessOptions& opti
   if (options.fast_decode) {
     if (const std::optional<cv::Size> size = JpegImageSize(path)) {
       const int factor = ReducedDecodeFactor(*size, options);
-      const int flag = factor == 8   ? cv::IMREAD_REDUCED_COLOR_8
-                       : factor == 4 ? cv::IMREAD_REDUCED_COLOR_4
-                                     : cv::IMREAD_REDUCED_COLOR_2;
       if (factor > 1) {
+        const int flag = factor == 8   ? cv::IMREAD_REDUCED_COLOR_8
+                         : factor == 4 ? cv::IMREAD_REDUCED_COLOR_4
+                                       : cv::IMREAD_REDUCED_COLOR_2;
         cv::Mat image = cv::imread(path, flag);
         const Crop scaled{crop.top / factor, crop.bottom / factor, crop.left / factor,
                           crop.right / factor};
