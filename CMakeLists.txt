@@ -12,6 +12,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(VPRFILTER_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(VPRFILTER_BUILD_BENCH "Build the benchmarks" ON)
 include(GNUInstallDirs)
+include(cmake/Sanitize.cmake)
 # libvprfilter is a shared library, so everything linked into it (including the generated protobuf
 # object library) is position-independent.
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
