@@ -53,6 +53,9 @@ if(VPRFILTER_BUILD_TESTS)
     ENVIRONMENT
     "PYTHONPATH=${CMAKE_BINARY_DIR}/python;VPRFILTER_CLI=$<TARGET_FILE:vprfilter_cli>;OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1;XDG_CACHE_HOME=${CMAKE_BINARY_DIR}/test_cache"
     TIMEOUT 900)
+  if(VPRFILTER_SANITIZER_PRELOAD)
+    set_property(TEST python_pytest APPEND PROPERTY ENVIRONMENT ${VPRFILTER_SANITIZER_PRELOAD})
+  endif()
   # examples/python/calibrate_and_localize.py on Gardens Point (skipped, exit 77, without the
   # shared data), its output checked by check_calibrate_and_localize.py.
   add_test(NAME python_example
@@ -64,10 +67,17 @@ if(VPRFILTER_BUILD_TESTS)
     "PYTHONPATH=${CMAKE_BINARY_DIR}/python;OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1;XDG_CACHE_HOME=${CMAKE_BINARY_DIR}/test_cache"
     SKIP_RETURN_CODE 77
     TIMEOUT 300)
+  if(VPRFILTER_SANITIZER_PRELOAD)
+    set_property(TEST python_example APPEND PROPERTY ENVIRONMENT ${VPRFILTER_SANITIZER_PRELOAD})
+  endif()
   # pip install --no-build-isolation --no-index . into a fresh venv, reusing this build folder.
   add_test(NAME python_pip_install
            COMMAND ${PROJECT_SOURCE_DIR}/tests/install/pip_install_test.sh ${PROJECT_SOURCE_DIR}
                    ${CMAKE_BINARY_DIR})
   set_tests_properties(python_pip_install PROPERTIES
     ENVIRONMENT "OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1" TIMEOUT 900)
+  if(VPRFILTER_SANITIZER_PRELOAD)
+    set_property(TEST python_pip_install APPEND PROPERTY ENVIRONMENT
+                 ${VPRFILTER_SANITIZER_PRELOAD})
+  endif()
 endif()

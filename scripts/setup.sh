@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # Installs every build and test dependency of vprfilter (Debian 12). Idempotent: apt-get skips what is present.
+# --sanitizers also installs what scripts/check_sanitizers.sh needs (clang, its sanitizer and
+# libFuzzer runtimes, llvm-symbolizer for the reports' stacks).
 set -euo pipefail
 
 packages=(
@@ -18,6 +20,13 @@ packages=(
   # `localize --video` (OpenCV's videoio, CLI only); scripts/fetch_data.sh and its offline test.
   libopencv-videoio-dev curl
 )
+
+if [ "${1:-}" = "--sanitizers" ]; then
+  packages+=(clang libclang-rt-14-dev llvm)
+elif [ $# -gt 0 ]; then
+  echo "setup.sh: unknown argument '$1' (expected --sanitizers or nothing)" >&2
+  exit 2
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -10,8 +10,14 @@ target_link_libraries(vprfilter_test_support PUBLIC vprfilter GTest::gtest)
 target_link_libraries(vprfilter_test_support PUBLIC OpenCV::dnn)
 target_compile_options(vprfilter_test_support PRIVATE ${VPRFILTER_WARNINGS})
 
-# vprfilter_add_test(<module>/<name>): builds tests/<module>/<name>.cc into one test executable.
+# vprfilter_add_test(<module>/<name> [LABELS label...]): builds tests/<module>/<name>.cc into one
+# test executable; its tests get the labels (ctest -L).
 function(vprfilter_add_test path)
+  cmake_parse_arguments(ARG "" "" "LABELS" ${ARGN})
+  set(labels)
+  if(ARG_LABELS)
+    set(labels LABELS "${ARG_LABELS}")
+  endif()
   get_filename_component(name ${path} NAME)
   # Relative to this folder, not to the calling tests/<module>/ folder.
   add_executable(${name} ${CMAKE_CURRENT_FUNCTION_LIST_DIR}/${path}.cc)
@@ -22,7 +28,7 @@ function(vprfilter_add_test path)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120
                        PROPERTIES ENVIRONMENT
                        "OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1;XDG_CACHE_HOME=${CMAKE_BINARY_DIR}/test_cache"
-                       TIMEOUT 600)
+                       TIMEOUT 600 ${labels})
 endfunction()
 
 add_subdirectory(core)
@@ -40,6 +46,7 @@ add_subdirectory(evaluation)
 add_subdirectory(experiment)
 add_subdirectory(tools)
 add_subdirectory(facade)
+add_subdirectory(fuzz)
 # Packaging: cmake --install into a temporary prefix, a find_package(vprfilter) consumer and
 # pkg-config (tests/install/install_test.sh).
 add_test(NAME install_find_package
