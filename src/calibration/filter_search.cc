@@ -9,6 +9,7 @@
 #include "joint_search.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/descriptors/descriptor.h"
+#include "vprfilter/network/non_finite_weights.h"
 
 namespace vprfilter {
 
@@ -89,6 +90,22 @@ void ValidateLayers(const Network& network, const SearchOptions& options) {
   if (network.OutputShape(options.filter_layer).size() < 2) {
     throw Error("SearchOptions::filter_layer '" + options.filter_layer +
                 "' has no channels to remove");
+  }
+  // One NaN or Inf weight up to the extraction layer makes every objective NaN, and the search
+  // would then pick channels arbitrarily: refused, naming where (layers after it never run).
+  const NetworkDef& def = network.def();
+  const int extract = def.FindLayer(options.extract_layer);
+  const auto non_finite = FindNonFiniteWeights(def, extract + 1);
+  if (!non_finite.empty()) {
+    std::string more;
+    if (non_finite.size() > 1) {
+      more = " (and " + std::to_string(non_finite.size() - 1) + " more blob" +
+             (non_finite.size() > 2 ? "s" : "") + ")";
+    }
+    throw Error("cannot calibrate: " + def.source_format + " model '" + def.name + "' " +
+                DescribeNonFiniteBlob(non_finite[0]) + more +
+                "; non-finite weights up to SearchOptions::extract_layer '" +
+                options.extract_layer + "' would make every objective NaN");
   }
 }
 

@@ -92,7 +92,15 @@ class HeaderParser {
     const size_t start = pos_;
     while (std::isdigit(static_cast<unsigned char>(Peek()))) ++pos_;
     if (pos_ == start) Fail("expected a non-negative integer");
-    const int64_t v = std::stoll(std::string(text_.substr(start, pos_ - start)));
+    // By hand rather than std::stoll, whose out_of_range would escape as a non-Error.
+    int64_t v = 0;
+    for (size_t i = start; i < pos_; ++i) {
+      if (__builtin_mul_overflow(v, int64_t{10}, &v) ||
+          __builtin_add_overflow(v, int64_t{text_[i] - '0'}, &v)) {
+        pos_ = start;
+        Fail("dimension does not fit in int64");
+      }
+    }
     if (Peek() == 'L') ++pos_;  // Python 2 long literal, e.g. (3L, 256L)
     return v;
   }
@@ -312,6 +320,8 @@ NpyHeader ParseNpyHeader(const unsigned char* bytes, size_t size, const std::str
                 ": malformed .npy header (fortran_order must be True/False and shape a "
                 "tuple)");
   }
+  // A hostile header may claim any shape: its size is checked before anything is allocated.
+  CheckedNumElements(shape_value->ints, path + ": .npy header");
   NpyHeader h;
   h.descr = descr->text;
   h.fortran_order = fortran->flag;
@@ -325,13 +335,18 @@ NpyHeader ParseNpyHeader(const unsigned char* bytes, size_t size, const std::str
 NpyHeader ReadNpyHeader(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error("cannot open .npy file " + path);
-  // The prefix first, then exactly the header it announces.
+  std::error_code ec;
+  const uint64_t file_size = static_cast<uint64_t>(std::filesystem::file_size(path, ec));
+  if (ec) throw Error("cannot read .npy file " + path + ": " + ec.message());
+  // The prefix first, then exactly the header it announces (never more than the file holds: a
+  // 2.0 header may announce 4 GiB).
   std::vector<unsigned char> bytes(12);
   in.read(reinterpret_cast<char*>(bytes.data()), 12);
   bytes.resize(static_cast<size_t>(in.gcount()));
   if (bytes.size() >= 10 && std::memcmp(bytes.data(), kMagic, kMagicSize) == 0) {
     const int length_bytes = bytes[6] == 1 ? 2 : 4;
-    const size_t need = 8 + length_bytes + ReadLittleEndian(bytes.data() + 8, length_bytes);
+    const size_t need = std::min<uint64_t>(
+        file_size, 8 + length_bytes + ReadLittleEndian(bytes.data() + 8, length_bytes));
     if (need > bytes.size()) {
       const size_t had = bytes.size();
       bytes.resize(need);
@@ -342,32 +357,39 @@ NpyHeader ReadNpyHeader(const std::string& path) {
   }
   if (in.bad()) throw Error("cannot read .npy file " + path);
   NpyHeader header = ParseNpyHeader(bytes.data(), bytes.size(), path);
-  header.file_size = static_cast<uint64_t>(std::filesystem::file_size(path));
+  header.file_size = file_size;
   return header;
 }
 
 Tensor ReadNpy(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error("cannot open .npy file " + path);
-  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
-                                         std::istreambuf_iterator<char>());
-  if (in.bad()) throw Error("cannot read .npy file " + path);
-  const NpyHeader header = ParseNpyHeader(bytes.data(), bytes.size(), path);
+  // The header first: the data size it implies is compared with the file's size before the data
+  // is read or the tensor allocated.
+  const NpyHeader header = ReadNpyHeader(path);
   const auto dtype = ParseDType(header.descr);
   const Shape& shape = header.shape;
-  const size_t data_start = header.data_offset;
-
-  const int64_t count = NumElements(shape);
-  const size_t need = static_cast<size_t>(count) * static_cast<size_t>(dtype->size);
-  if (bytes.size() - data_start < need) {
+  const int64_t count = NumElements(shape);  // checked by ReadNpyHeader
+  const uint64_t need = static_cast<uint64_t>(count) * static_cast<uint64_t>(dtype->size);
+  const uint64_t have = header.file_size - header.data_offset;
+  if (have < need) {
     throw Error(path + " is truncated: shape " + FormatShape(shape) + " of '" + header.descr +
                 "' needs " + std::to_string(need) + " data bytes, the file has " +
-                std::to_string(bytes.size() - data_start));
+                std::to_string(have));
   }
+  if (have > need) {
+    throw Error(path + ": shape " + FormatShape(shape) + " of '" + header.descr + "' needs " +
+                std::to_string(need) + " data bytes, the file has " + std::to_string(have) +
+                " (the header disagrees with the file size)");
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error("cannot open .npy file " + path);
+  std::vector<unsigned char> bytes(static_cast<size_t>(need));
+  in.seekg(static_cast<std::streamoff>(header.data_offset));
+  in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(need));
+  if (static_cast<uint64_t>(in.gcount()) != need) throw Error("cannot read .npy file " + path);
 
   Tensor tensor(shape);
   float* out = tensor.data();
-  const unsigned char* data = bytes.data() + data_start;
+  const unsigned char* data = bytes.data();
   if (!header.fortran_order || shape.size() < 2) {
     for (int64_t i = 0; i < count; ++i) out[i] = ElementAt(data + i * dtype->size, *dtype);
     return tensor;

@@ -86,6 +86,12 @@ void Converter::SetInput(const std::string& name, Shape shape) {
     throw Error(path_ + ": input '" + name + "' has shape " + ShapeToString(shape) +
                 ", expected 4 dimensions (N x C x H x W)");
   }
+  for (int64_t d : shape) {
+    if (d <= 0) {
+      throw Error(path_ + ": input '" + name + "' has shape " + ShapeToString(shape) +
+                  "; every dimension must be positive");
+    }
+  }
   have_input_ = true;
   def_.input_name = name;
   def_.input_shape = std::move(shape);
@@ -109,6 +115,12 @@ NetworkDef Converter::Convert(const NetParameter& net) {
   if (net.layer_size() == 0 && net.layers_size() > 0) {
     throw Error(path_ + ": uses the deprecated V1 'layers' format; convert it with Caffe's " +
                 "upgrade_net_proto_text tool");
+  }
+  // Refused before any layer is converted: the conversion and every later pass over the layers
+  // would take time and memory in proportion.
+  if (net.layer_size() > kMaxLayers) {
+    throw Error(path_ + ": declares " + std::to_string(net.layer_size()) +
+                " layers, more than the limit of " + std::to_string(kMaxLayers));
   }
   def_.name = net.name();
   def_.source_format = "caffe";

@@ -81,6 +81,11 @@ Shape BlobShapeOf(const caffe_pb::BlobProto& blob) {
   return {blob.num(), blob.channels(), blob.height(), blob.width()};
 }
 
+int64_t BlobValueCount(const caffe_pb::BlobProto& blob) {
+  return blob.data_size() > 0 || blob.double_data_size() == 0 ? blob.data_size()
+                                                              : blob.double_data_size();
+}
+
 std::vector<float> BlobValues(const caffe_pb::BlobProto& blob) {
   if (blob.data_size() > 0 || blob.double_data_size() == 0) {
     return std::vector<float>(blob.data().begin(), blob.data().end());

@@ -26,6 +26,10 @@ void ReadBinaryProto(const std::string& path, const char* what, google::protobuf
 // leading 1s of the legacy 4-D form kept).
 Shape BlobShapeOf(const caffe_pb::BlobProto& blob);
 
+// How many values the blob holds (in `data`, or `double_data` when `data` is empty), without
+// copying them: compared with the shape before anything is allocated.
+int64_t BlobValueCount(const caffe_pb::BlobProto& blob);
+
 // The blob's values as float, from `data` or (for double-precision models) `double_data`.
 std::vector<float> BlobValues(const caffe_pb::BlobProto& blob);
 

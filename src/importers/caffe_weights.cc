@@ -132,16 +132,19 @@ NetworkDef ImportCaffe(const std::string& prototxt_path, const std::string& caff
     std::vector<Tensor> blobs;
     for (size_t j = 0; j < expected.size(); ++j) {
       const BlobProto& blob = it->second->Get(static_cast<int>(j));
-      std::vector<float> values = caffe_io::BlobValues(blob);
-      const int64_t want = NumElements(expected[j].shape);
+      const std::string which =
+          where + ": blob " + std::to_string(j) + " (" + expected[j].role + ")";
+      const int64_t want = NumElements(expected[j].shape);  // checked by InferShapes
+      // The declared shape is the file's word only: checked (overflow, sign) before it is compared.
       const Shape declared = caffe_io::BlobShapeOf(blob);
-      if (static_cast<int64_t>(values.size()) != want || NumElements(declared) != want) {
-        throw Error(where + ": blob " + std::to_string(j) + " (" + expected[j].role + ") has " +
-                    std::to_string(values.size()) + " values of shape " + ShapeOrEmpty(declared) +
-                    ", expected " + std::to_string(want) + " (" + ShapeToString(expected[j].shape) +
-                    ")");
+      const int64_t declared_count = CheckedNumElements(declared, which + " declared");
+      const int64_t held = caffe_io::BlobValueCount(blob);
+      if (held != want || declared_count != want) {
+        throw Error(which + " has " + std::to_string(held) + " values of shape " +
+                    ShapeOrEmpty(declared) + ", expected " + std::to_string(want) + " (" +
+                    ShapeToString(expected[j].shape) + ")");
       }
-      blobs.emplace_back(expected[j].shape, std::move(values));
+      blobs.emplace_back(expected[j].shape, caffe_io::BlobValues(blob));
     }
     if (proto.type() == "BatchNorm") {
       try {
@@ -247,15 +250,16 @@ std::vector<float> ReadBinaryprotoChannelMeans(const std::string& path) {
   caffe_io::ReadBinaryProto(path, "Caffe mean file", &blob);
   Shape shape = caffe_io::BlobShapeOf(blob);
   if (shape.size() == 4 && shape[0] == 1) shape.erase(shape.begin());
-  if (shape.size() != 3 || NumElements(shape) <= 0) {
+  if (shape.size() != 3 || CheckedNumElements(shape, "Caffe mean file " + path) <= 0) {
     throw Error("Caffe mean file " + path + " holds a blob of shape " + ShapeOrEmpty(shape) +
                 ", expected C x H x W or 1 x C x H x W");
   }
-  const std::vector<float> values = caffe_io::BlobValues(blob);
-  if (static_cast<int64_t>(values.size()) != NumElements(shape)) {
-    throw Error("Caffe mean file " + path + " holds " + std::to_string(values.size()) +
-                " values for shape " + ShapeToString(shape));
+  if (caffe_io::BlobValueCount(blob) != NumElements(shape)) {
+    throw Error("Caffe mean file " + path + " holds " +
+                std::to_string(caffe_io::BlobValueCount(blob)) + " values for shape " +
+                ShapeToString(shape));
   }
+  const std::vector<float> values = caffe_io::BlobValues(blob);
   const int64_t plane = shape[1] * shape[2];
   std::vector<float> means(shape[0]);
   for (int64_t c = 0; c < shape[0]; ++c) {

@@ -63,6 +63,13 @@ ConstValue WithShape(ConstValue value, Shape shape) {
   return value;
 }
 
+// "<path>: node 'n' (op 'T') output", what CheckedNumElements names: the shape of a folded value
+// comes from the file (a ConstantOfShape of 1e12 zeros, a broadcast of two long vectors), so it is
+// checked before the value is allocated.
+std::string OutputWhat(const ImportContext& ctx, const Node& node) {
+  return ctx.path + ": " + ImportContext::Describe(node) + " output";
+}
+
 std::vector<int64_t> IntValues(ImportContext& ctx, const Node& node, int index) {
   const ConstValue& v = ctx.ConstInput(node, index);
   if (!v.is_int()) ctx.Fail(node, "expects integer input " + std::to_string(index));
@@ -141,6 +148,7 @@ ConstValue FoldArithmetic(ImportContext& ctx, const Node& node) {
     }
     shape[d] = sa[d] == 1 ? sb[d] : sa[d];
   }
+  CheckedNumElements(shape, OutputWhat(ctx, node));
   // Broadcast dimensions get stride 0 so the same element is read along them.
   Shape stride_a = Strides(sa), stride_b = Strides(sb);
   for (size_t d = 0; d < rank; ++d) {
@@ -183,6 +191,7 @@ ConstValue FoldGather(ImportContext& ctx, const Node& node) {
   Shape shape(data.shape.begin(), data.shape.begin() + axis);
   shape.insert(shape.end(), indices.shape.begin(), indices.shape.end());
   shape.insert(shape.end(), data.shape.begin() + axis + 1, data.shape.end());
+  CheckedNumElements(shape, OutputWhat(ctx, node));
   std::vector<int64_t> offsets;
   for (int64_t o = 0; o < outer; ++o) {
     for (int64_t index : indices.ints) {
@@ -216,8 +225,12 @@ ConstValue FoldConcat(ImportContext& ctx, const Node& node) {
                          ShapeToString(in.shape) + " that differ outside axis " +
                          std::to_string(axis));
     }
-    shape[axis] += in.shape[axis];
+    if (__builtin_add_overflow(shape[axis], in.shape[axis], &shape[axis])) {
+      ctx.Fail(node,
+               "has inputs whose sizes along axis " + std::to_string(axis) + " overflow int64");
+    }
   }
+  CheckedNumElements(shape, OutputWhat(ctx, node));
   const int64_t outer = NumElements(Shape(shape.begin(), shape.begin() + axis));
   for (int64_t o = 0; o < outer; ++o) {
     for (int i = 0; i < node.input_size(); ++i) {
@@ -322,12 +335,12 @@ ConstValue FoldReshape(ImportContext& ctx, const Node& node) {
     if (shape[d] == -1) {
       if (infer >= 0) ctx.Fail(node, "has more than one -1 in its target shape");
       infer = static_cast<int64_t>(d);
-    } else {
-      known *= shape[d];
+    } else if (shape[d] < 0 || __builtin_mul_overflow(known, shape[d], &known)) {
+      ctx.Fail(node, "cannot reshape " + ShapeToString(data.shape) + " to " + ShapeToString(shape));
     }
   }
   if (infer >= 0 && known != 0) shape[infer] = data.size() / known;
-  if (NumElements(shape) != data.size()) {
+  if (CheckedNumElements(shape, OutputWhat(ctx, node)) != data.size()) {
     ctx.Fail(node, "cannot reshape " + ShapeToString(data.shape) + " to " + ShapeToString(shape));
   }
   return WithShape(data, std::move(shape));
@@ -360,10 +373,7 @@ ConstValue FoldConstantOfShape(ImportContext& ctx, const Node& node) {
     fill = DecodeTensor(a->t(), ctx.path + ": " + ImportContext::Describe(node));
     if (fill.size() != 1) ctx.Fail(node, "has a value attribute with more than one element");
   }
-  for (int64_t d : shape) {
-    if (d < 0) ctx.Fail(node, "has a negative dimension in its shape");
-  }
-  const size_t n = static_cast<size_t>(NumElements(shape));
+  const size_t n = static_cast<size_t>(CheckedNumElements(shape, OutputWhat(ctx, node)));
   if (fill.is_int()) return MakeInts(shape, std::vector<int64_t>(n, fill.ints[0]));
   return MakeFloats(shape, std::vector<float>(n, fill.floats[0]));
 }

@@ -91,6 +91,9 @@ void ReadInput(const onnx::GraphProto& graph, const std::string& path, NetworkDe
     const auto& dim = tensor_type.shape().dim(d);
     if (dim.has_dim_value() && dim.dim_value() > 0) {
       def.input_shape.push_back(dim.dim_value());
+    } else if (dim.has_dim_value() && d > 0) {
+      throw Error(what + " has dimension " + std::to_string(d) + " of size " +
+                  std::to_string(dim.dim_value()) + "; every dimension must be positive");
     } else if (d == 0) {
       def.input_shape.push_back(1);
     } else {
@@ -104,11 +107,22 @@ void ReadInput(const onnx::GraphProto& graph, const std::string& path, NetworkDe
 // Folding is tried first, so an op on constants (a Reshape of a weight, an Add of two shapes)
 // never becomes a layer; then conversion; anything else is unsupported.
 void ImportNode(ImportContext& ctx, const onnx::NodeProto& node,
-                const std::unordered_set<std::string>& other_inputs) {
+                const std::unordered_set<std::string>& other_inputs,
+                std::unordered_set<std::string>& produced) {
   if (!node.domain().empty() && node.domain() != "ai.onnx") {
     ctx.Fail(node, "is in domain '" + node.domain() + "', which is not supported");
   }
   if (node.output_size() == 0 || node.output(0).empty()) ctx.Fail(node, "has no output");
+  // Tensors are looked up by name: a second producer would silently replace the first one for
+  // every later reader (and a node writing its own input would make a cycle).
+  for (const std::string& output : node.output()) {
+    if (output.empty()) continue;  // an omitted optional output
+    if (!produced.insert(output).second) {
+      ctx.Fail(node, "writes tensor '" + output +
+                         "', which an initializer, the graph input or an earlier node already "
+                         "produces (tensor names must be unique)");
+    }
+  }
   bool reads_image = false;
   for (const std::string& input : node.input()) {
     if (input.empty() || ctx.IsConstant(input)) continue;
@@ -153,13 +167,24 @@ NetworkDef ImportOnnx(const std::string& onnx_path) {
   def.name =
       !graph.name().empty() ? graph.name() : std::filesystem::path(onnx_path).stem().string();
 
+  // Refused before any node is imported: every pass over the nodes would take time in proportion.
+  if (graph.node_size() > kMaxLayers) {
+    throw Error(onnx_path + ": has " + std::to_string(graph.node_size()) +
+                " nodes, more than the limit of " + std::to_string(kMaxLayers));
+  }
   ImportContext ctx;
   ctx.path = onnx_path;
   ctx.opset = DefaultOpset(model, onnx_path);
   ctx.def = &def;
   std::unordered_set<std::string> other_inputs;
   ReadInput(graph, onnx_path, def, other_inputs);
+  std::unordered_set<std::string> produced = {def.input_name};
+  produced.insert(other_inputs.begin(), other_inputs.end());
   for (auto& t : *graph.mutable_initializer()) {
+    if (!produced.insert(t.name()).second) {
+      throw Error(onnx_path + ": initializer '" + t.name() +
+                  "' is declared twice (tensor names must be unique)");
+    }
     ctx.constants[t.name()] =
         onnx_import::DecodeTensor(t, onnx_path + ": initializer '" + t.name() + "'");
     onnx::TensorProto().Swap(&t);  // frees the protobuf copy of the data (Clear() would keep it)
@@ -171,7 +196,7 @@ NetworkDef ImportOnnx(const std::string& onnx_path) {
   for (const auto& output : graph.output()) ++ctx.readers[output.name()];
   ctx.unread = ctx.readers;
 
-  for (const auto& node : graph.node()) ImportNode(ctx, node, other_inputs);
+  for (const auto& node : graph.node()) ImportNode(ctx, node, other_inputs, produced);
   if (def.layers.empty()) throw Error(onnx_path + ": has no layers computing on the input image");
   return def;
 }

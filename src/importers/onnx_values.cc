@@ -84,10 +84,9 @@ ConstValue DecodeTensor(const onnx::TensorProto& t, const std::string& what) {
                 "inside the .onnx file)");
   }
   Shape shape(t.dims().begin(), t.dims().end());
-  for (int64_t d : shape) {
-    if (d < 0) throw Error(what + ": negative dimension in shape " + ShapeToString(shape));
-  }
-  const int64_t n = NumElements(shape);
+  // Negative, overflowing or absurd dims are refused before any data is decoded or allocated;
+  // then the data must hold exactly that many elements.
+  const int64_t n = CheckedNumElements(shape, what);
   const bool raw = t.has_raw_data();
   const std::string& bytes = t.raw_data();
   using TP = onnx::TensorProto;

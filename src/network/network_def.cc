@@ -22,6 +22,28 @@ void ExpectRank4(const LayerDef& layer, const Shape& s) {
   if (s.size() != 4) Fail(layer, "expects a 4-D input (N x C x H x W), got " + ShapeToString(s));
 }
 
+// Sizes computed from file-provided numbers (kernel 1e15, pads 1e18) must not wrap around.
+int64_t Add(const LayerDef& layer, int64_t a, int64_t b) {
+  int64_t r;
+  if (__builtin_add_overflow(a, b, &r)) {
+    Fail(layer, std::to_string(a) + " + " + std::to_string(b) + " overflows int64");
+  }
+  return r;
+}
+
+int64_t Mul(const LayerDef& layer, int64_t a, int64_t b) {
+  int64_t r;
+  if (__builtin_mul_overflow(a, b, &r)) {
+    Fail(layer, std::to_string(a) + " * " + std::to_string(b) + " overflows int64");
+  }
+  return r;
+}
+
+// "layer 'conv1' (Convolution) <what>", the prefix CheckedNumElements puts before the shape.
+std::string Where(const LayerDef& layer, const std::string& what) {
+  return "layer '" + layer.name + "' (" + layer.source_type + ") " + what;
+}
+
 int64_t NormalizeAxis(const LayerDef& layer, int64_t axis, size_t rank) {
   const int64_t r = static_cast<int64_t>(rank);
   if (axis < 0) axis += r;
@@ -33,14 +55,22 @@ int64_t NormalizeAxis(const LayerDef& layer, int64_t axis, size_t rank) {
 // that would start inside the end padding.
 int64_t WindowOutput(const LayerDef& layer, int64_t in, int64_t kernel, int64_t stride,
                      int64_t pad_begin, int64_t pad_end, int64_t dilation, bool ceil_mode) {
-  const int64_t extent = dilation * (kernel - 1) + 1;
-  const int64_t span = in + pad_begin + pad_end - extent;
-  if (span < 0 || stride <= 0) {
+  if (kernel <= 0 || stride <= 0 || dilation <= 0) {
+    Fail(layer, "kernel " + std::to_string(kernel) + ", stride " + std::to_string(stride) +
+                    " and dilation " + std::to_string(dilation) + " must be positive");
+  }
+  if (pad_begin < 0 || pad_end < 0) {
+    Fail(layer, "padding " + std::to_string(pad_begin) + "+" + std::to_string(pad_end) +
+                    " must not be negative");
+  }
+  const int64_t extent = Add(layer, Mul(layer, dilation, kernel - 1), 1);
+  const int64_t span = Add(layer, in, Add(layer, pad_begin, pad_end)) - extent;
+  if (span < 0) {
     Fail(layer, "window " + std::to_string(extent) + " does not fit input " + std::to_string(in) +
                     " with padding " + std::to_string(pad_begin) + "+" + std::to_string(pad_end));
   }
   if (!ceil_mode) return span / stride + 1;
-  int64_t out = (span + stride - 1) / stride + 1;
+  int64_t out = Add(layer, span, stride - 1) / stride + 1;
   if ((out - 1) * stride >= in + pad_begin) --out;
   return out;
 }
@@ -52,6 +82,7 @@ Shape ReshapeTarget(const LayerDef& layer, const ReshapeParams& p, const Shape& 
   int infer = -1;
   int64_t known = 1;
   for (size_t i = 1; i < out.size(); ++i) {
+    if (out[i] < -1) Fail(layer, "negative dimension in the target shape");
     if (out[i] == 0) {
       if (i >= in.size()) Fail(layer, "0 in target shape beyond the input rank");
       out[i] = in[i];
@@ -59,10 +90,8 @@ Shape ReshapeTarget(const LayerDef& layer, const ReshapeParams& p, const Shape& 
     if (out[i] == -1) {
       if (infer >= 0) Fail(layer, "more than one -1 in the target shape");
       infer = static_cast<int>(i);
-    } else if (out[i] < 0) {
-      Fail(layer, "negative dimension in the target shape");
     } else {
-      known *= out[i];
+      known = Mul(layer, known, out[i]);
     }
   }
   const int64_t per_image = NumElements(in) / std::max<int64_t>(in[0], 1);
@@ -121,17 +150,26 @@ int NetworkDef::FindLayer(const std::string& layer_name) const {
   return -1;
 }
 
-Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
+namespace {
+
+Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
   switch (layer.type) {
     case LayerType::kConvolution: {
       ExpectInputs(layer, in, 1);
       ExpectRank4(layer, in[0]);
       const auto& p = std::get<ConvolutionParams>(layer.params);
+      if (p.out_channels <= 0) {
+        Fail(layer,
+             "needs a positive number of output channels, got " + std::to_string(p.out_channels));
+      }
       if (p.groups <= 0 || in[0][1] % p.groups != 0 || p.out_channels % p.groups != 0) {
         Fail(layer, "group " + std::to_string(p.groups) + " does not divide input channels " +
                         std::to_string(in[0][1]) + " and output channels " +
                         std::to_string(p.out_channels));
       }
+      // The weights too: out_channels and the kernel come from the file.
+      CheckedNumElements({p.out_channels, in[0][1] / p.groups, p.kernel_h, p.kernel_w},
+                         Where(layer, "weights"));
       return {in[0][0], p.out_channels,
               WindowOutput(layer, in[0][2], p.kernel_h, p.stride_h, p.pad_top, p.pad_bottom,
                            p.dilation_h, false),
@@ -168,6 +206,9 @@ Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
       ExpectInputs(layer, in, 1);
       const auto& p = std::get<InnerProductParams>(layer.params);
       if (p.out_features <= 0) Fail(layer, "needs a positive number of outputs");
+      if (in[0].empty()) Fail(layer, "expects an input with a batch dimension");
+      const Shape per_image(in[0].begin() + 1, in[0].end());
+      CheckedNumElements({p.out_features, NumElements(per_image)}, Where(layer, "weights"));
       return {in[0][0], p.out_features};
     }
     case LayerType::kFlatten: {
@@ -177,7 +218,9 @@ Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
         Fail(layer, "only flattening from an axis >= 1 (keeping the batch) is supported");
       }
       int64_t inner = 1;
-      for (size_t i = static_cast<size_t>(axis); i < in[0].size(); ++i) inner *= in[0][i];
+      for (size_t i = static_cast<size_t>(axis); i < in[0].size(); ++i) {
+        inner = Mul(layer, inner, in[0][i]);
+      }
       Shape out(in[0].begin(), in[0].begin() + axis);
       out.push_back(inner);
       return out;
@@ -199,7 +242,7 @@ Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
                             " differ outside the concat axis");
           }
         }
-        out[axis] += in[i][axis];
+        out[axis] = Add(layer, out[axis], in[i][axis]);
       }
       return out;
     }
@@ -221,7 +264,7 @@ Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
       }
       Shape out = in[0];
       for (size_t d = 0; d < out.size(); ++d) {
-        out[d] += p.pads[d] + p.pads[d + out.size()];
+        out[d] = Add(layer, out[d], Add(layer, p.pads[d], p.pads[d + out.size()]));
         if (out[d] <= 0) Fail(layer, "padding removes the whole tensor");
       }
       if (p.pads[0] != 0 || p.pads[out.size()] != 0) Fail(layer, "padding the batch dimension");
@@ -231,7 +274,33 @@ Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
   Fail(layer, "unknown layer type");
 }
 
+}  // namespace
+
+Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& in) {
+  Shape out = UncheckedOutputShape(layer, in);
+  // No layer of a CNN legitimately produces an empty tensor, and none may exceed the tensor limit:
+  // both are refused here, naming the layer, rather than when the engine allocates.
+  for (int64_t d : out) {
+    if (d <= 0) {
+      Fail(layer, "output shape " + ShapeToString(out) + " has a dimension that is not positive");
+    }
+  }
+  CheckedNumElements(out, Where(layer, "output"));
+  return out;
+}
+
 std::vector<Shape> InferShapes(const NetworkDef& def, const Shape& input_shape) {
+  if (def.layers.size() > static_cast<size_t>(kMaxLayers)) {
+    throw Error("network '" + def.name + "' has " + std::to_string(def.layers.size()) +
+                " layers, more than the limit of " + std::to_string(kMaxLayers));
+  }
+  for (int64_t d : input_shape) {
+    if (d <= 0) {
+      throw Error("network input '" + def.input_name + "' has shape " + ShapeToString(input_shape) +
+                  "; every dimension must be positive");
+    }
+  }
+  CheckedNumElements(input_shape, "network input '" + def.input_name + "'");
   std::map<std::string, size_t> index;  // layer name -> position in `shapes`
   std::vector<Shape> shapes;
   shapes.reserve(def.layers.size() + 1);
@@ -248,7 +317,12 @@ std::vector<Shape> InferShapes(const NetworkDef& def, const Shape& input_shape) 
       in.push_back(shapes[it->second]);
     }
     shapes.push_back(InferOutputShape(layer, in));
-    index[layer.name] = shapes.size() - 1;
+    // Outputs are addressed by name: a second producer of one name would silently replace the
+    // first for every later reader.
+    if (!index.emplace(layer.name, shapes.size() - 1).second) {
+      throw Error("layer '" + layer.name + "' (" + layer.source_type +
+                  "): duplicate name (an earlier layer or the network input has it)");
+    }
   }
   return shapes;
 }

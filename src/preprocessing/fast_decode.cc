@@ -1,5 +1,6 @@
 #include "fast_decode.h"
 
+#include <algorithm>
 #include <array>
 #include <fstream>
 
@@ -40,6 +41,44 @@ std::optional<cv::Size> JpegImageSize(const std::string& path) {
   return std::nullopt;
 }
 
+std::optional<cv::Size> PngImageSize(const std::string& path) {
+  // Signature (8 bytes), then the IHDR chunk: length (4), "IHDR", width (4), height (4), all
+  // big-endian; IHDR must come first.
+  static constexpr unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  std::ifstream in(path, std::ios::binary);
+  std::array<unsigned char, 24> b{};
+  if (!in.read(reinterpret_cast<char*>(b.data()), b.size())) return std::nullopt;
+  if (!std::equal(b.begin(), b.begin() + 8, kSignature)) return std::nullopt;
+  if (b[12] != 'I' || b[13] != 'H' || b[14] != 'D' || b[15] != 'R') return std::nullopt;
+  auto be32 = [&](int at) {
+    return (uint32_t{b[at]} << 24) | (uint32_t{b[at + 1]} << 16) | (uint32_t{b[at + 2]} << 8) |
+           uint32_t{b[at + 3]};
+  };
+  const uint32_t width = be32(16), height = be32(20);
+  // The PNG specification caps both at 2^31 - 1.
+  if (width == 0 || height == 0 || width > 0x7fffffffu || height > 0x7fffffffu) {
+    return std::nullopt;
+  }
+  return cv::Size(static_cast<int>(width), static_cast<int>(height));
+}
+
+void CheckImageSize(const std::string& path) {
+  const char* format = "JPEG";
+  std::optional<cv::Size> size = JpegImageSize(path);
+  if (!size) {
+    format = "PNG";
+    size = PngImageSize(path);
+  }
+  if (!size) return;
+  const int64_t pixels = int64_t{size->width} * size->height;
+  if (pixels > kMaxImagePixels) {
+    throw Error("image " + path + " is " + std::to_string(size->width) + "x" +
+                std::to_string(size->height) + " pixels (from its " + format +
+                " header), more than the limit of " + std::to_string(kMaxImagePixels) +
+                " pixels (16384x16384)");
+  }
+}
+
 int ReducedDecodeFactor(const cv::Size& size, const PreprocessOptions& options) {
   const Crop& c = options.crop;
   for (int factor : {8, 4, 2}) {
@@ -56,6 +95,7 @@ cv::Mat ReadImageForInput(const std::string& path, const PreprocessOptions& opti
   crop = options.crop;
   if (options.fast_decode) {
     if (const std::optional<cv::Size> size = JpegImageSize(path)) {
+      CheckImageSize(path);  // a reduced decode still allocates in proportion to the header
       const int factor = ReducedDecodeFactor(*size, options);
       if (factor > 1) {
         const int flag = factor == 8   ? cv::IMREAD_REDUCED_COLOR_8

@@ -133,6 +133,7 @@ cv::Mat ReadImage(const std::string& path) {
   if (!std::filesystem::is_regular_file(path, ec)) {
     throw Error("cannot read image " + path + " (no such file)");
   }
+  internal::CheckImageSize(path);  // before the decoder allocates what the header claims
   cv::Mat image = cv::imread(path, cv::IMREAD_COLOR);
   if (image.empty()) throw Error("cannot decode image " + path);
   return image;

@@ -20,3 +20,4 @@ vprfilter_add_test(calibration/screened_search_test)
 target_sources(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network/reference_gradients.cc
                                             ${PROJECT_SOURCE_DIR}/tests/network/reference_layers.cc)
 target_include_directories(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
+vprfilter_add_test(calibration/non_finite_calibration_test)

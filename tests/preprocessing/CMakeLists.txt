@@ -1,3 +1,4 @@
 vprfilter_add_test(preprocessing/image_folder_test)
 vprfilter_add_test(preprocessing/preprocessing_test)
 vprfilter_add_test(preprocessing/fast_decode_test)
+vprfilter_add_test(preprocessing/image_limits_test)

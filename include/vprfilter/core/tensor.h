@@ -8,8 +8,21 @@ namespace vprfilter {
 
 using Shape = std::vector<int64_t>;
 
-// Number of elements of a shape (1 for a scalar shape {}).
+// Number of elements of a shape (1 for a scalar shape {}). Unchecked: for shapes already known
+// to be valid (those of existing tensors, or checked by CheckedNumElements).
 int64_t NumElements(const Shape& shape);
+
+// The most elements one tensor may have: 2^34 floats (64 GiB). Shapes come from files users
+// download (.npy headers, model weights, layer parameters); an absurd one must be a clear Error
+// naming the shape, not a std::bad_alloc or an overflowed size.
+inline constexpr int64_t kMaxTensorElements = int64_t{1} << 34;
+
+// Number of elements of `shape`, multiplied with overflow checks. Throws Error
+// "<what>: shape AxB has a negative dimension", "<what>: shape AxB has more elements than int64
+// can count" or "<what>: shape AxB has N elements, more than the limit of M" (M = `limit`).
+// `what` names the file, layer or tensor the shape came from.
+int64_t CheckedNumElements(const Shape& shape, const std::string& what,
+                           int64_t limit = kMaxTensorElements);
 // "1x3x227x227".
 std::string ShapeToString(const Shape& shape);
 
@@ -17,6 +30,7 @@ std::string ShapeToString(const Shape& shape);
 class Tensor {
  public:
   Tensor() = default;
+  // Error (CheckedNumElements) for a negative dimension or more than kMaxTensorElements.
   explicit Tensor(Shape shape, float fill = 0.0f);
   Tensor(Shape shape, std::vector<float> values);  // values.size() must equal NumElements(shape)
 

@@ -125,6 +125,10 @@ struct LayerDef {
   std::vector<Tensor> blobs;  // learned parameters, order documented per LayerType
 };
 
+// The most layers a NetworkDef (and the Caffe prototxt or ONNX graph it comes from) may have.
+// The largest CNNs have a few thousand; a file declaring more is refused before it is converted.
+inline constexpr int kMaxLayers = 100000;
+
 struct NetworkDef {
   std::string name;
   std::string input_name = "data";
@@ -138,11 +142,16 @@ struct NetworkDef {
 };
 
 // Output shape of `layer` (batch dimension included) given the shapes of its inputs. Throws Error
-// naming the layer when the inputs do not fit (e.g. channel mismatch, kernel larger than input).
+// naming the layer when the inputs do not fit (e.g. channel mismatch, kernel larger than input),
+// a parameter is out of range, a size overflows int64, or the output or weights would have more
+// than kMaxTensorElements.
 Shape InferOutputShape(const LayerDef& layer, const std::vector<Shape>& input_shapes);
 
 // Shapes of every layer's output for the given input shape, in layer order; the first entry is
-// the network input. Throws Error naming the layer on a mismatch or unknown input name.
+// the network input. Throws Error naming the layer on a mismatch, an unknown input name, a
+// duplicate layer name, a dimension that is not positive, or a tensor (output or weights) of more
+// than kMaxTensorElements; Error when there are more than kMaxLayers layers. Every size is
+// computed with overflow checks.
 std::vector<Shape> InferShapes(const NetworkDef& def, const Shape& input_shape);
 
 }  // namespace vprfilter
