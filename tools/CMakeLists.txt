@@ -11,6 +11,8 @@ target_link_libraries(vprfilter_cli PRIVATE vprfilter CLI11::CLI11)
 target_compile_options(vprfilter_cli PRIVATE ${VPRFILTER_WARNINGS})
 # Library fields named in messages -> flags; progress lines (the library only reports).
 target_sources(vprfilter_cli PRIVATE vprfilter/option_binding.cc vprfilter/progress_output.cc)
+# SIGINT as a clean stop of calibrate and experiment.
+target_sources(vprfilter_cli PRIVATE vprfilter/interrupt.cc)
 # Calibration side commands: random control filter, MATLAB filter import.
 target_sources(vprfilter_cli PRIVATE vprfilter/command_random_filter.cc
                                      vprfilter/command_import_filter.cc)

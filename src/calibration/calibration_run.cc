@@ -6,6 +6,7 @@
 #include <chrono>
 #include <filesystem>
 #include <optional>
+#include <utility>
 
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/core/atomic_file.h"
@@ -76,6 +77,33 @@ Tensor SetImages(const CalibrationRunOptions& options, const CalibrationSet& set
 }  // namespace
 
 std::string CheckpointPathFor(const std::string& out) { return out + ".checkpoint.json"; }
+
+namespace {
+
+std::string StoppedMessage(const std::string& checkpoint_path, bool joint, size_t done,
+                           size_t total) {
+  const std::string what = joint ? "iterations of the joint search" : "sets";
+  if (checkpoint_path.empty()) {
+    return fmt::format(
+        "calibration stopped as CalibrationRunOptions::should_stop asked, after {} of {} {}; no "
+        "checkpoint was kept (CalibrationRunOptions::checkpoint_path is empty)",
+        done, total, what);
+  }
+  return fmt::format(
+      "calibration stopped as CalibrationRunOptions::should_stop asked; the checkpoint {} holds {} "
+      "of {} {}: continue with CalibrationRunOptions::resume",
+      checkpoint_path, done, total, what);
+}
+
+}  // namespace
+
+CalibrationStopped::CalibrationStopped(std::string checkpoint_path, bool joint, size_t done,
+                                       size_t total)
+    : Stopped(StoppedMessage(checkpoint_path, joint, done, total)),
+      checkpoint_path_(std::move(checkpoint_path)),
+      joint_(joint),
+      done_(done),
+      total_(total) {}
 
 namespace {
 
@@ -164,8 +192,15 @@ CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptio
   const auto search_start = Clock::now();
   auto iteration_start = search_start;
   const int64_t resumed_at = hooks.resume ? static_cast<int64_t>(state.joint.curve.size()) : 0;
+  // Called after the iteration's checkpoint; after the last iteration the run completes instead.
+  const auto stop_if_asked = [&](int64_t k, int64_t iterations) {
+    if (k < iterations && StopRequested(options.should_stop)) {
+      throw CalibrationStopped(options.checkpoint_path, true, static_cast<size_t>(k),
+                               static_cast<size_t>(iterations));
+    }
+  };
   hooks.progress = [&](int64_t k, int64_t iterations) {
-    if (!options.progress) return;
+    if (!options.progress) return stop_if_asked(k, iterations);
     const auto now = Clock::now();
     CalibrationProgress p;
     p.event = CalibrationProgress::Event::kIteration;
@@ -178,6 +213,7 @@ CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptio
     p.eta_seconds = searched / static_cast<double>(k - resumed_at) * (iterations - k);
     iteration_start = now;
     options.progress(p);
+    stop_if_asked(k, iterations);
   };
   hooks.stop_after = options.stop_after;
   JointSearchResult result = search.RunJoint(images, options.sets, hooks);
@@ -278,6 +314,8 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   if (comm.size() > 1) first = std::stoull(comm.Broadcast(std::to_string(first)));
 
   const size_t total = options.sets.size();
+  // should_stop is asked in one process only (CalibrationRunOptions::should_stop).
+  const bool single = comm.size() == 1;
   // Cut validated: every set's F activations, for validating the others' removal orders.
   std::vector<Tensor> activations;
   if (options.cut == CutMode::kValidated && first < total) {
@@ -298,16 +336,22 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
     const auto search_start = Clock::now();
     auto iteration_start = search_start;
     SetResult result = search.Run(images, set, [&](int64_t k, int64_t iterations) {
-      if (!options.progress) return;
-      const auto now = Clock::now();
-      p.event = CalibrationProgress::Event::kIteration;
-      p.iteration = k;
-      p.iterations = iterations;
-      p.seconds = std::chrono::duration<double>(now - iteration_start).count();
-      const double searched = std::chrono::duration<double>(now - search_start).count();
-      p.eta_seconds = searched / k * (iterations - k);
-      iteration_start = now;
-      options.progress(p);
+      if (options.progress) {
+        const auto now = Clock::now();
+        p.event = CalibrationProgress::Event::kIteration;
+        p.iteration = k;
+        p.iterations = iterations;
+        p.seconds = std::chrono::duration<double>(now - iteration_start).count();
+        const double searched = std::chrono::duration<double>(now - search_start).count();
+        p.eta_seconds = searched / k * (iterations - k);
+        iteration_start = now;
+        options.progress(p);
+      }
+      // Stops without waiting for the set's end (the set in progress is not checkpointed); its
+      // last iteration lets the set complete and be checkpointed instead.
+      if (single && k < iterations && StopRequested(options.should_stop)) {
+        throw CalibrationStopped(options.checkpoint_path, false, done.size(), total);
+      }
     });
     if (options.cut == CutMode::kValidated) {
       const auto validation_start = Clock::now();
@@ -331,6 +375,9 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   for (size_t i = first; i < total;) {
     if (options.stop_after >= 0 && run_here >= options.stop_after) {
       return CalibrationRunResult{false, {}};
+    }
+    if (single && StopRequested(options.should_stop)) {
+      throw CalibrationStopped(options.checkpoint_path, false, done.size(), total);
     }
     size_t round = std::min(ranks, total - i);
     if (options.stop_after >= 0) {

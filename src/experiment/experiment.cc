@@ -64,6 +64,15 @@ class ExperimentRunner {
   // Rank 0 (or the only process): it matches, evaluates and writes.
   bool root() const { return comm_.rank() == 0; }
 
+  // ExperimentOptions::should_stop, asked in one process only (ranks would not stop together).
+  void StopIfAsked() const {
+    if (comm_.size() == 1 && StopRequested(o_.should_stop)) {
+      throw Stopped(
+          "experiment stopped as ExperimentOptions::should_stop asked; run it again with the same "
+          "config and ExperimentOptions::out_dir to continue");
+    }
+  }
+
   const ExperimentTestSet& test_set() const { return test_set_; }
 
   std::vector<ExperimentRow> Run() {
@@ -200,6 +209,7 @@ class ExperimentRunner {
     run.checkpoint_path = CheckpointPathFor(path);
     run.resume = true;
     run.progress = o_.calibration_progress;
+    if (comm_.size() == 1) run.should_stop = o_.should_stop;
     run.communicator = o_.communicator;
     const CalibrationRunResult result = RunCalibration(model_, run);
     if (root()) {
@@ -213,6 +223,7 @@ class ExperimentRunner {
   // Appends the row, then its sequence twins.
   void Row(std::vector<ExperimentRow>& rows, const std::string& e, ExperimentRowKind kind,
            const FeatureMapFilter& filter, size_t sets) {
+    StopIfAsked();
     ExperimentRow row;
     row.extraction_layer = e;
     row.kind = kind;
@@ -255,6 +266,7 @@ class ExperimentRunner {
   // Baseline i under the grid's protocol: the same test queries, references, truth and window.
   // Every rank describes its share of the baseline's images; rank 0 matches and evaluates.
   void BaselineRow(std::vector<ExperimentRow>& rows, size_t i) {
+    StopIfAsked();
     const ExperimentBaseline& b = c_.baselines[i];
     const bool sequences = !c_.sequences.empty();
     const internal::Baselines::Descriptors d =
@@ -380,9 +392,11 @@ class ExperimentRunner {
       return DescribeImagesCached(*model_.network, model_.preprocessing,
                                   {images.begin() + b.begin, images.begin() + b.end}, d, model_key_,
                                   o_.cache, [&](size_t done) {
-                                    if (!o_.describe_progress) return;
-                                    p.done = done;
-                                    o_.describe_progress(p);
+                                    if (o_.describe_progress) {
+                                      p.done = done;
+                                      o_.describe_progress(p);
+                                    }
+                                    StopIfAsked();  // a stopped describe is repeated
                                   });
     });
   }

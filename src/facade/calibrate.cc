@@ -108,6 +108,7 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   run.resume = o.resume;
   run.stop_after = o.stop_after;
   run.progress = o.progress;
+  run.should_stop = o.should_stop;
   run.communicator = o.communicator;
   CalibrationRunResult result = RunCalibration(model, run);
   if (!result.complete || CommunicatorOrSingle(o.communicator).rank() != 0) return result;

@@ -4,6 +4,7 @@
 #include <optional>
 
 #include "commands.h"
+#include "interrupt.h"
 #include "model_options.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
@@ -38,7 +39,22 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.cut = CutModeFromString(f.cut);
   if (!f.quiet) o.progress = PrintCalibrationProgress;
   o.communicator = communicator();
-  const CalibrationRunResult result = CalibrateFilter(o);
+  const ScopedInterruptHandler interrupt;
+  o.should_stop = interrupt.should_stop();
+  CalibrationRunResult result;
+  try {
+    result = CalibrateFilter(o);
+  } catch (const CalibrationStopped& stopped) {
+    // The checkpoint is complete; the same command with --resume continues from it.
+    const std::string what = stopped.joint() ? "iterations" : "sets";
+    const std::string kept =
+        stopped.done() == 0
+            ? fmt::format("no {} were finished", what)
+            : fmt::format("the checkpoint {} holds {} of {} {}", stopped.checkpoint_path(),
+                          stopped.done(), stopped.total(), what);
+    throw Interrupted(fmt::format("interrupted: calibration stopped, {}; continue with\n  {}", kept,
+                                  CommandLineWith("--resume")));
+  }
   if (!IsRootRank()) return;
   if (!result.complete) {
     fmt::print(stderr, "stopped after {} {} as asked; continue with --resume ({})\n", o.stop_after,

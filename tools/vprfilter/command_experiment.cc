@@ -4,6 +4,7 @@
 #include <optional>
 
 #include "commands.h"
+#include "interrupt.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
 #include "progress_output.h"
@@ -60,7 +61,16 @@ void RunExperimentCommand(const ExperimentFlags& f) {
                  ToString(r.kind), r.filter_layer, twin, r.maps_removed, value);
     };
   }
-  const ExperimentResult result = RunExperiment(config, options);
+  const ScopedInterruptHandler interrupt;
+  options.should_stop = interrupt.should_stop();
+  ExperimentResult result;
+  try {
+    result = RunExperiment(config, options);
+  } catch (const Stopped&) {
+    // Finished filters are reused and a stopped calibration resumes from its checkpoint.
+    throw Interrupted("interrupted: experiment stopped; the same command continues it:\n  " +
+                      CommandLineWith(""));
+  }
   if (!IsRootRank()) return;
   fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
              "maps", "maxF1 pap", "floor", "F1(R@1)", "R@1", "AUPRC");

@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 
 #include "commands.h"
+#include "interrupt.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
 #ifdef VPRFILTER_WITH_MPI
@@ -92,6 +93,7 @@ int main(int argc, char** argv) {
   }
 #endif
   const ProcessGroup group(&argc, &argv);
+  vprfilter::cli::SetCommandLine(argc, argv);
   // Images are decoded in parallel by our OpenMP loop (one image per thread) and the forward pass
   // uses oneDNN's OpenMP threads; OpenCV's own pool would only add threads fighting for the cores.
   cv::setNumThreads(1);
@@ -175,6 +177,10 @@ int main(int argc, char** argv) {
     if (vprfilter::cli::IsRootRank()) return app.exit(e);
     std::ostringstream quiet;
     return app.exit(e, quiet, quiet);
+  } catch (const vprfilter::cli::Interrupted& e) {
+    // Not an error: the run stopped cleanly when asked (one process only).
+    std::fprintf(stderr, "%s\n", e.what());
+    return vprfilter::cli::kInterruptedExitStatus;
   } catch (const vprfilter::CollectiveError& e) {
     return ReportFailure(AgreedMessage(e), true);
   } catch (const std::exception& e) {

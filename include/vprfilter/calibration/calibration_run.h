@@ -10,6 +10,7 @@
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibrated_filter.h"
 #include "vprfilter/calibration/filter_search.h"
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/model/model.h"
 #include "vprfilter/parallel/communicator.h"
 
@@ -87,6 +88,12 @@ struct CalibrationRunOptions {
   // Stop after this many sets (aggregate joint: iterations) in this run (-1: never), for tests.
   int64_t stop_after = -1;
   CalibrationProgressCallback progress;  // empty: nothing is reported
+  // Asked before every set and after every greedy iteration (aggregate joint: after that
+  // iteration's checkpoint); true stops the run with CalibrationStopped. Aggregate vote checkpoints
+  // whole sets, so the set in progress is dropped and a resumed run repeats it. Empty (the
+  // default): never stops. Asked only in a single process (a communicator of one rank): ranks
+  // stopping at different moments would leave the others waiting in a collective call.
+  StopCallback should_stop;
   // The ranks the sets are spread over (docs/scaling.md); null: this process alone. Every rank
   // calls RunCalibration with the same options; in rounds of size() sets, rank r searches set
   // `first + r`, and rank 0 gathers the round's results, checkpoints them and reports kSetDone
@@ -99,6 +106,23 @@ struct CalibrationRunOptions {
 struct CalibrationRunResult {
   bool complete = false;     // false: stopped by stop_after; the checkpoint holds the sets
   CalibrationRecord record;  // the whole record when complete (rank 0 only in a parallel run)
+};
+
+// What RunCalibration throws when CalibrationRunOptions::should_stop asked it to stop. The
+// checkpoint (if any) is complete: a run with the same options and resume continues from it.
+class CalibrationStopped : public Stopped {
+ public:
+  // `done` of `total`: sets (aggregate joint: iterations) the checkpoint holds.
+  CalibrationStopped(std::string checkpoint_path, bool joint, size_t done, size_t total);
+  const std::string& checkpoint_path() const { return checkpoint_path_; }  // empty: none kept
+  bool joint() const { return joint_; }
+  size_t done() const { return done_; }
+  size_t total() const { return total_; }
+
+ private:
+  std::string checkpoint_path_;
+  bool joint_;
+  size_t done_, total_;
 };
 
 CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& options);

@@ -10,6 +10,7 @@
 
 #include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/calibration/calibration_set.h"
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/matching/distance.h"
@@ -158,6 +159,12 @@ struct ExperimentOptions {
   CalibrationProgressCallback calibration_progress;  // the progress of each calibration
   std::function<void(const DescribeProgress&)> describe_progress;
   std::function<void(const ExperimentRow&)> row_done;  // a row is measured (rows in order)
+  // Asked between calibration sets and iterations (CalibrationRunOptions::should_stop), before
+  // every row and after every described batch; true stops the run: CalibrationStopped during a
+  // calibration, else Stopped. The same config and out_dir then continue it (finished filters
+  // are reused, a stopped calibration resumes from its checkpoint, descriptors come from the
+  // cache). Empty (the default): never stops. Asked only in a single process.
+  StopCallback should_stop;
   // The ranks the calibration sets and the describing are spread over (docs/scaling.md); null:
   // this process. Every rank runs RunExperiment with the same config. Rank 0 matches, evaluates,
   // runs the baselines and writes every file; the other ranks read the filters rank 0 wrote, so

@@ -51,6 +51,10 @@ struct CalibrateOptions {
   bool resume = false;      // continue from the checkpoint beside `out`
   int64_t stop_after = -1;  // stop after this many sets in this call (-1: never), for tests
   CalibrationProgressCallback progress;  // per iteration and per set; empty: nothing reported
+  // Asked between sets and greedy iterations (CalibrationRunOptions::should_stop); true stops the
+  // job with CalibrationStopped, writing no filter and keeping the checkpoint for `resume`.
+  // Empty (the default): never stops.
+  StopCallback should_stop;
   // The ranks the sets are spread over (CalibrationRunOptions::communicator); null: this
   // process. Only rank 0 writes the filter, the plots and the checkpoint.
   Communicator* communicator = nullptr;
