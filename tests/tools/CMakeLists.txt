@@ -19,3 +19,8 @@ add_dependencies(sequence_cli_test vprfilter_cli)
 vprfilter_add_test(tools/shard_cli_test)
 target_compile_definitions(shard_cli_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
 add_dependencies(shard_cli_test vprfilter_cli)
+# SIGKILL at random moments (outputs complete or absent, calibrate resumes to the same filter)
+# and SIGINT as a clean stop.
+vprfilter_add_test(tools/kill_resume_soak_test)
+target_compile_definitions(kill_resume_soak_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
+add_dependencies(kill_resume_soak_test vprfilter_cli)

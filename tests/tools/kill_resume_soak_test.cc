@@ -1,0 +1,591 @@
+// Kill-and-resume soak of the `vprfilter` executable, and Ctrl-C as a clean stop.
+//
+// CliKillResumeSoak: `calibrate` (aggregate vote and joint), `describe` and `build-database` are
+// killed with SIGKILL at seeded random moments: after a random delay, as soon as a temporary file
+// appears in the output folder (a file being written), or just after a file was renamed into place.
+// After every kill each output that exists must be complete (it parses and holds what the
+// uninterrupted run wrote); the only other files allowed are temporaries of the killed writers.
+// `calibrate` is resumed after every kill and must end with the uninterrupted run's filter.
+// VPRFILTER_SOAK_SEED reproduces a run's sequence of kill moments (the moments themselves depend
+// on the machine's speed); VPRFILTER_SOAK_KILLS scales the number of kills.
+//
+// CliInterrupt: SIGINT stops `calibrate` after a complete checkpoint, with exit status 130 and the
+// command that continues it; that command finishes with the uninterrupted run's filter.
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/inotify.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <optional>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "test_support.h"
+#include "vprfilter/calibration/calibrated_filter.h"
+#include "vprfilter/core/json_file.h"
+#include "vprfilter/core/npy.h"
+#include "vprfilter/facade/place_database.h"
+#include "vprfilter/filtering/feature_map_filter.h"
+
+namespace vprfilter {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using ::testing::HasSubstr;
+using Clock = std::chrono::steady_clock;
+
+// 24 channels at F = relu1; with --batch-size 1 a set is 12 greedy iterations.
+constexpr const char* kPrototxt = R"(name: "soak"
+input: "data"
+input_dim: 1
+input_dim: 3
+input_dim: 35
+input_dim: 35
+layer { name: "conv1" type: "Convolution" bottom: "data" top: "conv1"
+        convolution_param { num_output: 24 kernel_size: 3 } }
+layer { name: "relu1" type: "ReLU" bottom: "conv1" top: "conv1" }
+layer { name: "pool1" type: "Pooling" bottom: "conv1" top: "pool1"
+        pooling_param { pool: MAX kernel_size: 3 stride: 2 } }
+layer { name: "conv2" type: "Convolution" bottom: "pool1" top: "conv2"
+        convolution_param { num_output: 16 kernel_size: 3 pad: 1 } }
+layer { name: "relu2" type: "ReLU" bottom: "conv2" top: "conv2" }
+)";
+
+uint64_t SoakSeed() {
+  const char* text = std::getenv("VPRFILTER_SOAK_SEED");
+  return text != nullptr ? std::strtoull(text, nullptr, 10) : 20261217;
+}
+
+int Kills(int default_kills) {
+  const char* text = std::getenv("VPRFILTER_SOAK_KILLS");
+  return text != nullptr ? std::max(1, std::atoi(text)) : default_kills;
+}
+
+std::string ReadText(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// One run of the executable, its stdout and stderr in `log`.
+class Child {
+ public:
+  Child(const std::vector<std::string>& args, const fs::path& log) {
+    std::vector<std::string> words{VPRFILTER_CLI};
+    words.insert(words.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (std::string& w : words) argv.push_back(w.data());
+    argv.push_back(nullptr);
+    const std::string log_path = log.string();
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      const int fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (fd >= 0) {
+        ::dup2(fd, 1);
+        ::dup2(fd, 2);
+      }
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    EXPECT_GT(pid_, 0) << "fork failed";
+  }
+  ~Child() {
+    if (running()) {
+      ::kill(pid_, SIGKILL);
+      Wait();
+    }
+  }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  // True while it runs (reaps it when it ended).
+  bool running() {
+    if (!status_) {
+      int status = 0;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) status_ = status;
+    }
+    return !status_;
+  }
+  int Wait() {
+    if (!status_) {
+      int status = 0;
+      ::waitpid(pid_, &status, 0);
+      status_ = status;
+    }
+    return *status_;
+  }
+  void Signal(int signal) const { ::kill(pid_, signal); }
+  // Sleeps up to `time`, returning early when the child ended; true if it still runs.
+  bool SleepWhileRunning(std::chrono::microseconds time) {
+    const auto end = Clock::now() + time;
+    while (running()) {
+      const auto now = Clock::now();
+      if (now >= end) return true;
+      std::this_thread::sleep_for(
+          std::min<Clock::duration>(end - now, std::chrono::microseconds(200)));
+    }
+    return false;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+};
+
+// Events in one folder: files created, written and renamed into place.
+class FolderWatch {
+ public:
+  explicit FolderWatch(const fs::path& dir) {
+    fd_ = ::inotify_init1(IN_NONBLOCK | IN_CLOEXEC);
+    EXPECT_GE(fd_, 0);
+    EXPECT_GE(::inotify_add_watch(fd_, dir.c_str(), IN_CREATE | IN_MODIFY | IN_MOVED_TO), 0);
+  }
+  ~FolderWatch() { ::close(fd_); }
+  FolderWatch(const FolderWatch&) = delete;
+  FolderWatch& operator=(const FolderWatch&) = delete;
+
+  // Waits up to 2 ms for events; true if one of `mask` happened.
+  bool Wait(uint32_t mask) {
+    pollfd p{fd_, POLLIN, 0};
+    if (::poll(&p, 1, 2) <= 0) return false;
+    alignas(inotify_event) char buffer[8192];
+    const ssize_t n = ::read(fd_, buffer, sizeof(buffer));
+    bool hit = false;
+    for (ssize_t i = 0; i < n;) {
+      const auto* e = reinterpret_cast<const inotify_event*>(buffer + i);
+      hit = hit || (e->mask & mask) != 0;
+      i += static_cast<ssize_t>(sizeof(inotify_event) + e->len);
+    }
+    return hit;
+  }
+
+ private:
+  int fd_ = -1;
+};
+
+enum class KillMode { kDelay, kDuringWrite, kAfterRename };
+
+struct KillPlan {
+  KillMode mode;
+  std::chrono::microseconds delay;  // kDelay: after the start; otherwise after the event
+  int skip_events;                  // events let pass before the one that kills
+};
+
+KillPlan DrawPlan(std::mt19937_64& rng, std::chrono::microseconds run_time) {
+  const int mode = std::uniform_int_distribution<int>(0, 2)(rng);
+  KillPlan plan{static_cast<KillMode>(mode), {}, std::uniform_int_distribution<int>(0, 6)(rng)};
+  if (plan.mode == KillMode::kDelay) {
+    plan.delay = std::chrono::microseconds(std::uniform_int_distribution<int64_t>(
+        0, static_cast<int64_t>(run_time.count() * 1.2))(rng));
+  } else if (plan.mode == KillMode::kAfterRename) {
+    plan.delay = std::chrono::microseconds(std::uniform_int_distribution<int>(0, 3000)(rng));
+  }
+  return plan;
+}
+
+const char* ToString(KillMode mode) {
+  return mode == KillMode::kDelay         ? "delay"
+         : mode == KillMode::kDuringWrite ? "during-write"
+                                          : "after-rename";
+}
+
+// Runs the command and kills it by the plan; true if it was killed (false: it ended first).
+bool RunAndKill(const std::vector<std::string>& args, const fs::path& watched, const fs::path& log,
+                const KillPlan& plan) {
+  FolderWatch watch(watched);
+  Child child(args, log);
+  bool live = true;
+  if (plan.mode == KillMode::kDelay) {
+    live = child.SleepWhileRunning(plan.delay);
+  } else {
+    // A file created (an atomic writer's temporary) or changed (written, or truncated by a writer
+    // that overwrites in place, which this catches).
+    const uint32_t mask = plan.mode == KillMode::kDuringWrite ? IN_CREATE | IN_MODIFY : IN_MOVED_TO;
+    int seen = 0;
+    while ((live = child.running())) {
+      if (watch.Wait(mask) && seen++ == plan.skip_events) break;
+    }
+    if (live && plan.delay.count() > 0) live = child.SleepWhileRunning(plan.delay);
+  }
+  if (live) child.Signal(SIGKILL);
+  const int status = child.Wait();
+  if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) return true;
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0)
+      << "status " << status << " (kill " << ToString(plan.mode) << "):\n"
+      << ReadText(log);
+  return false;
+}
+
+// Everything but wall times.
+json WithoutTimings(json doc) {
+  doc.erase("timings");
+  if (doc.contains("sets")) {
+    for (auto& set : doc["sets"]) {
+      set.erase("seconds");
+      set.erase("validation_seconds");
+    }
+  }
+  if (doc.contains("joint")) doc["joint"].erase("seconds");
+  return doc;
+}
+
+bool IsTemporary(const std::string& name) { return name.find(".tmp-") != std::string::npos; }
+
+// The files of `dir` other than the killed writers' temporaries (which must be temporaries of one
+// of `outputs`).
+std::vector<std::string> OutputsIn(const fs::path& dir, const std::vector<std::string>& outputs) {
+  std::vector<std::string> found;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (IsTemporary(name)) {
+      bool known = false;
+      for (const std::string& o : outputs) known = known || name.rfind(o + ".tmp-", 0) == 0;
+      EXPECT_TRUE(known) << "temporary of an unknown output: " << name;
+      continue;
+    }
+    EXPECT_NE(std::find(outputs.begin(), outputs.end(), name), outputs.end())
+        << "unexpected file " << name;
+    found.push_back(name);
+  }
+  return found;
+}
+
+class CliKillResumeSoak : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    // The CLI would otherwise start itself again to set it (main.cc): a shorter start.
+    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 0);
+    const testing::TinyModelFiles files = testing::WriteRandomCaffeModel(tmp_.path(), kPrototxt, 9);
+    model_ = {"--model", files.prototxt, "--weights", files.weights};
+    traverse_ = testing::WriteNoisyTraverse(tmp_.path(), 40);
+    seed_ = SoakSeed();
+    std::cout << "VPRFILTER_SOAK_SEED=" << seed_ << "\n";
+  }
+  std::vector<std::string> Calibrate(const fs::path& out, const std::vector<std::string>& extra) {
+    std::vector<std::string> args{"calibrate"};
+    args.insert(args.end(), model_.begin(), model_.end());
+    for (const std::string& a : std::vector<std::string>{
+             "--filter-layer", "relu1", "--extract-layer", "relu2", "--query",
+             (tmp_ / "query").string(), "--reference", (tmp_ / "reference").string(), "--calib",
+             "2:3:32", "--hard-offset", "4", "--negatives", "2", "--batch-size", "1", "--quiet",
+             "--out", out.string()}) {
+      args.push_back(a);
+    }
+    args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  }
+  // The uninterrupted run: its filter JSON and its wall time.
+  json Reference(const std::vector<std::string>& extra, std::chrono::microseconds& time) {
+    const fs::path dir = tmp_ / "reference_run";
+    fs::create_directories(dir);
+    const auto start = Clock::now();
+    Child child(Calibrate(dir / "filter.json", extra), dir / "log.txt");
+    const int status = child.Wait();
+    time = std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadText(dir / "log.txt");
+    json doc = ReadJsonObject((dir / "filter.json").string(), "filter");
+    fs::remove_all(dir);
+    return doc;
+  }
+
+  // Kills `calibrate --resume` `kills` times, checking the folder after each kill, and resumes
+  // until it completes; returns the completed cycles (a run that completed is started again
+  // from nothing until the kills are done).
+  void Soak(const std::vector<std::string>& extra, int kills, bool joint) {
+    std::chrono::microseconds time{};
+    const json reference = Reference(extra, time);
+    std::cout << "uninterrupted run: " << time.count() / 1000 << " ms\n";
+    const json expected = WithoutTimings(reference);
+    const fs::path dir = tmp_ / (joint ? "soak_joint" : "soak_vote");
+    fs::create_directories(dir);
+    const fs::path log = dir.string() + ".log";  // outside the watched folder
+    const std::string out = "filter.json", checkpoint = "filter.json.checkpoint.json";
+    std::vector<std::string> args = Calibrate(dir / out, extra);
+    args.push_back("--resume");
+    std::mt19937_64 rng(seed_ + (joint ? 1 : 0));
+    int killed = 0, runs = 0, completed = 0, during_write = 0, checkpoints_seen = 0;
+    size_t most_done = 0;
+    for (;;) {
+      const bool last = killed >= kills;
+      KillPlan plan = DrawPlan(rng, time);
+      if (last) plan = {KillMode::kDelay, std::chrono::hours(1), 0};  // to the end
+      const bool was_killed = RunAndKill(args, dir, log, plan);
+      ++runs;
+      killed += was_killed;
+      const std::vector<std::string> files = OutputsIn(dir, {out, checkpoint});
+      const bool has_out = std::count(files.begin(), files.end(), out) > 0;
+      const bool has_checkpoint = std::count(files.begin(), files.end(), checkpoint) > 0;
+      bool has_temporary = false;
+      for (const auto& e : fs::directory_iterator(dir)) {
+        has_temporary = has_temporary || IsTemporary(e.path().filename().string());
+      }
+      during_write += was_killed && has_temporary && plan.mode == KillMode::kDuringWrite;
+      if (has_out) {
+        // Complete and the uninterrupted run's (the filter is written before the checkpoint is
+        // removed, so a kill in between leaves both).
+        const json doc = ReadJsonObject((dir / out).string(), "filter");
+        EXPECT_EQ(WithoutTimings(doc), expected) << "run " << runs;
+        EXPECT_NO_THROW(ReadFeatureMapFilter((dir / out).string()));
+      }
+      if (has_checkpoint) {
+        ++checkpoints_seen;
+        const json doc = ReadJsonObject((dir / checkpoint).string(), "checkpoint");
+        EXPECT_EQ(doc.value("format", ""), "vprfilter-calibration-checkpoint-1");
+        const std::vector<SetResult> sets = SetResultsFromJson(doc.at("sets"), "checkpoint");
+        if (!joint) {
+          // The finished sets, each as the uninterrupted run found it.
+          ASSERT_LE(sets.size(), expected["sets"].size());
+          for (size_t i = 0; i < sets.size(); ++i) {
+            json set = doc["sets"][i];
+            set.erase("seconds");
+            EXPECT_EQ(set, expected["sets"][i]) << "run " << runs << ", set " << i;
+          }
+          EXPECT_GE(sets.size(), most_done) << "a checkpoint went back";
+          most_done = std::max(most_done, sets.size());
+        } else {
+          // The joint search so far: a prefix of the uninterrupted run's curve.
+          ASSERT_TRUE(doc.contains("joint"));
+          const json& curve = doc["joint"]["curve"];
+          const json& full = expected["joint"]["curve"];
+          ASSERT_LE(curve.size(), full.size());
+          for (size_t k = 0; k < curve.size(); ++k) {
+            EXPECT_EQ(curve[k], full[k]) << "run " << runs << ", iteration " << k;
+          }
+          EXPECT_GE(curve.size(), most_done) << "a checkpoint went back";
+          most_done = std::max(most_done, curve.size());
+        }
+      }
+      if (has_out && !has_checkpoint) {  // complete
+        ++completed;
+        most_done = 0;
+        if (last) break;
+        fs::remove(dir / out);  // again from nothing, until the kills are done
+      }
+      ASSERT_LT(runs, 4 * kills + 20) << "calibrate does not complete";
+    }
+    std::cout << killed << " kills (" << during_write << " left a temporary) in " << runs
+              << " runs, " << completed << " completed calibrations, checkpoint present after "
+              << checkpoints_seen << " runs\n";
+    EXPECT_GE(killed, kills);
+    EXPECT_GE(checkpoints_seen, 1);
+  }
+
+  testing::TempDir tmp_;
+  std::vector<std::string> model_;
+  testing::TraverseFiles traverse_;
+  uint64_t seed_ = 0;
+};
+
+TEST_F(CliKillResumeSoak, CalibrateVote) { Soak({}, Kills(24), false); }
+
+// A checkpoint after every iteration: many more writes to kill.
+TEST_F(CliKillResumeSoak, CalibrateJoint) { Soak({"--aggregate", "joint"}, Kills(16), true); }
+
+// Killed describe and build-database runs leave their output complete or absent; the descriptor
+// cache they fill stays valid (the last run reads it and must give the uninterrupted output).
+TEST_F(CliKillResumeSoak, DescribeAndBuildDatabase) {
+  const fs::path dir = tmp_ / "out", cache = tmp_ / "cache";
+  fs::create_directories(dir);
+  std::vector<std::string> describer = model_;
+  for (const char* a : {"--layer", "relu2", "--batch", "4", "--quiet", "--images"}) {
+    describer.push_back(a);
+  }
+  describer.push_back((tmp_ / "reference").string());
+  auto describe = [&](const fs::path& out, const fs::path& cache_dir) {
+    std::vector<std::string> args{"describe"};
+    args.insert(args.end(), describer.begin(), describer.end());
+    for (const std::string& a :
+         std::vector<std::string>{"--cache-dir", cache_dir.string(), "--out", out.string()}) {
+      args.push_back(a);
+    }
+    return args;
+  };
+  auto build = [&](const fs::path& out, const fs::path& cache_dir) {
+    std::vector<std::string> args = describe(out, cache_dir);
+    args[0] = "build-database";
+    return args;
+  };
+  // The uninterrupted outputs, without a cache.
+  const fs::path expected_npy = tmp_ / "expected.npy", expected_db = tmp_ / "expected.vpr";
+  const auto start = Clock::now();
+  ASSERT_EQ(Child(describe(expected_npy, tmp_ / "cache0"), tmp_ / "log0.txt").Wait(), 0)
+      << ReadText(tmp_ / "log0.txt");
+  const auto time = std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - start);
+  ASSERT_EQ(Child(build(expected_db, tmp_ / "cache1"), tmp_ / "log1.txt").Wait(), 0)
+      << ReadText(tmp_ / "log1.txt");
+  const Tensor expected = ReadNpy(expected_npy.string());
+  const PlaceDatabase expected_database = PlaceDatabase::Load(expected_db.string());
+
+  auto check_npy = [&](const fs::path& path) {
+    const Tensor t = ReadNpy(path.string());
+    ASSERT_EQ(t.shape(), expected.shape());
+    EXPECT_EQ(std::memcmp(t.data(), expected.data(), sizeof(float) * expected.size()), 0);
+  };
+  auto check_db = [&](const fs::path& path) {
+    const PlaceDatabase db = PlaceDatabase::Load(path.string());
+    ASSERT_EQ(db.size(), expected_database.size());
+    ASSERT_EQ(db.dim(), expected_database.dim());
+    EXPECT_EQ(db.names(), expected_database.names());
+    EXPECT_EQ(std::memcmp(db.descriptors(), expected_database.descriptors(),
+                          sizeof(float) * db.size() * db.dim()),
+              0);
+  };
+  // Every cache entry that exists is complete (a truncated one would be read by the next run).
+  auto check_cache = [&] {
+    if (!fs::exists(cache)) return;
+    for (const auto& entry : fs::recursive_directory_iterator(cache)) {
+      const std::string name = entry.path().filename().string();
+      if (!entry.is_regular_file() || IsTemporary(name) || entry.path().extension() != ".npy") {
+        continue;
+      }
+      const Tensor row = ReadNpy(entry.path().string());
+      EXPECT_EQ(row.size(), expected.dim(1)) << entry.path();
+    }
+  };
+
+  std::mt19937_64 rng(seed_ + 2);
+  const int kills = Kills(20);
+  int killed = 0, runs = 0;
+  for (int i = 0; killed < kills; ++i) {
+    ASSERT_LT(runs, 4 * kills + 20);
+    const bool db = i % 2 == 1;
+    // Every fourth pair of runs starts without a cache, so that describing itself is killed.
+    if (i % 8 == 0) fs::remove_all(cache);
+    KillPlan plan = DrawPlan(rng, time);
+    plan.skip_events = 0;  // the output is the only file written in `dir`
+    const std::string name = db ? "places.vpr" : "descriptors.npy";
+    fs::remove(dir / name);
+    const bool was_killed = RunAndKill(db ? build(dir / name, cache) : describe(dir / name, cache),
+                                       dir, tmp_ / "log.txt", plan);
+    ++runs;
+    killed += was_killed;
+    const std::vector<std::string> files = OutputsIn(dir, {"places.vpr", "descriptors.npy"});
+    if (std::count(files.begin(), files.end(), name) > 0) {
+      if (db) {
+        check_db(dir / name);
+      } else {
+        check_npy(dir / name);
+      }
+    } else {
+      EXPECT_TRUE(was_killed) << "a completed run left no " << name;
+    }
+    check_cache();
+  }
+  std::cout << killed << " kills in " << runs << " runs\n";
+  // Whatever the kills left in the cache gives the uninterrupted outputs.
+  ASSERT_EQ(Child(describe(dir / "final.npy", cache), tmp_ / "log.txt").Wait(), 0)
+      << ReadText(tmp_ / "log.txt");
+  check_npy(dir / "final.npy");
+  ASSERT_EQ(Child(build(dir / "final.vpr", cache), tmp_ / "log.txt").Wait(), 0)
+      << ReadText(tmp_ / "log.txt");
+  check_db(dir / "final.vpr");
+}
+
+using CliInterrupt = CliKillResumeSoak;
+
+// Waits until `path` exists; false if the child ended first or a minute passed.
+bool WaitForFile(Child& child, const fs::path& path) {
+  const auto end = Clock::now() + std::chrono::minutes(1);
+  while (!fs::exists(path)) {
+    if (!child.running() || Clock::now() > end) return false;
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+  return true;
+}
+
+// The command the message says continues the run: the line after "continue with".
+std::string ContinueCommand(const std::string& message) {
+  const std::string marker = "continue with\n  ";
+  const size_t at = message.find(marker);
+  if (at == std::string::npos) return "";
+  const size_t begin = at + marker.size();
+  return message.substr(begin, message.find('\n', begin) - begin);
+}
+
+TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue) {
+  std::chrono::microseconds time{};
+  const json expected = WithoutTimings(Reference({}, time));
+  const fs::path dir = tmp_ / "interrupted", log = tmp_ / "interrupted.log";
+  fs::create_directories(dir);
+  const fs::path out = dir / "filter.json", checkpoint = dir / "filter.json.checkpoint.json";
+  Child child(Calibrate(out, {}), log);
+  // After the first set: the handler is installed and a checkpoint exists.
+  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
+  child.Signal(SIGINT);
+  const int status = child.Wait();
+  const std::string message = ReadText(log);
+  ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
+  EXPECT_EQ(WEXITSTATUS(status), 130) << message;
+  EXPECT_THAT(message, HasSubstr("interrupted: calibration stopped"));
+  EXPECT_THAT(message, HasSubstr("the checkpoint " + checkpoint.string() + " holds "));
+  EXPECT_THAT(message, ::testing::Not(HasSubstr("error:")));
+  // The checkpoint is complete, its sets those of the uninterrupted run; no filter, no temporary.
+  EXPECT_FALSE(fs::exists(out));
+  const json doc = ReadJsonObject(checkpoint.string(), "checkpoint");
+  const std::vector<SetResult> sets = SetResultsFromJson(doc.at("sets"), "checkpoint");
+  ASSERT_GE(sets.size(), 1u);
+  ASSERT_LT(sets.size(), expected["sets"].size()) << "it did not stop early";
+  EXPECT_THAT(message, HasSubstr(std::to_string(sets.size()) + " of " +
+                                 std::to_string(expected["sets"].size()) + " sets"));
+  for (size_t i = 0; i < sets.size(); ++i) {
+    json set = doc["sets"][i];
+    set.erase("seconds");
+    EXPECT_EQ(set, expected["sets"][i]) << "set " << i;
+  }
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_FALSE(IsTemporary(e.path().filename().string())) << e.path();
+  }
+  // The command it names is this one with --resume, and it finishes the run.
+  const std::string command = ContinueCommand(message);
+  EXPECT_THAT(command, HasSubstr(" --resume"));
+  EXPECT_THAT(command, HasSubstr("--out " + out.string()));
+  const testing::CommandResult resumed = testing::RunCommand(command);
+  ASSERT_EQ(resumed.exit_code, 0) << command << "\n" << resumed.output;
+  EXPECT_EQ(WithoutTimings(ReadJsonObject(out.string(), "filter")), expected);
+  EXPECT_FALSE(fs::exists(checkpoint));
+}
+
+// Aggregate joint stops after an iteration's checkpoint; resuming gives the same filter.
+TEST_F(CliInterrupt, JointCalibrateStopsAfterAnIterationsCheckpoint) {
+  std::chrono::microseconds time{};
+  const json expected = WithoutTimings(Reference({"--aggregate", "joint"}, time));
+  const fs::path dir = tmp_ / "interrupted", log = tmp_ / "interrupted.log";
+  fs::create_directories(dir);
+  const fs::path out = dir / "filter.json", checkpoint = dir / "filter.json.checkpoint.json";
+  Child child(Calibrate(out, {"--aggregate", "joint"}), log);
+  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
+  child.Signal(SIGINT);
+  const int status = child.Wait();
+  const std::string message = ReadText(log);
+  ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
+  EXPECT_EQ(WEXITSTATUS(status), 130) << message;
+  EXPECT_THAT(message, HasSubstr("iterations; continue with"));
+  const json doc = ReadJsonObject(checkpoint.string(), "checkpoint");
+  ASSERT_LT(doc["joint"]["curve"].size(), expected["joint"]["curve"].size());
+  const testing::CommandResult resumed = testing::RunCommand(ContinueCommand(message));
+  ASSERT_EQ(resumed.exit_code, 0) << message << "\n" << resumed.output;
+  EXPECT_EQ(WithoutTimings(ReadJsonObject(out.string(), "filter")), expected);
+}
+
+}  // namespace
+}  // namespace vprfilter
