@@ -3,14 +3,17 @@
 // CliKillResumeSoak: `calibrate` (aggregate vote and joint), `describe` and `build-database` are
 // killed with SIGKILL at seeded random moments: after a random delay, as soon as a temporary file
 // appears in the output folder (a file being written), or just after a file was renamed into place.
-// After every kill each output that exists must be complete (it parses and holds what the
-// uninterrupted run wrote); the only other files allowed are temporaries of the killed writers.
-// `calibrate` is resumed after every kill and must end with the uninterrupted run's filter.
+// After every kill each output that exists must be complete (the filter, the checkpoint, the
+// plots, the .npy, the database and the descriptor cache's entries parse with the library's readers
+// and hold what the uninterrupted run wrote); the only other files allowed are temporaries of the
+// killed writers. `calibrate` is resumed after every kill and must end with the uninterrupted
+// run's filter (timings aside).
 // VPRFILTER_SOAK_SEED reproduces a run's sequence of kill moments (the moments themselves depend
 // on the machine's speed); VPRFILTER_SOAK_KILLS scales the number of kills.
 //
-// CliInterrupt: SIGINT stops `calibrate` after a complete checkpoint, with exit status 130 and the
-// command that continues it; that command finishes with the uninterrupted run's filter.
+// CliInterrupt: SIGINT stops `calibrate` (vote and joint) and `experiment` after a complete
+// checkpoint, with exit status 130 and the command that continues it; that command finishes with
+// the uninterrupted run's filter. A second SIGINT kills at once.
 
 #include <fcntl.h>
 #include <poll.h>
@@ -37,6 +40,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "test_support.h"
 #include "vprfilter/calibration/calibrated_filter.h"
@@ -135,6 +139,7 @@ class Child {
     return *status_;
   }
   void Signal(int signal) const { ::kill(pid_, signal); }
+  pid_t pid() const { return pid_; }
   // Sleeps up to `time`, returning early when the child ended; true if it still runs.
   bool SleepWhileRunning(std::chrono::microseconds time) {
     const auto end = Clock::now() + time;
@@ -322,8 +327,14 @@ class CliKillResumeSoak : public ::testing::Test {
     const std::string out = "filter.json", checkpoint = "filter.json.checkpoint.json";
     std::vector<std::string> args = Calibrate(dir / out, extra);
     args.push_back("--resume");
+    // The plots, written after the filter: each that exists decodes (not recorded in the filter).
+    const fs::path plots = dir.string() + "_plots";
+    if (!joint) {
+      args.push_back("--plots");
+      args.push_back(plots.string());
+    }
     std::mt19937_64 rng(seed_ + (joint ? 1 : 0));
-    int killed = 0, runs = 0, completed = 0, during_write = 0, checkpoints_seen = 0;
+    int killed = 0, runs = 0, completed = 0, during_write = 0, checkpoints_seen = 0, plots_seen = 0;
     size_t most_done = 0;
     for (;;) {
       const bool last = killed >= kills;
@@ -346,6 +357,14 @@ class CliKillResumeSoak : public ::testing::Test {
         const json doc = ReadJsonObject((dir / out).string(), "filter");
         EXPECT_EQ(WithoutTimings(doc), expected) << "run " << runs;
         EXPECT_NO_THROW(ReadFeatureMapFilter((dir / out).string()));
+      }
+      if (fs::exists(plots)) {
+        for (const auto& e : fs::directory_iterator(plots)) {
+          const std::string name = e.path().filename().string();
+          if (IsTemporary(name)) continue;
+          EXPECT_FALSE(cv::imread(e.path().string()).empty()) << "run " << runs << ": " << name;
+          ++plots_seen;
+        }
       }
       if (has_checkpoint) {
         ++checkpoints_seen;
@@ -385,7 +404,7 @@ class CliKillResumeSoak : public ::testing::Test {
     }
     std::cout << killed << " kills (" << during_write << " left a temporary) in " << runs
               << " runs, " << completed << " completed calibrations, checkpoint present after "
-              << checkpoints_seen << " runs\n";
+              << checkpoints_seen << " runs, " << plots_seen << " plots checked\n";
     EXPECT_GE(killed, kills);
     EXPECT_GE(checkpoints_seen, 1);
   }
@@ -585,6 +604,100 @@ TEST_F(CliInterrupt, JointCalibrateStopsAfterAnIterationsCheckpoint) {
   const testing::CommandResult resumed = testing::RunCommand(ContinueCommand(message));
   ASSERT_EQ(resumed.exit_code, 0) << message << "\n" << resumed.output;
   EXPECT_EQ(WithoutTimings(ReadJsonObject(out.string(), "filter")), expected);
+}
+
+// True once the process no longer catches SIGINT (its handler ran and restored the default).
+bool CatchesSigint(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("SigCgt:", 0) == 0) {
+      return (std::stoull(line.substr(7), nullptr, 16) & (1ull << (SIGINT - 1))) != 0;
+    }
+  }
+  return false;
+}
+
+// The first SIGINT restores the default action, so a second one ends the process at once. The
+// second signal is sent only after the first was handled (seen in /proc), and the attempt is
+// repeated when the run stopped cleanly before that could be seen.
+TEST_F(CliInterrupt, ASecondInterruptKillsAtOnce) {
+  bool killed = false;
+  for (int attempt = 0; attempt < 5 && !killed; ++attempt) {
+    const fs::path dir = tmp_ / ("twice" + std::to_string(attempt));
+    const fs::path log = dir.string() + ".log";
+    fs::create_directories(dir);
+    const fs::path checkpoint = dir / "filter.json.checkpoint.json";
+    // One candidate per forward pass: slower iterations, a wider window between the signals.
+    Child child(Calibrate(dir / "filter.json", {"--candidates-per-pass", "1"}), log);
+    ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
+    ASSERT_TRUE(CatchesSigint(child.pid()));
+    child.Signal(SIGINT);
+    while (child.running() && CatchesSigint(child.pid())) {
+      std::this_thread::sleep_for(std::chrono::microseconds(50));
+    }
+    if (!child.running()) continue;  // it stopped before the second signal: again
+    child.Signal(SIGINT);
+    const int status = child.Wait();
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 130) continue;  // the same race
+    ASSERT_TRUE(WIFSIGNALED(status)) << "status " << status << ": " << ReadText(log);
+    EXPECT_EQ(WTERMSIG(status), SIGINT);
+    // Killed: the last checkpoint is still complete.
+    EXPECT_NO_THROW(SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"),
+                                       "checkpoint"));
+    killed = true;
+    std::cout << "killed by the second SIGINT in attempt " << attempt + 1 << "\n";
+  }
+  EXPECT_TRUE(killed) << "every attempt stopped before the second SIGINT";
+}
+
+// `experiment` stops in a calibration after a complete checkpoint; the same command continues it
+// to the uninterrupted run's filter.
+TEST_F(CliInterrupt, ExperimentStopsAndTheSameCommandContinues) {
+  std::ofstream(tmp_ / "experiment.json") << R"({"name": "soak", "model": "tiny.prototxt",
+    "weights": "tiny.caffemodel", "reference": "reference", "query": "query",
+    "gt_tolerance": 1, "resize": "linear",
+    "calibration": {"queries": [2, 5, 8, 11, 14, 17, 20, 23, 26, 29, 32], "hard_offset": 4,
+                    "negatives": 2, "batch_size": 1},
+    "extraction_layers": ["relu2"], "filter_layers": ["relu1"], "calibration_counts": [],
+    "same_layer": false, "random_control": false})";
+  auto experiment = [&](const std::string& name) {
+    return std::vector<std::string>{"experiment",
+                                    (tmp_ / "experiment.json").string(),
+                                    "--quiet",
+                                    "--out",
+                                    (tmp_ / name).string(),
+                                    "--cache-dir",
+                                    (tmp_ / (name + "_cache")).string()};
+  };
+  const fs::path filter = fs::path("filters") / "relu2__relu1.json";
+  ASSERT_EQ(Child(experiment("whole"), tmp_ / "whole.log").Wait(), 0)
+      << ReadText(tmp_ / "whole.log");
+  const json expected =
+      WithoutTimings(ReadJsonObject((tmp_ / "whole" / filter).string(), "filter"));
+
+  const fs::path log = tmp_ / "stopped.log";
+  const fs::path checkpoint = tmp_ / "stopped" / (filter.string() + ".checkpoint.json");
+  Child child(experiment("stopped"), log);
+  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
+  child.Signal(SIGINT);
+  const int status = child.Wait();
+  const std::string message = ReadText(log);
+  ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
+  EXPECT_EQ(WEXITSTATUS(status), 130) << message;
+  EXPECT_THAT(message, HasSubstr("interrupted: experiment stopped"));
+  EXPECT_FALSE(fs::exists(tmp_ / "stopped" / filter));
+  EXPECT_NO_THROW(SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"),
+                                     "checkpoint"));
+  const std::string marker = "the same command continues it:\n  ";
+  ASSERT_NE(message.find(marker), std::string::npos) << message;
+  const size_t begin = message.find(marker) + marker.size();
+  const std::string command = message.substr(begin, message.find('\n', begin) - begin);
+  const testing::CommandResult resumed = testing::RunCommand(command);
+  ASSERT_EQ(resumed.exit_code, 0) << command << "\n" << resumed.output;
+  EXPECT_EQ(WithoutTimings(ReadJsonObject((tmp_ / "stopped" / filter).string(), "filter")),
+            expected);
+  EXPECT_FALSE(fs::exists(checkpoint));
+  EXPECT_TRUE(fs::exists(tmp_ / "stopped" / "results.json"));
 }
 
 }  // namespace
