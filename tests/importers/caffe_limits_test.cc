@@ -113,6 +113,20 @@ TEST_F(CaffeLimits, BlobDeclaringMoreElementsThanItHoldsIsRefused) {
   EXPECT_EQ(import(Blob({3, 2, 3, 3}, std::vector<float>(54))), "");
 }
 
+TEST_F(CaffeLimits, MeanFileDeclaringAHugeShapeIsRefused) {
+  const std::string mean = WriteFile(dir_ / "mean.binaryproto",
+                                     Blob({3, 1000000, 1000000}, std::vector<float>(12)).str());
+  EXPECT_EQ(ErrorMessageOf([&] { ReadBinaryprotoChannelMeans(mean); }),
+            "Caffe mean file " + mean +
+                ": shape 3x1000000x1000000 has 3000000000000 elements, more than the limit of "
+                "17179869184");
+  const std::string overflow = WriteFile(dir_ / "overflow.binaryproto",
+                                         Blob({3, int64_t{1} << 32, int64_t{1} << 32}, {}).str());
+  EXPECT_EQ(ErrorMessageOf([&] { ReadBinaryprotoChannelMeans(overflow); }),
+            "Caffe mean file " + overflow +
+                ": shape 3x4294967296x4294967296 has more elements than int64 can count");
+}
+
 TEST_F(CaffeLimits, HugeNumberOfLayersIsRefusedBeforeConversion) {
   std::string body;
   body.reserve(100001 * 64);

@@ -2,6 +2,7 @@
 
 #include "commands.h"
 #include "model_options.h"
+#include "vprfilter/network/non_finite_weights.h"
 
 namespace vprfilter::cli {
 namespace {
@@ -34,6 +35,17 @@ void RegisterInfo(CLI::App& app) {
           fmt::format("{:<{}}  {:<18}  {}", l.name, width, l.type, PerImageShape(l.shape));
       if (!l.folded_into.empty()) line += "  (folded into " + l.folded_into + ")";
       fmt::print("{}\n", line);
+    }
+    // A NaN or Inf weight makes every output it reaches NaN; calibration refuses such a model.
+    const auto non_finite = FindNonFiniteWeights(model.network->def());
+    if (non_finite.empty()) {
+      fmt::print("weights: all finite\n");
+    } else {
+      fmt::print(
+          "weights: {} blob(s) with non-finite values (NaN or Inf; calibration refuses "
+          "this model):\n",
+          non_finite.size());
+      for (const auto& blob : non_finite) fmt::print("  {}\n", DescribeNonFiniteBlob(blob));
     }
   });
 }
