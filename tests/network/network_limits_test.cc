@@ -96,6 +96,11 @@ TEST(ShapeLimits, ReshapePadConcatAndInnerProduct) {
       "elements, more than the limit of 17179869184");
 }
 
+TEST(ShapeLimits, EmptyOutputsAreRefused) {
+  EXPECT_EQ(OutputError(Layer("r", LayerType::kReLU, ReLUParams{}), {{1, 0, 4, 4}}),
+            "layer 'r' (ReLU): output shape 1x0x4x4 has a dimension that is not positive");
+}
+
 NetworkDef TwoConvs() {
   NetworkDef def;
   def.name = "two";
