@@ -46,6 +46,7 @@
 #include "vprfilter/calibration/calibrated_filter.h"
 #include "vprfilter/core/json_file.h"
 #include "vprfilter/core/npy.h"
+#include "vprfilter/facade/calibrate.h"
 #include "vprfilter/facade/place_database.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 
@@ -604,6 +605,84 @@ TEST_F(CliInterrupt, JointCalibrateStopsAfterAnIterationsCheckpoint) {
   const testing::CommandResult resumed = testing::RunCommand(ContinueCommand(message));
   ASSERT_EQ(resumed.exit_code, 0) << message << "\n" << resumed.output;
   EXPECT_EQ(WithoutTimings(ReadJsonObject(out.string(), "filter")), expected);
+}
+
+// The library's hook without signals: CalibrateFilter asks should_stop before every set and after
+// every iteration but a set's (joint: the search's) last, so counting the asks stops it at a known
+// point.
+class CalibrationStop : public CliKillResumeSoak {
+ protected:
+  CalibrateOptions Options(const fs::path& out) const {
+    CalibrateOptions o;
+    o.model.model = model_[1];
+    o.model.weights = model_[3];
+    o.query_dir = (tmp_ / "query").string();
+    o.reference_dir = (tmp_ / "reference").string();
+    o.search.filter_layer = "relu1";
+    o.search.extract_layer = "relu2";
+    o.search.batch_size = 1;
+    o.calib = "2:3:32";  // 11 sets of 12 iterations
+    o.sets.hard_offset = 4;
+    o.sets.random_negatives = 2;
+    o.out = out.string();
+    return o;
+  }
+};
+
+TEST_F(CalibrationStop, VoteStopsInASetAndResumesToTheSameFilter) {
+  ASSERT_TRUE(CalibrateFilter(Options(tmp_ / "whole.json")).complete);
+  const json expected = WithoutTimings(ReadJsonObject((tmp_ / "whole.json").string(), "filter"));
+  CalibrateOptions o = Options(tmp_ / "stopped.json");
+  int asks = 0;
+  // Asks 1-12: set 1 (before it, then after its iterations 1-11); 25-36: set 3.
+  o.should_stop = [&asks] { return ++asks == 30; };
+  try {
+    CalibrateFilter(o);
+    FAIL() << "not stopped";
+  } catch (const CalibrationStopped& e) {
+    EXPECT_EQ(asks, 30);
+    EXPECT_FALSE(e.joint());
+    EXPECT_EQ(e.done(), 2u);
+    EXPECT_EQ(e.total(), 11u);
+    EXPECT_EQ(e.checkpoint_path(), o.out + ".checkpoint.json");
+    EXPECT_THAT(e.what(), HasSubstr("holds 2 of 11 sets"));
+    EXPECT_THAT(e.what(), HasSubstr("CalibrationRunOptions::resume"));
+  }
+  EXPECT_FALSE(fs::exists(o.out));
+  EXPECT_EQ(ReadJsonObject(o.out + ".checkpoint.json", "checkpoint")["sets"].size(), 2u);
+  o.should_stop = {};
+  o.resume = true;
+  ASSERT_TRUE(CalibrateFilter(o).complete);
+  EXPECT_EQ(WithoutTimings(ReadJsonObject(o.out, "filter")), expected);
+  EXPECT_FALSE(fs::exists(o.out + ".checkpoint.json"));
+}
+
+TEST_F(CalibrationStop, JointStopsAfterAnIterationsCheckpointAndNotAfterTheLast) {
+  CalibrateOptions o = Options(tmp_ / "joint.json");
+  o.aggregate = AggregationMode::kJoint;
+  int asks = 0;
+  o.should_stop = [&asks] { return ++asks == 5; };
+  try {
+    CalibrateFilter(o);
+    FAIL() << "not stopped";
+  } catch (const CalibrationStopped& e) {
+    EXPECT_TRUE(e.joint());
+    EXPECT_EQ(e.done(), 5u);
+    EXPECT_EQ(e.total(), 12u);
+  }
+  const json checkpoint = ReadJsonObject(o.out + ".checkpoint.json", "checkpoint");
+  EXPECT_EQ(checkpoint["joint"]["curve"].size(), 5u);
+  // Resumed, it is asked after iterations 6-11: the 6th ask stops it after iteration 11.
+  o.resume = true;
+  asks = 0;
+  o.should_stop = [&asks] { return ++asks == 6; };
+  EXPECT_THROW(CalibrateFilter(o), CalibrationStopped);
+  EXPECT_EQ(ReadJsonObject(o.out + ".checkpoint.json", "checkpoint")["joint"]["curve"].size(), 11u);
+  // Not asked after the last iteration: a callback that always says stop lets the run complete.
+  o.should_stop = [] { return true; };
+  ASSERT_TRUE(CalibrateFilter(o).complete);
+  EXPECT_TRUE(fs::exists(o.out));
+  EXPECT_FALSE(fs::exists(o.out + ".checkpoint.json"));
 }
 
 // True once the process no longer catches SIGINT (its handler ran and restored the default).
