@@ -60,4 +60,11 @@ if(VPRFILTER_FUZZ)
     message(FATAL_ERROR "VPRFILTER_FUZZ needs clang (CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
   endif()
   add_compile_options(-fsanitize=fuzzer-no-link)
+  # libFuzzer (with its main) is linked as a plain archive rather than by -fsanitize=fuzzer, whose
+  # driver puts libstdc++ before the shared sanitizer runtime, which must come first.
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.fuzzer-x86_64.a
+                  OUTPUT_VARIABLE VPRFILTER_FUZZER_LIBRARY OUTPUT_STRIP_TRAILING_WHITESPACE)
+  if(NOT IS_ABSOLUTE "${VPRFILTER_FUZZER_LIBRARY}" OR NOT EXISTS "${VPRFILTER_FUZZER_LIBRARY}")
+    message(FATAL_ERROR "VPRFILTER_FUZZ: clang has no libFuzzer (Debian: libclang-rt-14-dev)")
+  endif()
 endif()

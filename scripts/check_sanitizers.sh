@@ -32,10 +32,12 @@ logs=$asan_build/sanitizer_logs
 # Debian's oneDNN runs on gcc's OpenMP runtime: clang's objects use the same one (two OpenMP
 # runtimes in one process would each start their own threads).
 gomp=$(gcc -print-file-name=libgomp.so)
+launcher=()
+if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
 configure() {  # <build dir> <sanitizers> [extra cmake args]
   local dir=$1 sanitizers=$2
   shift 2
-  CC=clang CXX=clang++ cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  CC=clang CXX=clang++ cmake "${launcher[@]+"${launcher[@]}"}" -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DVPRFILTER_SANITIZE="$sanitizers" -DVPRFILTER_BUILD_BENCH=OFF \
     -DOpenMP_C_FLAGS=-fopenmp=libgomp -DOpenMP_CXX_FLAGS=-fopenmp=libgomp \
     -DOpenMP_C_LIB_NAMES=gomp -DOpenMP_CXX_LIB_NAMES=gomp -DOpenMP_gomp_LIBRARY="$gomp" \
@@ -49,7 +51,12 @@ export ASAN_SYMBOLIZER_PATH=${ASAN_SYMBOLIZER_PATH:-$(command -v llvm-symbolizer
 
 if want build || want tests || want fuzz; then
   configure "$asan_build" address,undefined -DVPRFILTER_FUZZ=ON
-  cmake --build "$asan_build" -j "$jobs"
+  if want build || want tests; then
+    cmake --build "$asan_build" -j "$jobs"
+  else  # fuzzing alone needs only the fuzz targets
+    cmake --build "$asan_build" -j "$jobs" --target fuzz_make_seeds \
+      $(sed -n 's/^\([a-z_]*\) .*/fuzz_\1/p' "$asan_build/fuzz_corpora.txt")
+  fi
 fi
 mkdir -p "$logs"
 
