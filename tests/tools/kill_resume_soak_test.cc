@@ -556,6 +556,7 @@ TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue)
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
   EXPECT_EQ(WEXITSTATUS(status), 130) << message;
+  std::cout << message;
   EXPECT_THAT(message, HasSubstr("interrupted: calibration stopped"));
   EXPECT_THAT(message, HasSubstr("the checkpoint " + checkpoint.string() + " holds "));
   EXPECT_THAT(message, ::testing::Not(HasSubstr("error:")));
