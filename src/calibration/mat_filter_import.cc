@@ -60,6 +60,12 @@ class MatFile {
     m.rows = var->dims[0];
     m.cols = var->dims[1];
     const size_t n = m.rows * m.cols;
+    // The dimensions are the file's word; matio's buffer is what it read.
+    if ((m.rows != 0 && n / m.rows != m.cols) || var->data_size == 0 ||
+        var->nbytes / var->data_size < n) {
+      throw Error(where + " holds fewer values than its dimensions " + std::to_string(m.rows) +
+                  " x " + std::to_string(m.cols) + " need");
+    }
     switch (var->class_type) {
       case MAT_C_DOUBLE:
         m.values = ToDoubles<double>(var->data, n);
@@ -205,23 +211,31 @@ FeatureMapFilter ImportMatFilter(const std::string& mat_path,
   const bool has_unfiltered = mat.Has("diffRef");
   const bool has_curves = mat.Has("maxvalstore");
   if (has_unfiltered || has_curves) {
-    json sets = json::array();
-    for (int64_t s = 0; s < num_sets; ++s) sets.push_back(json::object());
+    // Both sizes are checked against totalNumCalibImages before the per-set objects are made:
+    // the count is the file's word, and only these variables' data can confirm it.
+    std::vector<double> unfiltered;
     if (has_unfiltered) {
-      const std::vector<double> unfiltered = Vector(mat.Read("diffRef"), where + "'diffRef'");
+      unfiltered = Vector(mat.Read("diffRef"), where + "'diffRef'");
       if (static_cast<int64_t>(unfiltered.size()) != num_sets) {
         throw Error(where + "'diffRef' has " + std::to_string(unfiltered.size()) +
                     " values, totalNumCalibImages is " + std::to_string(num_sets));
       }
-      for (int64_t s = 0; s < num_sets; ++s) sets[s]["objective_unfiltered"] = unfiltered[s];
     }
+    Matrix best;
     if (has_curves) {
-      const Matrix best = mat.Read("maxvalstore");
+      best = mat.Read("maxvalstore");
       if (static_cast<int64_t>(best.rows) != num_sets || best.cols > scores.cols) {
         throw Error(where + "'maxvalstore' must be totalNumCalibImages x M with M <= " +
                     std::to_string(channels) + " (" + std::to_string(num_sets) + " x M), is " +
                     MatShape(best));
       }
+    }
+    json sets = json::array();
+    for (int64_t s = 0; s < num_sets; ++s) sets.push_back(json::object());
+    if (has_unfiltered) {
+      for (int64_t s = 0; s < num_sets; ++s) sets[s]["objective_unfiltered"] = unfiltered[s];
+    }
+    if (has_curves) {
       for (int64_t s = 0; s < num_sets; ++s) {
         json curve = json::array();
         for (size_t m = 0; m < best.cols; ++m) {

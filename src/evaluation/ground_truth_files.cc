@@ -68,6 +68,13 @@ std::vector<std::vector<int64_t>> SparseColumns(const matvar_t& var, const std::
 std::vector<std::vector<int64_t>> DenseColumns(const matvar_t& var, const std::string& where) {
   const size_t rows = var.dims[0], cols = var.dims[1];
   if (var.data == nullptr && rows * cols > 0) throw Error(where + " has no data");
+  // The dimensions are the file's word; matio's buffer is what it read.
+  const size_t n = rows * cols;
+  if ((rows != 0 && n / rows != cols) ||
+      (n > 0 && (var.data_size == 0 || var.nbytes / var.data_size < n))) {
+    throw Error(where + " holds fewer values than its dimensions " + std::to_string(rows) + " x " +
+                std::to_string(cols) + " need");
+  }
   std::vector<std::vector<int64_t>> columns(cols);
   for (size_t q = 0; q < cols; ++q) {
     for (size_t r = 0; r < rows; ++r) {

@@ -165,6 +165,21 @@ TEST(MatFilterImportTest, WrongShapesAndContentsNameTheVariable) {
   EXPECT_THAT(error("finalMaps", {1, 2, {1, 9}}), HasSubstr("outside 1..4"));
 }
 
+// Found by fuzzing: a set count the file's data does not confirm must not size anything.
+TEST(MatFilterImportTest, HugeSetCountIsCheckedBeforeThePerSetRecords) {
+  testing::TempDir dir;
+  const std::string path = (dir / "huge.mat").string();
+  for (const char* with : {"diffRef", "maxvalstore"}) {
+    auto variables = SmallFilter();
+    variables["totalNumCalibImages"] = {1, 1, {4e9}};
+    variables.erase(std::string(with) == "diffRef" ? "maxvalstore" : "diffRef");
+    WriteMat(path, variables);
+    EXPECT_THAT(testing::ErrorMessageOf([&] { ImportMatFilter(path); }),
+                HasSubstr(std::string("'") + with + "'"))
+        << with;
+  }
+}
+
 TEST(MatFilterImportTest, MissingVariableIsNamed) {
   VPRFILTER_REQUIRE_SHARED("data/reference_files/Nordland_GPSMatrix.mat");
   // A real .mat file without the filter variables.
