@@ -12,12 +12,13 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(VPRFILTER_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(VPRFILTER_BUILD_BENCH "Build the benchmarks" ON)
 include(GNUInstallDirs)
-include(cmake/Sanitize.cmake)
 # libvprfilter is a shared library, so everything linked into it (including the generated protobuf
 # object library) is position-independent.
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 # Installed programs find libvprfilter.so in ../lib (relative, so the prefix can be moved).
 set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
+# -DVPRFILTER_SANITIZE / -DVPRFILTER_FUZZ (after the rpath, which it extends).
+include(cmake/Sanitize.cmake)
 
 # Debian's dnnl-config.cmake insists on OpenCL headers (its GPU runtime); we only use the CPU
 # engine, so locate the library directly instead of pulling in OpenCL development packages.

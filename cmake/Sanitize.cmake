@@ -44,11 +44,13 @@ if(VPRFILTER_SANITIZE)
   endif()
   get_filename_component(vprfilter_runtime_dir "${vprfilter_runtime_path}" DIRECTORY)
   list(APPEND CMAKE_BUILD_RPATH "${vprfilter_runtime_dir}")
+  list(APPEND CMAKE_INSTALL_RPATH "${vprfilter_runtime_dir}")  # the installed CLI of the tests
   # The environment of tests that run python3 (python/CMakeLists.txt); CPython frees not all of
   # its memory at exit by design, so leak checking is off there.
+  set(VPRFILTER_SANITIZER_RUNTIME "${vprfilter_runtime_path}")
   set(VPRFILTER_SANITIZER_PRELOAD "LD_PRELOAD=${vprfilter_runtime_path}")
   if(vprfilter_runtime STREQUAL "asan")
-    list(APPEND VPRFILTER_SANITIZER_PRELOAD "LSAN_OPTIONS=detect_leaks=0")
+    list(APPEND VPRFILTER_SANITIZER_PRELOAD "ASAN_OPTIONS=halt_on_error=1:detect_leaks=0")
   endif()
 endif()
 

@@ -76,8 +76,10 @@ if(VPRFILTER_BUILD_TESTS)
                    ${CMAKE_BINARY_DIR})
   set_tests_properties(python_pip_install PROPERTIES
     ENVIRONMENT "OMP_NUM_THREADS=1;OPENCV_FOR_THREADS_NUM=1" TIMEOUT 900)
-  if(VPRFILTER_SANITIZER_PRELOAD)
+  if(VPRFILTER_SANITIZER_RUNTIME)
+    # Only the installed package's python gets the runtime (pip_install_test.sh): preloaded
+    # into pip's cmake and make it would check those programs instead of ours.
     set_property(TEST python_pip_install APPEND PROPERTY ENVIRONMENT
-                 ${VPRFILTER_SANITIZER_PRELOAD})
+                 "VPRFILTER_SANITIZER_RUNTIME=${VPRFILTER_SANITIZER_RUNTIME}")
   endif()
 endif()

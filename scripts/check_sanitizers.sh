@@ -62,8 +62,13 @@ mkdir -p "$logs"
 
 if want tests; then
   echo "check_sanitizers: the test suite under address,undefined"
-  ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure 2>&1 | tee "$logs/ctest.log"
+  ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -E '^MpiCli\.' 2>&1 | tee "$logs/ctest.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: tests failed (see $logs/ctest.log)" >&2; exit 1; }
+  # Open MPI's plugins keep state they never free and are unloaded at exit, so LeakSanitizer can
+  # neither name nor suppress those allocations: the MPI tests run with every other check on.
+  ASAN_OPTIONS=${ASAN_OPTIONS/detect_leaks=1/detect_leaks=0} \
+    ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -R '^MpiCli\.' 2>&1 | tee "$logs/ctest_mpi.log"
+  [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: MPI tests failed (see $logs/ctest_mpi.log)" >&2; exit 1; }
 fi
 
 if want fuzz; then

@@ -53,6 +53,10 @@ add_test(NAME install_find_package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${PROJECT_SOURCE_DIR}
                  ${CMAKE_BINARY_DIR})
 set_tests_properties(install_find_package PROPERTIES TIMEOUT 600)
+if(VPRFILTER_SANITIZER_RUNTIME)
+  set_property(TEST install_find_package APPEND PROPERTY ENVIRONMENT
+               "VPRFILTER_SANITIZER_RUNTIME=${VPRFILTER_SANITIZER_RUNTIME}")
+endif()
 
 # scripts/fetch_data.sh, tested offline (checksums and layout, with a file:// mirror built from the
 # shared data); the test exits 77, shown as skipped, when the shared data is missing.

@@ -11,6 +11,12 @@ build=$2
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/vprfilter-install.XXXXXX")
 trap 'rm -rf "$tmp"' EXIT
 prefix=$tmp/prefix
+# A sanitizer build's library in a program built without the sanitizer (the consumers below)
+# needs the sanitizer runtime preloaded (tests/CMakeLists.txt passes it).
+run=()
+if [ -n "${VPRFILTER_SANITIZER_RUNTIME:-}" ]; then
+  run=(env "LD_PRELOAD=$VPRFILTER_SANITIZER_RUNTIME")
+fi
 
 cmake --install "$build" --prefix "$prefix" >"$tmp/install.log"
 lib=$(find "$prefix" -name 'libvprfilter.so' | head -n 1)
@@ -35,7 +41,7 @@ cmake -S "$src/tests/install/consumer" -B "$tmp/consumer" -DCMAKE_BUILD_TYPE=Rel
       -DCMAKE_PREFIX_PATH="$prefix" >"$tmp/consumer-configure.log" ||
   { cat "$tmp/consumer-configure.log"; exit 1; }
 cmake --build "$tmp/consumer" >"$tmp/consumer-build.log" || { cat "$tmp/consumer-build.log"; exit 1; }
-"$tmp/consumer/vprfilter_consumer"
+"${run[@]+"${run[@]}"}" "$tmp/consumer/vprfilter_consumer"
 if ldd "$tmp/consumer/vprfilter_consumer" | grep 'libvprfilter' | grep -qv "$prefix"; then
   echo "FAIL: the consumer does not load the installed libvprfilter.so"; exit 1
 fi
@@ -48,7 +54,7 @@ for example in "$src"/examples/cpp; do
     { cat "$tmp/example-configure.log"; exit 1; }
   cmake --build "$tmp/example" >"$tmp/example-build.log" || { cat "$tmp/example-build.log"; exit 1; }
   status=0
-  "$tmp/example/calibrate_and_localize" >"$tmp/example-run.log" 2>&1 || status=$?
+  "${run[@]+"${run[@]}"}" "$tmp/example/calibrate_and_localize" >"$tmp/example-run.log" 2>&1 || status=$?
   if [ "$status" -ne 2 ] || ! grep -q '^usage: ' "$tmp/example-run.log"; then
     echo "FAIL: examples/cpp/calibrate_and_localize without arguments (exit $status):"
     cat "$tmp/example-run.log"; exit 1
@@ -59,7 +65,7 @@ for example in "$src"/examples/cpp; do
   shared=${VPRFILTER_SHARED:-$src/../shared}
   gp=$shared/data/GardensPointWalking
   if [ -d "$gp/night_right" ] && [ -d "$shared/models/squeezenet_v1.0" ]; then
-    "$tmp/example/calibrate_and_localize" "$src/models/squeezenet_v1.0_caffe.json" fire9/concat \
+    "${run[@]+"${run[@]}"}" "$tmp/example/calibrate_and_localize" "$src/models/squeezenet_v1.0_caffe.json" fire9/concat \
         fire9/concat "$gp/day_left" "$gp/night_right" 20:80:180 10 3 "$tmp/example-out" \
         >"$tmp/example-gp.log" 2>&1 || { cat "$tmp/example-gp.log"; exit 1; }
     cat "$tmp/example-gp.log"
@@ -91,5 +97,5 @@ echo " $flags " | grep -q -- " -lvprfilter " || { echo "FAIL: no -lvprfilter"; e
 # shellcheck disable=SC2086
 c++ -std=c++20 -Wall -Wextra -Werror "$src/tests/install/consumer/main.cc" -o "$tmp/consumer_pc" $flags \
     -Wl,-rpath,"$libdir"
-"$tmp/consumer_pc"
+"${run[@]+"${run[@]}"}" "$tmp/consumer_pc"
 echo "install test passed"

@@ -18,7 +18,13 @@ cd "$src"
 VPRFILTER_BUILD_DIR=$build "$tmp/venv/bin/pip" install --no-build-isolation --no-index . \
   >"$tmp/pip.log" 2>&1 || { cat "$tmp/pip.log"; exit 1; }
 cd "$tmp"
-"$tmp/venv/bin/python" - <<'PY'
+# A sanitizer build's package needs the sanitizer runtime preloaded into python (and CPython's
+# own allocations left alone by the leak checker).
+preload=()
+if [ -n "${VPRFILTER_SANITIZER_RUNTIME:-}" ]; then
+  preload=(env "LD_PRELOAD=$VPRFILTER_SANITIZER_RUNTIME" ASAN_OPTIONS=halt_on_error=1:detect_leaks=0)
+fi
+"${preload[@]+"${preload[@]}"}" "$tmp/venv/bin/python" - <<'PY'
 import os
 import numpy as np
 import vprfilter
