@@ -9,6 +9,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/mat_file_check.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/paths.h"
 
@@ -36,6 +37,7 @@ class MatFile {
     if (!std::filesystem::is_regular_file(path)) {
       throw Error("MATLAB file " + path + " does not exist or is not a file");
     }
+    internal::CheckMatElementSizes(path, "MATLAB file " + path);
     mat_ = Mat_Open(path.c_str(), MAT_ACC_RDONLY);
     if (mat_ == nullptr) throw Error("MATLAB file " + path + " is not a readable MATLAB .mat file");
   }

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <memory>
 
+#include "core/mat_file_check.h"
 #include "evaluation/csv_table.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
@@ -90,6 +91,7 @@ GroundTruth ReadMatGroundTruth(const std::string& path, const std::string& varia
   if (!std::filesystem::is_regular_file(path)) {
     throw Error("ground truth " + path + " does not exist or is not a file");
   }
+  internal::CheckMatElementSizes(path, "ground truth " + path);
   std::unique_ptr<mat_t, decltype(&Mat_Close)> mat(Mat_Open(path.c_str(), MAT_ACC_RDONLY),
                                                    &Mat_Close);
   if (!mat) throw Error("ground truth " + path + " is not a readable MATLAB .mat file");

@@ -1,0 +1,82 @@
+// CheckMatElementSizes: a v5 .mat file whose element tags claim more bytes than their container
+// holds is refused before matio allocates what they claim; real files pass.
+
+#include "core/mat_file_check.h"
+
+#include <gtest/gtest.h>
+#include <matio.h>
+
+#include <fstream>
+#include <iterator>
+#include <vector>
+
+#include "test_support.h"
+#include "vprfilter/evaluation/ground_truth.h"
+
+namespace vprfilter {
+namespace {
+
+// A 4 x 3 double matrix "GPSMatrix" written by matio (v5, uncompressed): the file's bytes.
+std::vector<char> ValidMat(const std::string& path) {
+  mat_t* mat = Mat_CreateVer(path.c_str(), nullptr, MAT_FT_MAT5);
+  EXPECT_NE(mat, nullptr);
+  size_t dims[2] = {4, 3};
+  std::vector<double> values(12, 1.0);
+  matvar_t* var = Mat_VarCreate("GPSMatrix", MAT_C_DOUBLE, MAT_T_DOUBLE, 2, dims, values.data(), 0);
+  Mat_VarWrite(mat, var, MAT_COMPRESSION_NONE);
+  Mat_VarFree(var);
+  Mat_Close(mat);
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void Write(const std::string& path, const std::vector<char>& bytes) {
+  std::ofstream(path, std::ios::binary)
+      .write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+TEST(MatFileCheck, ValidFilesPass) {
+  testing::TempDir dir;
+  const std::string path = (dir / "ok.mat").string();
+  ValidMat(path);
+  EXPECT_EQ(testing::ErrorMessageOf([&] { internal::CheckMatElementSizes(path, "gt"); }), "");
+  for (const char* shared :
+       {"data/reference_files/Nordland_GPSMatrix.mat",
+        "data/reference_files/OxfordRobotCar_GPSMatrix_30m.mat",
+        "data/reference_files/Nordland_Exp1_finalMaps_filtLayer_7_extractLayer_15.mat"}) {
+    const auto file = testing::SharedDirIfPresent() / shared;
+    if (!std::filesystem::exists(file)) continue;  // the shared data is optional here
+    EXPECT_EQ(testing::ErrorMessageOf([&] { internal::CheckMatElementSizes(file.string(), "gt"); }),
+              "")
+        << shared;
+  }
+}
+
+TEST(MatFileCheck, ASizeBeyondItsContainerIsRefused) {
+  testing::TempDir dir;
+  const std::string path = (dir / "bad.mat").string();
+  std::vector<char> bytes = ValidMat(path);
+  // The matrix element (tag at byte 128) holds sub-elements: flags at 136, dimensions at 152.
+  // Claim 2^31 bytes for the dimensions, then for the matrix itself.
+  std::vector<char> sub = bytes;
+  sub[152 + 7] = static_cast<char>(0x80);
+  Write(path, sub);
+  EXPECT_EQ(
+      testing::ErrorMessageOf([&] { internal::CheckMatElementSizes(path, "ground truth x"); }),
+      "ground truth x: corrupt MATLAB file: the element at byte 152 declares 2147483656 "
+      "bytes, its container holds 136");
+  std::vector<char> top = bytes;
+  top[128 + 7] = static_cast<char>(0x80);
+  Write(path, top);
+  EXPECT_NE(testing::ErrorMessageOf([&] {
+              internal::CheckMatElementSizes(path, "gt");
+            }).find("the element at byte 128 declares"),
+            std::string::npos);
+  // And through the reader the users call.
+  Write(path, sub);
+  EXPECT_NE(testing::ErrorMessageOf([&] { ReadMatGroundTruth(path); }).find("corrupt MATLAB file"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace vprfilter
