@@ -97,7 +97,7 @@ fi
 if want tsan; then
   configure "$tsan_build" thread
   # Only what the concurrency tests need: a whole second suite would not fit the time.
-  cmake --build "$tsan_build" -j "$jobs" --target localizer_concurrency_test
+  cmake --build "$tsan_build" -j "$jobs" --target concurrency_test
   export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$root/tests/sanitizers/tsan.supp"
   ctest --test-dir "$tsan_build" -L concurrency --output-on-failure -j 1 2>&1 | tee "$logs/tsan.log"
   [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: ThreadSanitizer tests failed" >&2; exit 1; }
