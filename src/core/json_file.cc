@@ -15,7 +15,8 @@ nlohmann::json ReadJsonObject(const std::string& path, const std::string& what) 
   nlohmann::json doc;
   try {
     doc = nlohmann::json::parse(text.str());
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
+    // parse_error, and out_of_range for a number too large for a double (found by fuzzing).
     throw Error(what + " " + path + " is not valid JSON: " + e.what());
   }
   if (!doc.is_object())

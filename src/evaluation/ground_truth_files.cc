@@ -85,6 +85,12 @@ std::vector<std::vector<int64_t>> DenseColumns(const matvar_t& var, const std::s
   return columns;
 }
 
+// What a CSV may claim, since its indices alone size the ground truth when the shape is
+// inferred (found by fuzzing: one line naming query 10^12 asked for 38 GB): 10 million frames a
+// traverse (11 days at 10 Hz) and 2^26 true pairs (a +-10 frame tolerance over 3 million queries).
+constexpr int64_t kMaxCsvFrames = 10'000'000;
+constexpr int64_t kMaxCsvPairs = int64_t{1} << 26;
+
 }  // namespace
 
 GroundTruth ReadMatGroundTruth(const std::string& path, const std::string& variable) {
@@ -156,10 +162,10 @@ GroundTruth ReadCsvGroundTruth(const std::string& path, int64_t num_references,
   }
   auto index = [&](size_t row, int col) {
     const double value = internal::CsvNumber(table, path, row, col);
-    if (value < 0 || value != std::floor(value) || value > 1e12) {
+    if (value < 0 || value != std::floor(value) || value >= static_cast<double>(kMaxCsvFrames)) {
       throw Error("ground truth " + path + " line " + std::to_string(table.row_lines[row]) +
-                  ": column '" + table.header[col] + "' must be a 0-based index, found " +
-                  table.rows[row][col]);
+                  ": column '" + table.header[col] + "' must be a 0-based index below " +
+                  std::to_string(kMaxCsvFrames) + ", found " + table.rows[row][col]);
     }
     return static_cast<int64_t>(value);
   };
@@ -167,7 +173,7 @@ GroundTruth ReadCsvGroundTruth(const std::string& path, int64_t num_references,
     int64_t query, first, last;
   };
   std::vector<Range> entries;
-  int64_t max_query = -1, max_ref = -1;
+  int64_t max_query = -1, max_ref = -1, pairs_total = 0;
   for (size_t row = 0; row < table.rows.size(); ++row) {
     Range e{index(row, query_col), 0, 0};
     e.first = index(row, pairs ? ref_col : first_col);
@@ -179,6 +185,12 @@ GroundTruth ReadCsvGroundTruth(const std::string& path, int64_t num_references,
     }
     max_query = std::max(max_query, e.query);
     max_ref = std::max(max_ref, e.last);
+    pairs_total += e.last - e.first + 1;
+    if (pairs_total > kMaxCsvPairs) {
+      throw Error("ground truth " + path + " line " + std::to_string(table.row_lines[row]) +
+                  ": the ranges so far hold more than " + std::to_string(kMaxCsvPairs) +
+                  " true pairs, the limit");
+    }
     entries.push_back(e);
   }
   if (num_references < 0) num_references = max_ref + 1;

@@ -133,6 +133,13 @@ TEST(GroundTruthCsv, Errors) {
   EXPECT_THAT(read("query,reference\n0,5\n", 5, 1), HasSubstr("5 references x 1 queries"));
   EXPECT_THAT(ErrorOf([&] { ReadCsvGroundTruth((dir / "missing.csv").string()); }),
               HasSubstr("missing.csv"));
+  // Found by fuzzing: with the shape inferred, one line's index sized the whole ground truth.
+  EXPECT_THAT(read("query,reference\n1000000000000,0\n"),
+              HasSubstr("column 'query' must be a 0-based index below 10000000"));
+  std::string many = "query,first,last\n";
+  for (int q = 0; q < 8; ++q) many += std::to_string(q) + ",0,9999999\n";
+  EXPECT_THAT(read(many),
+              HasSubstr("line 8: the ranges so far hold more than 67108864 true pairs"));
 }
 
 TEST(GroundTruthNpy, ReferencesByQueriesNotTransposed) {

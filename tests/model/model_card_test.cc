@@ -165,6 +165,9 @@ TEST_F(ModelCardTest, SharedDirIsExpanded) {
 
 TEST_F(ModelCardTest, BadCardsGiveClearErrors) {
   EXPECT_THAT(ErrorOf("{ not json"), HasSubstr("not valid JSON"));
+  // Found by fuzzing: a number beyond double's range is the parser's out_of_range, not a
+  // parse_error, and escaped as an uncaught exception.
+  EXPECT_THAT(ErrorOf(R"({"name": 44e44444})"), HasSubstr("not valid JSON"));
   EXPECT_THAT(ErrorOf("[]"), HasSubstr("JSON object"));
   EXPECT_THAT(ErrorOf(Card(R"("colour": 1,)")), HasSubstr("unknown key \"colour\""));
   EXPECT_THAT(ErrorOf(Card("", R"({"width": 2, "height": 2, "men": [1, 2, 3]})")),
