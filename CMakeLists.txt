@@ -47,6 +47,8 @@ find_package(OpenMP REQUIRED)
 find_package(Threads REQUIRED)
 # SHA-256 of model files (filter model identity) and the authors' MATLAB filter files (calibration).
 find_package(OpenSSL REQUIRED)
+# zlib: the structural check of compressed MATLAB variables before matio reads them.
+find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 # FAISS (Debian libfaiss-dev 1.7.3): approximate place indexes (docs/index.md). Debian ships a static
@@ -76,7 +78,7 @@ target_compile_definitions(vprfilter PRIVATE
 target_link_libraries(vprfilter
   PUBLIC OpenCV::core OpenCV::imgproc OpenCV::imgcodecs nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE DNNL::dnnl onnx_proto protobuf::libprotobuf OpenMP::OpenMP_CXX Threads::Threads)
-target_link_libraries(vprfilter PRIVATE OpenSSL::Crypto PkgConfig::MATIO faiss)
+target_link_libraries(vprfilter PRIVATE OpenSSL::Crypto PkgConfig::MATIO ZLIB::ZLIB faiss)
 # libfaiss.a goes into libvprfilter.so as an internal detail: none of its symbols are exported, so
 # a program that links its own FAISS (bench/exact_search_bench) gets no clashes.
 target_link_options(vprfilter PRIVATE "LINKER:--exclude-libs,libfaiss.a")

@@ -11,7 +11,7 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev libopencv-dnn-dev
   nlohmann-json3-dev libcli11-dev libfmt-dev
   libgtest-dev libgmock-dev
-  libssl-dev libmatio-dev
+  libssl-dev libmatio-dev zlib1g-dev
   # Approximate and exact search over large reference maps; MPI runs (mpirun) and their tests.
   libfaiss-dev libopenmpi-dev openmpi-bin
   # Python module (python/, pip install .) and its tests; Debian's /usr/bin/python3.

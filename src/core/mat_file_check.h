@@ -9,11 +9,12 @@
 
 namespace vprfilter::internal {
 
-// Walks the data elements of a v5 file, and the sub-elements of its (uncompressed) matrices,
-// down to a nesting depth of 32. Error naming `what` (e.g. "ground truth <path>") and the
-// offset of the first element that claims more bytes than its container holds. Files of other
-// versions (v7.3 is HDF5, v4 has no header) and the inside of compressed elements are matio's to
-// check.
+// Walks the data elements of a v5 file, the sub-elements of its matrices and the elements inside
+// compressed ones (inflated with zlib: the first 64 KiB are walked, the rest only counted), down
+// to a nesting depth of 32. A dense matrix must also have room for its declared dimensions' product
+// of elements. Error naming `what` (e.g. "ground truth <path>") and the offset (in the file, or in
+// the inflated element) of the first element claiming more than its container holds. Files of
+// other versions (v7.3 is HDF5, v4 has no header) are matio's to check.
 void CheckMatElementSizes(const std::string& path, const std::string& what);
 
 }  // namespace vprfilter::internal
