@@ -138,16 +138,21 @@ void CheckMatElementSizes(const std::string& path, const std::string& what) {
   if (!in) throw Error(what + ": cannot be opened");
   const std::vector<char> bytes((std::istreambuf_iterator<char>(in)),
                                 std::istreambuf_iterator<char>());
-  if (bytes.size() < kHeaderBytes) return;  // not v5 (v4 has no header): matio decides
-  // Bytes 126-127: "IM" as written by the machine that wrote the file; version 0x0100 (v5).
+  // The 128-byte header: text, then at 124 the version (0x0100: v5; 0x0200: v7.3, whose rest is
+  // HDF5 and the HDF5 library's to check) and at 126 "IM" as the writing machine stored it. A file
+  // without it would go to matio's v4 reader, which allocates whatever its first bytes say (found
+  // by fuzzing); MATLAB has not written v4 files by default since 1996.
+  const std::string expected = ": not a MATLAB v5 or v7.3 .mat file (expected the 128-byte header)";
+  if (bytes.size() < kHeaderBytes) throw Error(what + expected);
   const char* endian = bytes.data() + 126;
   const bool native = endian[0] == 'I' && endian[1] == 'M';
   const bool swapped = endian[0] == 'M' && endian[1] == 'I';
-  if (!native && !swapped) return;
+  if (!native && !swapped) throw Error(what + expected);
   uint16_t version;
   std::memcpy(&version, bytes.data() + 124, 2);
   if (swapped) version = __builtin_bswap16(version);
-  if (version != 0x0100) return;  // 0x0200: v7.3, HDF5
+  if (version == 0x0200) return;
+  if (version != 0x0100) throw Error(what + expected);
   ElementWalker(bytes, swapped, what).Walk(kHeaderBytes, bytes.size(), 0, false);
 }
 

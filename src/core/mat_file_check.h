@@ -13,8 +13,8 @@ namespace vprfilter::internal {
 // compressed ones (inflated with zlib: the first 64 KiB are walked, the rest only counted), down
 // to a nesting depth of 32. A dense matrix must also have room for its declared dimensions' product
 // of elements. Error naming `what` (e.g. "ground truth <path>") and the offset (in the file, or in
-// the inflated element) of the first element claiming more than its container holds. Files of
-// other versions (v7.3 is HDF5, v4 has no header) are matio's to check.
+// the inflated element) of the first element claiming more than its container holds. v7.3 files
+// (HDF5) pass to matio unchecked; anything else (a v4 file, no header) is an Error.
 void CheckMatElementSizes(const std::string& path, const std::string& what);
 
 }  // namespace vprfilter::internal

@@ -77,6 +77,12 @@ TEST(MatFileCheck, ASizeBeyondItsContainerIsRefused) {
               internal::CheckMatElementSizes(path, "gt");
             }).find("the element at byte 128 declares"),
             std::string::npos);
+  // Found by fuzzing: without the header matio's v4 reader allocated what the first bytes said.
+  std::vector<char> shifted(4, '\0');
+  shifted.insert(shifted.end(), bytes.begin(), bytes.end());
+  Write(path, shifted);
+  EXPECT_EQ(testing::ErrorMessageOf([&] { internal::CheckMatElementSizes(path, "gt"); }),
+            "gt: not a MATLAB v5 or v7.3 .mat file (expected the 128-byte header)");
   // And through the reader the users call.
   Write(path, sub);
   EXPECT_NE(testing::ErrorMessageOf([&] { ReadMatGroundTruth(path); }).find("corrupt MATLAB file"),
