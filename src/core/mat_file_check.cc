@@ -142,7 +142,8 @@ void CheckMatElementSizes(const std::string& path, const std::string& what) {
   // HDF5 and the HDF5 library's to check) and at 126 "IM" as the writing machine stored it. A file
   // without it would go to matio's v4 reader, which allocates whatever its first bytes say (found
   // by fuzzing); MATLAB has not written v4 files by default since 1996.
-  const std::string expected = ": not a MATLAB v5 or v7.3 .mat file (expected the 128-byte header)";
+  const std::string expected =
+      " is not a readable MATLAB .mat file (expected the 128-byte header of a v5 or v7.3 file)";
   if (bytes.size() < kHeaderBytes) throw Error(what + expected);
   const char* endian = bytes.data() + 126;
   const bool native = endian[0] == 'I' && endian[1] == 'M';

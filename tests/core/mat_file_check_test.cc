@@ -82,7 +82,8 @@ TEST(MatFileCheck, ASizeBeyondItsContainerIsRefused) {
   shifted.insert(shifted.end(), bytes.begin(), bytes.end());
   Write(path, shifted);
   EXPECT_EQ(testing::ErrorMessageOf([&] { internal::CheckMatElementSizes(path, "gt"); }),
-            "gt: not a MATLAB v5 or v7.3 .mat file (expected the 128-byte header)");
+            "gt is not a readable MATLAB .mat file (expected the 128-byte header of a v5 or "
+            "v7.3 file)");
   // And through the reader the users call.
   Write(path, sub);
   EXPECT_NE(testing::ErrorMessageOf([&] { ReadMatGroundTruth(path); }).find("corrupt MATLAB file"),
