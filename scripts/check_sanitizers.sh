@@ -62,13 +62,20 @@ mkdir -p "$logs"
 
 if want tests; then
   echo "check_sanitizers: the test suite under address,undefined"
-  ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -E '^MpiCli\.' 2>&1 | tee "$logs/ctest.log"
-  [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: tests failed (see $logs/ctest.log)" >&2; exit 1; }
+  # (pipefail: a pipeline fails when ctest does)
+  if ! ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -E '^MpiCli\.' 2>&1 |
+      tee "$logs/ctest.log"; then
+    echo "check_sanitizers: tests failed (see $logs/ctest.log)" >&2
+    exit 1
+  fi
   # Open MPI's plugins keep state they never free and are unloaded at exit, so LeakSanitizer can
   # neither name nor suppress those allocations: the MPI tests run with every other check on.
-  ASAN_OPTIONS=${ASAN_OPTIONS/detect_leaks=1/detect_leaks=0} \
-    ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -R '^MpiCli\.' 2>&1 | tee "$logs/ctest_mpi.log"
-  [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: MPI tests failed (see $logs/ctest_mpi.log)" >&2; exit 1; }
+  if ! ASAN_OPTIONS=${ASAN_OPTIONS/detect_leaks=1/detect_leaks=0} \
+      ctest --test-dir "$asan_build" -j "$jobs" --output-on-failure -R '^MpiCli\.' 2>&1 |
+      tee "$logs/ctest_mpi.log"; then
+    echo "check_sanitizers: MPI tests failed (see $logs/ctest_mpi.log)" >&2
+    exit 1
+  fi
 fi
 
 if want fuzz; then
@@ -89,7 +96,7 @@ if want fuzz; then
       tail -40 "$logs/fuzz_$name.log" >&2
       status=1
     fi
-    grep -h "stat::number_of_executed_units\|stat::peak_rss_mb" "$logs/fuzz_$name.log" | sed "s/^/  /"
+    grep -h "stat::number_of_executed_units\|stat::peak_rss_mb" "$logs/fuzz_$name.log" | sed "s/^/  /" || true
   done <"$asan_build/fuzz_corpora.txt"
   [ $status -eq 0 ] || exit 1
 fi
@@ -99,7 +106,10 @@ if want tsan; then
   # Only what the concurrency tests need: a whole second suite would not fit the time.
   cmake --build "$tsan_build" -j "$jobs" --target concurrency_test
   export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$root/tests/sanitizers/tsan.supp"
-  ctest --test-dir "$tsan_build" -L concurrency --output-on-failure -j 1 2>&1 | tee "$logs/tsan.log"
-  [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "check_sanitizers: ThreadSanitizer tests failed" >&2; exit 1; }
+  if ! ctest --test-dir "$tsan_build" -L concurrency --output-on-failure -j 1 2>&1 |
+      tee "$logs/tsan.log"; then
+    echo "check_sanitizers: ThreadSanitizer tests failed (see $logs/tsan.log)" >&2
+    exit 1
+  fi
 fi
 echo "check_sanitizers: no finding"
