@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "protobuf_writer.h"
 #include "test_support.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/importers/caffe_importer.h"
@@ -19,44 +20,13 @@ namespace {
 
 using testing::ErrorMessageOf;
 using ::testing::HasSubstr;
+using testing::Pb;
 using testing::TempDir;
 
 std::string WriteFile(const std::filesystem::path& path, const std::string& content) {
   std::ofstream(path, std::ios::binary) << content;
   return path.string();
 }
-
-// A minimal protobuf wire-format encoder (Caffe's field numbers), so that a blob can declare a
-// shape its data does not have.
-class Pb {
- public:
-  Pb& Bytes(int field, const std::string& bytes) {
-    Key(field, 2);
-    Put(bytes.size());
-    out_ += bytes;
-    return *this;
-  }
-  Pb& Message(int field, const Pb& message) { return Bytes(field, message.out_); }
-  Pb& PackedFloats(int field, const std::vector<float>& values) {
-    std::string bytes(values.size() * 4, '\0');
-    if (!values.empty()) std::memcpy(bytes.data(), values.data(), bytes.size());
-    return Bytes(field, bytes);
-  }
-  Pb& PackedVarints(int field, const std::vector<int64_t>& values) {
-    Pb packed;
-    for (int64_t v : values) packed.Put(static_cast<uint64_t>(v));
-    return Bytes(field, packed.out_);
-  }
-  const std::string& str() const { return out_; }
-
- private:
-  void Key(int field, int wire_type) { Put((static_cast<uint64_t>(field) << 3) | wire_type); }
-  void Put(uint64_t v) {
-    for (; v >= 0x80; v >>= 7) out_ += static_cast<char>((v & 0x7f) | 0x80);
-    out_ += static_cast<char>(v);
-  }
-  std::string out_;
-};
 
 // BlobProto: shape = 7 (BlobShape.dim = 1), data = 5. LayerParameter: name = 1, blobs = 7.
 Pb Blob(const std::vector<int64_t>& dims, const std::vector<float>& values) {
