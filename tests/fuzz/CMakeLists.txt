@@ -72,7 +72,7 @@ foreach(name IN LISTS VPRFILTER_FUZZ_TARGETS)
   file(APPEND ${CMAKE_BINARY_DIR}/fuzz_corpora.txt.new "${name} ${corpora_line}\n")
 
   if(VPRFILTER_FUZZ)
-    # -runs=0: every corpus input once, no mutation (folders that do not exist yet are created).
+    # -runs=0: every corpus input once, no mutation (the fuzz_seeds fixture makes the folders).
     add_test(NAME fuzz_regression_${name} COMMAND ${target} -runs=0 ${corpora})
   else()
     add_test(NAME fuzz_regression_${name} COMMAND ${target} ${corpora})
