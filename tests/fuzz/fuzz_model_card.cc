@@ -5,9 +5,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace vprfilter;
   const std::string path = fuzz::WriteInput(data, size, ".json");
-  fuzz::ExpectOnlyErrors([&] {
-    if (IsModelCard(path)) ReadModelCard(path);
-  });
+  fuzz::ExpectOnlyErrors([&] { IsModelCard(path); });
   fuzz::ExpectOnlyErrors([&] { ReadModelCard(path); });
   return 0;
 }
