@@ -6,13 +6,17 @@
 
 #include <stdlib.h>
 
+#include <atomic>
 #include <filesystem>
 #include <optional>
+
+#include <fmt/format.h>
 
 #include "bindings.h"
 #include "model_source.h"
 #include "numpy_convert.h"
 #include "vprfilter/calibration/calibrated_filter.h"
+#include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/facade/calibrate.h"
 
@@ -33,26 +37,30 @@ const char* EventName(CalibrationProgress::Event event) {
   return "iteration";
 }
 
-// A Python progress(event: dict) callable as the library's callback; the GIL is taken for each
-// call (the search runs with the GIL released). The last reference is dropped under the GIL.
-struct CalibrationProgressHolder {
-  std::shared_ptr<py::object> function;
-  explicit CalibrationProgressHolder(const py::object& progress) {
-    if (progress.is_none()) return;
-    if (!PyCallable_Check(progress.ptr())) {
-      throw py::type_error("progress: expected a callable progress(event: dict)");
-    }
-    function = std::make_shared<py::object>(progress);
+// The Python side of the library's callbacks: progress(event: dict), should_stop() and Ctrl-C.
+// Each call takes the GIL (the search runs with it released). A KeyboardInterrupt (Ctrl-C seen by
+// PyErr_CheckSignals, or raised inside either callable) is not let through the C++ search: it is
+// recorded, the stop check then says stop, the search ends after a complete checkpoint, and the
+// binding raises KeyboardInterrupt itself. The last references are dropped under the GIL.
+class CalibrationCallbacks {
+ public:
+  CalibrationCallbacks(const py::object& progress, const py::object& should_stop)
+      : progress_(Callable(progress, "progress: expected a callable progress(event: dict)")),
+        should_stop_(
+            Callable(should_stop, "should_stop: expected a callable should_stop() -> bool")) {}
+  ~CalibrationCallbacks() {
+    py::gil_scoped_acquire gil;
+    progress_.reset();
+    should_stop_.reset();
   }
-  ~CalibrationProgressHolder() {
-    if (function) {
-      py::gil_scoped_acquire gil;
-      function.reset();
-    }
-  }
-  CalibrationProgressCallback Callback() const {
-    if (!function) return {};
-    return [f = function](const CalibrationProgress& p) {
+  CalibrationCallbacks(const CalibrationCallbacks&) = delete;
+  CalibrationCallbacks& operator=(const CalibrationCallbacks&) = delete;
+
+  bool interrupted() const { return interrupted_->load(); }
+
+  CalibrationProgressCallback Progress() const {
+    if (!progress_) return {};
+    return [f = progress_, interrupted = interrupted_](const CalibrationProgress& p) {
       py::gil_scoped_acquire gil;
       py::dict event;
       event["event"] = EventName(p.event);
@@ -67,9 +75,42 @@ struct CalibrationProgressHolder {
       event["seconds"] = p.seconds;
       event["eta_seconds"] = p.eta_seconds;
       event["maps_selected"] = p.maps_selected;
-      (*f)(event);
+      try {
+        (*f)(event);
+      } catch (py::error_already_set& e) {
+        if (!e.matches(PyExc_KeyboardInterrupt)) throw;
+        interrupted->store(true);
+      }
     };
   }
+
+  // Always set: Ctrl-C stops a calibration even without should_stop.
+  StopCallback ShouldStop() const {
+    return [f = should_stop_, interrupted = interrupted_] {
+      py::gil_scoped_acquire gil;
+      if (interrupted->load()) return true;
+      try {
+        if (f && static_cast<bool>(py::bool_((*f)()))) return true;
+        // Python's SIGINT handler only runs when asked for: here, between search steps.
+        if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+      } catch (py::error_already_set& e) {
+        if (!e.matches(PyExc_KeyboardInterrupt)) throw;
+        interrupted->store(true);
+        return true;
+      }
+      return false;
+    };
+  }
+
+ private:
+  static std::shared_ptr<py::object> Callable(const py::object& value, const char* expected) {
+    if (value.is_none()) return nullptr;
+    if (!PyCallable_Check(value.ptr())) throw py::type_error(expected);
+    return std::make_shared<py::object>(value);
+  }
+
+  std::shared_ptr<py::object> progress_, should_stop_;
+  std::shared_ptr<std::atomic<bool>> interrupted_ = std::make_shared<std::atomic<bool>>(false);
 };
 
 // Removes the temporary folder of a calibration without out= (the library always writes a file).
@@ -89,16 +130,56 @@ struct TemporaryDir {
   }
 };
 
+// What KeyboardInterrupt says when Ctrl-C stopped a calibration (`stopped`) or came too late to.
+std::string InterruptMessage(const CalibrationStopped* stopped, bool kept_files) {
+  if (stopped == nullptr) {
+    return kept_files ? "KeyboardInterrupt after the calibration had finished: the filter file "
+                        "is written"
+                      : "KeyboardInterrupt after the calibration had finished (no out=: the "
+                        "filter was not kept)";
+  }
+  const std::string what = stopped->joint() ? "iterations" : "sets";
+  if (!kept_files) {
+    return fmt::format(
+        "calibration stopped on KeyboardInterrupt after {} of {} {}; nothing was kept (without "
+        "out= there is no checkpoint to resume from)",
+        stopped->done(), stopped->total(), what);
+  }
+  return fmt::format(
+      "calibration stopped on KeyboardInterrupt; the checkpoint {} holds {} of {} {}: the same "
+      "call with resume=True continues",
+      stopped->checkpoint_path(), stopped->done(), stopped->total(), what);
+}
+
 // CalibrateFilter (the job `vprfilter calibrate` runs): the same options write the same file.
-nlohmann::json RunCalibrate(CalibrateOptions options) {
+// Called with the GIL held and releases it for the search; a stop that Ctrl-C asked for is
+// raised as KeyboardInterrupt once the GIL is back.
+nlohmann::json RunCalibrate(CalibrateOptions options, const CalibrationCallbacks& callbacks) {
   std::optional<TemporaryDir> scratch;
-  if (options.out.empty()) {
+  const bool kept_files = !options.out.empty();
+  if (!kept_files) {
     scratch.emplace();
     options.out = (scratch->path / "filter.json").string();
   }
-  const CalibrationRunResult result = CalibrateFilter(options);
-  if (!result.complete) throw Error("the calibration stopped before its last set");
-  return CalibrationToJson(result.record);
+  std::optional<std::string> interrupt;
+  nlohmann::json record;
+  {
+    py::gil_scoped_release release;
+    try {
+      const CalibrationRunResult result = CalibrateFilter(options);
+      if (!result.complete) throw Error("the calibration stopped before its last set");
+      record = CalibrationToJson(result.record);
+      if (callbacks.interrupted()) interrupt = InterruptMessage(nullptr, kept_files);
+    } catch (const CalibrationStopped& stopped) {
+      if (!callbacks.interrupted()) throw;  // should_stop() asked: vprfilter.Stopped
+      interrupt = InterruptMessage(&stopped, kept_files);
+    }
+  }
+  if (interrupt) {
+    PyErr_SetString(PyExc_KeyboardInterrupt, interrupt->c_str());
+    throw py::error_already_set();
+  }
+  return record;
 }
 
 }  // namespace
@@ -117,10 +198,10 @@ void BindCalibration(py::module_& m) {
          const std::string& objective, const std::string& search, int64_t screen,
          const std::string& aggregate, const std::string& cut, int64_t candidates_per_pass,
          const std::optional<std::string>& out, const std::optional<std::string>& plots,
-         bool resume, const py::object& progress, int threads, const py::object& weights,
-         const py::object& size, const py::object& mean, const py::object& channel_order,
-         const py::object& scale, const py::object& std, const py::object& resize,
-         const py::object& crop, bool fast_decode) {
+         bool resume, const py::object& progress, const py::object& should_stop, int threads,
+         const py::object& weights, const py::object& size, const py::object& mean,
+         const py::object& channel_order, const py::object& scale, const py::object& std,
+         const py::object& resize, const py::object& crop, bool fast_decode) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
         CalibrateOptions o;
         o.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
@@ -151,14 +232,10 @@ void BindCalibration(py::module_& m) {
         o.out = OrEmpty(out);
         o.plots_dir = OrEmpty(plots);
         o.resume = resume;
-        const CalibrationProgressHolder holder(progress);
-        o.progress = holder.Callback();
-        nlohmann::json record;
-        {
-          py::gil_scoped_release release;
-          record = RunCalibrate(std::move(o));
-        }
-        return JsonToPython(record);
+        const CalibrationCallbacks callbacks(progress, should_stop);
+        o.progress = callbacks.Progress();
+        o.should_stop = callbacks.ShouldStop();
+        return JsonToPython(RunCalibrate(std::move(o), callbacks));
       },
       py::arg("model"), py::arg("filter_layer"), py::arg("extract_layer"), py::arg("query"),
       py::arg("reference"), py::kw_only(), py::arg("calib") = py::none(),
@@ -177,8 +254,8 @@ void BindCalibration(py::module_& m) {
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
       py::arg("out") = py::none(), py::arg("plots") = py::none(),
       py::arg("resume") = kDefaults.resume, py::arg("progress") = py::none(),
-      py::arg("threads") = kDefaults.num_threads, py::arg("weights") = py::none(),
-      py::arg("size") = py::none(), py::arg("mean") = py::none(),
+      py::arg("should_stop") = py::none(), py::arg("threads") = kDefaults.num_threads,
+      py::arg("weights") = py::none(), py::arg("size") = py::none(), py::arg("mean") = py::none(),
       py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
       py::arg("fast_decode") = false,
@@ -190,7 +267,11 @@ filter record as a dict (the filter file's JSON); with out=PATH also writes that
 during the run (resume=True continues from it). progress, if given, is called with a dict per
 greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), joint (True for the
 one search of aggregate='joint': set is then 0), set, sets, sets_done, query, reference,
-iteration, iterations, seconds, eta_seconds, maps_selected.)doc");
+iteration, iterations, seconds, eta_seconds, maps_selected. should_stop, if given, is called
+without arguments before every set and after every greedy iteration but a search's last; when it
+returns True the run stops after a complete checkpoint and raises vprfilter.Stopped (with out=,
+resume=True continues). Ctrl-C stops the same way and raises KeyboardInterrupt, whose message
+names the checkpoint.)doc");
 }
 
 }  // namespace vprfilter::python

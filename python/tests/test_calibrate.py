@@ -1,6 +1,8 @@
 """calibrate: the same filter file as `vprfilter calibrate` for the same options."""
 
 import json
+import os
+import signal
 import threading
 import time
 
@@ -173,3 +175,64 @@ def test_progress_callback(tiny_data, tmp_path):
     assert first["iterations"] >= 1 and first["seconds"] >= 0
     with pytest.raises(TypeError, match="progress"):
         py_calibrate(tiny_data, calib="1:3:4", progress=3)
+
+
+
+def test_should_stop_keeps_a_checkpoint_and_resume_finishes(tiny_data, tmp_path):
+    expected = py_calibrate(tiny_data, calib="1:3:4", out=str(tmp_path / "whole.json"))
+    out = tmp_path / "f.json"
+    sets_done = []
+    with pytest.raises(vprfilter.Stopped, match="holds 1 of 2 sets") as caught:
+        py_calibrate(tiny_data, calib="1:3:4", out=str(out),
+                     progress=lambda e: e["event"] == "set_done" and sets_done.append(e["set"]),
+                     should_stop=lambda: len(sets_done) >= 1)
+    assert isinstance(caught.value, vprfilter.Error) and sets_done == [1]
+    assert not out.exists() and (tmp_path / "f.json.checkpoint.json").exists()
+    record = py_calibrate(tiny_data, calib="1:3:4", out=str(out), resume=True)
+    assert without_timings(record) == without_timings(expected)
+    with pytest.raises(TypeError, match="should_stop"):
+        py_calibrate(tiny_data, calib="1:3:4", should_stop=True)
+
+
+def test_should_stop_errors_propagate(tiny_data):
+    def broken():
+        raise ValueError("broken should_stop")
+    with pytest.raises(ValueError, match="broken should_stop"):
+        py_calibrate(tiny_data, calib="1:3:4", should_stop=broken)
+
+
+def press_ctrl_c_after_set_one(event):
+    if event["event"] == "set_done" and event["set"] == 1:
+        signal.raise_signal(signal.SIGINT)  # Python's handler: KeyboardInterrupt in this callback
+
+
+def test_ctrl_c_stops_after_a_checkpoint_with_keyboard_interrupt(tiny_data, tmp_path):
+    expected = py_calibrate(tiny_data, calib="1:3:4", out=str(tmp_path / "whole.json"))
+    out = tmp_path / "f.json"
+    with pytest.raises(KeyboardInterrupt, match="holds 1 of 2 sets: the same call with "
+                                                "resume=True continues"):
+        py_calibrate(tiny_data, calib="1:3:4", out=str(out), progress=press_ctrl_c_after_set_one)
+    assert not out.exists()
+    record = py_calibrate(tiny_data, calib="1:3:4", out=str(out), resume=True)
+    assert without_timings(record) == without_timings(expected)
+    # Without out= nothing is kept, and the message says so.
+    with pytest.raises(KeyboardInterrupt, match="nothing was kept"):
+        py_calibrate(tiny_data, calib="1:3:4", progress=press_ctrl_c_after_set_one)
+
+
+def test_ctrl_c_from_outside_stops_the_search(tiny_data, tmp_path):
+    # SIGINT sent by another thread while the search runs (as the terminal sends it): Python's
+    # handler runs when the binding next checks for signals, or in the progress callback if the
+    # main thread is in it; either way the run stops after a checkpoint with KeyboardInterrupt.
+    started = threading.Event()
+    sender = threading.Thread(
+        target=lambda: started.wait(60) and os.kill(os.getpid(), signal.SIGINT))
+    sender.start()
+    try:
+        with pytest.raises(KeyboardInterrupt, match="calibration stopped on KeyboardInterrupt"):
+            py_calibrate(tiny_data, calib="1:3:4", out=str(tmp_path / "f.json"), batch_size=1,
+                         progress=lambda e: started.set())
+    finally:
+        started.set()
+        sender.join()
+    assert not (tmp_path / "f.json").exists()

@@ -1,5 +1,6 @@
 #include "vprfilter/core/atomic_file.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -23,6 +24,30 @@ std::string TempNameFor(const std::string& path) {
   char suffix[32];
   std::snprintf(suffix, sizeof(suffix), "%016llx", static_cast<unsigned long long>(random));
   return path + ".tmp-" + std::to_string(::getpid()) + "-" + suffix;
+}
+
+// Waits until the file's data are on the disk. Without it a power cut shortly after the rename
+// can leave the new name with empty or partial content on ext4 and XFS, so "all or nothing" would
+// hold only for the process dying, not the machine (a robot's battery).
+void SyncToDisk(const std::string& temp_path, const std::string& path) {
+  const int fd = ::open(temp_path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0 || ::fsync(fd) != 0) {
+    const int error = errno;
+    if (fd >= 0) ::close(fd);
+    throw Error("cannot write " + path + ": flushing temporary " + temp_path +
+                " to the disk failed: " + std::strerror(error));
+  }
+  ::close(fd);
+}
+
+// Makes the rename itself durable. Some file systems cannot sync a folder (EINVAL): the content
+// is already safe then, so failures here are not errors.
+void SyncFolderOf(const std::string& path) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  const int fd = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
 }
 
 }  // namespace
@@ -56,6 +81,7 @@ void AtomicFileWriter::Commit() {
     throw Error("cannot write " + path_ + " (writing temporary " + temp_path_ +
                 " failed; disk full or permission denied?)");
   }
+  SyncToDisk(temp_path_, path_);
   std::error_code ec;
   std::filesystem::rename(temp_path_, path_, ec);
   if (ec) {
@@ -63,6 +89,7 @@ void AtomicFileWriter::Commit() {
                 " into place failed: " + ec.message());
   }
   committed_ = true;
+  SyncFolderOf(path_);
 }
 
 void WriteFileAtomically(const std::string& path, const std::string& content) {

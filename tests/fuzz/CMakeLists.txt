@@ -80,4 +80,6 @@ foreach(name IN LISTS VPRFILTER_FUZZ_TARGETS)
   set_tests_properties(fuzz_regression_${name} PROPERTIES FIXTURES_REQUIRED fuzz_seeds
                        ENVIRONMENT "OMP_NUM_THREADS=1" TIMEOUT 600)
 endforeach()
+# The database target recomputes the file's SHA-256 to reach past the checksum.
+target_link_libraries(fuzz_database PRIVATE OpenSSL::Crypto)
 file(RENAME ${CMAKE_BINARY_DIR}/fuzz_corpora.txt.new ${CMAKE_BINARY_DIR}/fuzz_corpora.txt)

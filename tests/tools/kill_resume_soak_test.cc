@@ -11,9 +11,9 @@
 // VPRFILTER_SOAK_SEED reproduces a run's sequence of kill moments (the moments themselves depend
 // on the machine's speed); VPRFILTER_SOAK_KILLS scales the number of kills.
 //
-// CliInterrupt: SIGINT stops `calibrate` (vote and joint) and `experiment` after a complete
-// checkpoint, with exit status 130 and the command that continues it; that command finishes with
-// the uninterrupted run's filter. A second SIGINT kills at once.
+// CliInterrupt: SIGINT stops `calibrate` (vote) and `experiment`, and SIGTERM `calibrate` (joint),
+// after a complete checkpoint, with exit status 128 + the signal and the command that continues
+// it; that command finishes with the uninterrupted run's filter. A second SIGINT kills at once.
 
 #include <fcntl.h>
 #include <poll.h>
@@ -557,7 +557,7 @@ TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue)
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
   EXPECT_EQ(WEXITSTATUS(status), 130) << message;
   std::cout << message;
-  EXPECT_THAT(message, HasSubstr("interrupted: calibration stopped"));
+  EXPECT_THAT(message, HasSubstr("interrupted (SIGINT): calibration stopped"));
   EXPECT_THAT(message, HasSubstr("the checkpoint " + checkpoint.string() + " holds "));
   EXPECT_THAT(message, ::testing::Not(HasSubstr("error:")));
   // The checkpoint is complete, its sets those of the uninterrupted run; no filter, no temporary.
@@ -586,8 +586,9 @@ TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue)
   EXPECT_FALSE(fs::exists(checkpoint));
 }
 
-// Aggregate joint stops after an iteration's checkpoint; resuming gives the same filter.
-TEST_F(CliInterrupt, JointCalibrateStopsAfterAnIterationsCheckpoint) {
+// Aggregate joint stops after an iteration's checkpoint; resuming gives the same filter. SIGTERM
+// here (what `kill` and service managers send) stops as SIGINT does, with status 128 + 15.
+TEST_F(CliInterrupt, JointCalibrateStopsOnSigtermAfterAnIterationsCheckpoint) {
   std::chrono::microseconds time{};
   const json expected = WithoutTimings(Reference({"--aggregate", "joint"}, time));
   const fs::path dir = tmp_ / "interrupted", log = tmp_ / "interrupted.log";
@@ -595,11 +596,12 @@ TEST_F(CliInterrupt, JointCalibrateStopsAfterAnIterationsCheckpoint) {
   const fs::path out = dir / "filter.json", checkpoint = dir / "filter.json.checkpoint.json";
   Child child(Calibrate(out, {"--aggregate", "joint"}), log);
   ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
-  child.Signal(SIGINT);
+  child.Signal(SIGTERM);
   const int status = child.Wait();
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
-  EXPECT_EQ(WEXITSTATUS(status), 130) << message;
+  EXPECT_EQ(WEXITSTATUS(status), 143) << message;
+  EXPECT_THAT(message, HasSubstr("interrupted (SIGTERM): calibration stopped"));
   EXPECT_THAT(message, HasSubstr("iterations; continue with"));
   const json doc = ReadJsonObject(checkpoint.string(), "checkpoint");
   ASSERT_LT(doc["joint"]["curve"].size(), expected["joint"]["curve"].size());
@@ -764,7 +766,7 @@ TEST_F(CliInterrupt, ExperimentStopsAndTheSameCommandContinues) {
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
   EXPECT_EQ(WEXITSTATUS(status), 130) << message;
-  EXPECT_THAT(message, HasSubstr("interrupted: experiment stopped"));
+  EXPECT_THAT(message, HasSubstr("interrupted (SIGINT): experiment stopped"));
   EXPECT_FALSE(fs::exists(tmp_ / "stopped" / filter));
   EXPECT_NO_THROW(SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"),
                                      "checkpoint"));

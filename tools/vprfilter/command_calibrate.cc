@@ -52,8 +52,8 @@ void RunCalibrate(const CalibrateFlags& f) {
             ? fmt::format("no {} were finished", what)
             : fmt::format("the checkpoint {} holds {} of {} {}", stopped.checkpoint_path(),
                           stopped.done(), stopped.total(), what);
-    throw Interrupted(fmt::format("interrupted: calibration stopped, {}; continue with\n  {}", kept,
-                                  CommandLineWith("--resume")));
+    throw Interrupted(fmt::format("interrupted ({}): calibration stopped, {}; continue with\n  {}",
+                                  Interrupted::SignalName(), kept, CommandLineWith("--resume")));
   }
   if (!IsRootRank()) return;
   if (!result.complete) {

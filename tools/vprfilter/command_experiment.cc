@@ -68,7 +68,8 @@ void RunExperimentCommand(const ExperimentFlags& f) {
     result = RunExperiment(config, options);
   } catch (const Stopped&) {
     // Finished filters are reused and a stopped calibration resumes from its checkpoint.
-    throw Interrupted("interrupted: experiment stopped; the same command continues it:\n  " +
+    throw Interrupted("interrupted (" + Interrupted::SignalName() +
+                      "): experiment stopped; the same command continues it:\n  " +
                       CommandLineWith(""));
   }
   if (!IsRootRank()) return;

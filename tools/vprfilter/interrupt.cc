@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <iterator>
 #include <vector>
 
 #include "parallel_cli.h"
@@ -11,13 +12,18 @@
 namespace vprfilter::cli {
 namespace {
 
-// Lock-free, so that the signal handler may set it.
-std::atomic<bool> interrupted{false};
-static_assert(std::atomic<bool>::is_always_lock_free);
+// The signal that asked to stop (0: none yet). Lock-free, so that the signal handler may set it.
+std::atomic<int> interrupted_by{0};
+static_assert(std::atomic<int>::is_always_lock_free);
 
-struct sigaction previous_action;
+constexpr int kStopSignals[] = {SIGINT, SIGTERM};
+struct sigaction previous_actions[std::size(kStopSignals)];
 
-extern "C" void OnInterrupt(int) { interrupted.store(true); }
+// The first stop signal wins: a SIGTERM after Ctrl-C does not change what the exit status says.
+extern "C" void OnStopSignal(int signal_number) {
+  int none = 0;
+  interrupted_by.compare_exchange_strong(none, signal_number);
+}
 
 std::vector<std::string>& CommandLine() {
   static std::vector<std::string> words;
@@ -59,22 +65,39 @@ std::string CommandLineWith(const std::string& flag) {
 
 ScopedInterruptHandler::ScopedInterruptHandler() {
   if (NumRanks() > 1) return;
-  interrupted.store(false);
+  interrupted_by.store(0);
   struct sigaction action {};
-  action.sa_handler = OnInterrupt;
+  action.sa_handler = OnStopSignal;
   sigemptyset(&action.sa_mask);
-  // The first SIGINT restores the default action: a second one kills at once.
+  // The first signal restores its default action: a second one of the same kind kills at once.
   action.sa_flags = SA_RESETHAND;
-  installed_ = ::sigaction(SIGINT, &action, &previous_action) == 0;
+  installed_ = true;
+  for (size_t i = 0; i < std::size(kStopSignals); ++i) {
+    installed_ = installed_ && ::sigaction(kStopSignals[i], &action, &previous_actions[i]) == 0;
+  }
 }
 
 ScopedInterruptHandler::~ScopedInterruptHandler() {
-  if (installed_) ::sigaction(SIGINT, &previous_action, nullptr);
+  if (!installed_) return;
+  for (size_t i = 0; i < std::size(kStopSignals); ++i) {
+    ::sigaction(kStopSignals[i], &previous_actions[i], nullptr);
+  }
 }
 
 StopCallback ScopedInterruptHandler::should_stop() const {
   if (!installed_) return {};
-  return [] { return interrupted.load(); };
+  return [] { return interrupted_by.load() != 0; };
+}
+
+Interrupted::Interrupted(const std::string& message)
+    : std::runtime_error(message), signal_number_(interrupted_by.load()) {
+  if (signal_number_ == 0) signal_number_ = SIGINT;
+}
+
+int Interrupted::exit_status() const { return 128 + signal_number_; }
+
+std::string Interrupted::SignalName() {
+  return interrupted_by.load() == SIGTERM ? "SIGTERM" : "SIGINT";
 }
 
 }  // namespace vprfilter::cli

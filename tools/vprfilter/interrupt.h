@@ -1,9 +1,10 @@
 #pragma once
 
-// Ctrl-C (SIGINT) as a clean stop for the long commands (calibrate, experiment): the first SIGINT
-// only sets a flag that the library's StopCallback reads between steps, so the command stops
-// after a complete checkpoint and says how to continue; a second SIGINT kills at once (the
-// default action is restored by the first).
+// Ctrl-C (SIGINT) and SIGTERM (what `kill`, systemd and container runtimes send first) as a clean
+// stop for the long commands (calibrate, experiment): the first signal only sets a flag that the
+// library's StopCallback reads between steps, so the command stops after a complete checkpoint and
+// says how to continue; a second signal of the same kind kills at once (the first restores its
+// default action).
 
 #include <stdexcept>
 #include <string>
@@ -18,8 +19,8 @@ void SetCommandLine(int argc, const char* const* argv);
 // (empty `flag`: nothing appended).
 std::string CommandLineWith(const std::string& flag);
 
-// While alive (in one process: under MPI the launcher handles SIGINT), SIGINT sets the flag
-// instead of killing the process; the previous handler is restored on destruction.
+// While alive (in one process: under MPI the launcher handles the signals), SIGINT and SIGTERM set
+// the flag instead of ending the process; the previous handlers are restored on destruction.
 class ScopedInterruptHandler {
  public:
   ScopedInterruptHandler();
@@ -35,12 +36,18 @@ class ScopedInterruptHandler {
   bool installed_ = false;
 };
 
-// Thrown by a command that stopped on SIGINT; main.cc prints the message (the whole text, on
-// stderr) and exits with status 130 (128 + SIGINT, as shells report it).
+// Thrown by a command that stopped on a signal; main.cc prints the message (the whole text, on
+// stderr) and exits with 128 + the signal's number, as shells report it: 130 for SIGINT, 143 for
+// SIGTERM.
 class Interrupted : public std::runtime_error {
  public:
-  explicit Interrupted(const std::string& message) : std::runtime_error(message) {}
+  explicit Interrupted(const std::string& message);
+  int exit_status() const;
+  // "SIGINT" or "SIGTERM": the signal that asked to stop, for the message.
+  static std::string SignalName();
+
+ private:
+  int signal_number_;
 };
-inline constexpr int kInterruptedExitStatus = 130;
 
 }  // namespace vprfilter::cli

@@ -180,7 +180,7 @@ int main(int argc, char** argv) {
   } catch (const vprfilter::cli::Interrupted& e) {
     // Not an error: the run stopped cleanly when asked (one process only).
     std::fprintf(stderr, "%s\n", e.what());
-    return vprfilter::cli::kInterruptedExitStatus;
+    return e.exit_status();
   } catch (const vprfilter::CollectiveError& e) {
     return ReportFailure(AgreedMessage(e), true);
   } catch (const std::exception& e) {

@@ -5,7 +5,9 @@
 
 namespace vprfilter {
 
-// Writes a file under a temporary name beside the target and renames it into place on Commit().
+// Writes a file under a temporary name beside the target and renames it into place on Commit(),
+// after its data are flushed to the disk (fsync; the folder too after the rename), so that the
+// target holds either its old or its complete new content even after a power cut.
 // If the writer is destroyed without Commit() (error, exception), the temporary is removed and an
 // existing file at the target path is left untouched.
 class AtomicFileWriter {
@@ -16,7 +18,7 @@ class AtomicFileWriter {
   AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
 
   std::ofstream& stream() { return stream_; }
-  // Flushes, checks for write errors (Error naming the file) and renames into place.
+  // Flushes, checks for write errors (Error naming the file), syncs and renames into place.
   void Commit();
 
  private:
