@@ -16,6 +16,11 @@
 
 namespace vprfilter::testing {
 
+std::string WriteTestFile(const std::filesystem::path& path, const std::string& content) {
+  std::ofstream(path, std::ios::binary) << content;
+  return path.string();
+}
+
 std::filesystem::path SharedDirIfPresent() {
   const auto dir = SharedDataDir();
   return std::filesystem::is_directory(dir) ? dir : std::filesystem::path();

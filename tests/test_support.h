@@ -29,6 +29,10 @@ class TempDir {
   std::filesystem::path path_;
 };
 
+// Writes `content` to `path` as it is (binary) and returns the path as a string: for the small
+// input files tests make (a failed write shows as the reader's error).
+std::string WriteTestFile(const std::filesystem::path& path, const std::string& content);
+
 // A two-convolution Caffe network on 32x32 input (conv1 8@3x3/2, relu1, conv2 6@3x3 pad 1,
 // relu2) for end-to-end tests.
 extern const char* const kTinyPrototxt;

@@ -17,14 +17,11 @@ namespace {
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using vprfilter::testing::TempDir;
+using vprfilter::testing::WriteTestFile;
 
 std::vector<int64_t> MatchList(const GroundTruth& truth, int64_t query) {
   const auto m = truth.Matches(query);
   return {m.begin(), m.end()};
-}
-
-void WriteText(const std::filesystem::path& path, const std::string& text) {
-  std::ofstream(path) << text;
 }
 
 std::string ErrorOf(const std::function<void()>& f) {
@@ -97,7 +94,7 @@ TEST(GroundTruth, ShapeMismatchStatesBothShapes) {
 
 TEST(GroundTruthCsv, Pairs) {
   TempDir dir;
-  WriteText(dir / "gt.csv", "query,reference\n0,2\n2, 1\r\n0,0\n");
+  WriteTestFile(dir / "gt.csv", "query,reference\n0,2\n2, 1\r\n0,0\n");
   const auto truth = ReadCsvGroundTruth((dir / "gt.csv").string(), 3, 4);
   EXPECT_EQ(truth.num_queries(), 4);
   EXPECT_THAT(MatchList(truth, 0), ElementsAre(0, 2));
@@ -110,7 +107,7 @@ TEST(GroundTruthCsv, Pairs) {
 
 TEST(GroundTruthCsv, InclusiveRangesInAnyColumnOrder) {
   TempDir dir;
-  WriteText(dir / "gt.csv", "first,last,query\n1,3,0\n0,0,1\n");
+  WriteTestFile(dir / "gt.csv", "first,last,query\n1,3,0\n0,0,1\n");
   const auto truth = ReadCsvGroundTruth((dir / "gt.csv").string());
   EXPECT_EQ(truth.num_references(), 4);
   EXPECT_THAT(MatchList(truth, 0), ElementsAre(1, 2, 3));
@@ -120,7 +117,7 @@ TEST(GroundTruthCsv, InclusiveRangesInAnyColumnOrder) {
 TEST(GroundTruthCsv, Errors) {
   TempDir dir;
   auto read = [&](const std::string& text, int64_t refs = -1, int64_t queries = -1) {
-    WriteText(dir / "gt.csv", text);
+    WriteTestFile(dir / "gt.csv", text);
     return ErrorOf([&] { ReadCsvGroundTruth((dir / "gt.csv").string(), refs, queries); });
   };
   EXPECT_THAT(read("q,r\n0,1\n"), HasSubstr("query,reference"));
@@ -158,8 +155,8 @@ TEST(GroundTruthNpy, ReferencesByQueriesNotTransposed) {
 TEST(GroundTruthGps, LatLonUsesHaversineMetres) {
   TempDir dir;
   // 0.001 degrees of longitude on the equator: 6371000 * 0.001 * pi / 180 = 111.19 m.
-  WriteText(dir / "ref.csv", "lat,lon\n0,0\n0,0.001\n10,0\n");
-  WriteText(dir / "query.csv", "lon,lat\n0,0\n0.0005,0\n");
+  WriteTestFile(dir / "ref.csv", "lat,lon\n0,0\n0,0.001\n10,0\n");
+  WriteTestFile(dir / "query.csv", "lon,lat\n0,0\n0.0005,0\n");
   const auto near =
       GroundTruth::FromGps((dir / "ref.csv").string(), (dir / "query.csv").string(), 111.0);
   EXPECT_EQ(near.num_references(), 3);
@@ -172,8 +169,8 @@ TEST(GroundTruthGps, LatLonUsesHaversineMetres) {
 
 TEST(GroundTruthGps, EastingNorthingUsesEuclideanMetres) {
   TempDir dir;
-  WriteText(dir / "ref.csv", "easting,northing\n0,0\n30,40\n-50,0.5\n");
-  WriteText(dir / "query.csv", "easting,northing\n0,0\n");
+  WriteTestFile(dir / "ref.csv", "easting,northing\n0,0\n30,40\n-50,0.5\n");
+  WriteTestFile(dir / "query.csv", "easting,northing\n0,0\n");
   const auto truth =
       GroundTruth::FromGps((dir / "ref.csv").string(), (dir / "query.csv").string(), 50.0);
   EXPECT_THAT(MatchList(truth, 0), ElementsAre(0, 1));
@@ -184,9 +181,9 @@ TEST(GroundTruthGps, EastingNorthingUsesEuclideanMetres) {
 
 TEST(GroundTruthGps, Errors) {
   TempDir dir;
-  WriteText(dir / "latlon.csv", "lat,lon\n0,0\n");
-  WriteText(dir / "utm.csv", "easting,northing\n0,0\n");
-  WriteText(dir / "xy.csv", "x,y\n0,0\n");
+  WriteTestFile(dir / "latlon.csv", "lat,lon\n0,0\n");
+  WriteTestFile(dir / "utm.csv", "easting,northing\n0,0\n");
+  WriteTestFile(dir / "xy.csv", "x,y\n0,0\n");
   const auto p = [&](const char* name) { return (dir / name).string(); };
   EXPECT_THAT(ErrorOf([&] { GroundTruth::FromGps(p("latlon.csv"), p("utm.csv"), 10); }),
               HasSubstr("both"));
@@ -285,7 +282,7 @@ TEST(GroundTruthMat, Errors) {
   ASSERT_TRUE(WriteDenseMat(path, MAT_FT_MAT5, "something", 1, 1, {1}, false));
   EXPECT_THAT(ErrorOf([&] { ReadMatGroundTruth(path); }), HasSubstr("'GPSMatrix' is missing"));
   EXPECT_EQ(ReadMatGroundTruth(path, "something").num_queries(), 1);
-  WriteText(dir / "text.mat", "not a mat file");
+  WriteTestFile(dir / "text.mat", "not a mat file");
   EXPECT_THAT(ErrorOf([&] { ReadMatGroundTruth((dir / "text.mat").string()); }),
               HasSubstr("not a readable"));
   EXPECT_THAT(ErrorOf([&] { ReadMatGroundTruth((dir / "none.mat").string()); }),

@@ -25,11 +25,7 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using testing::Pb;
 using testing::TempDir;
-
-std::string WriteFile(const std::filesystem::path& path, const std::string& content) {
-  std::ofstream(path, std::ios::binary) << content;
-  return path.string();
-}
+using testing::WriteTestFile;
 
 // The message of the Error that `f` throws ("" if it throws none).
 template <typename F>
@@ -90,7 +86,7 @@ layer { name: "prob" type: "Softmax" bottom: "fc" top: "prob" }
 
 TEST(CaffeImporterTest, ImportsLayersAndParameters) {
   TempDir dir;
-  const std::string path = WriteFile(dir / "small.prototxt", kSmallNet);
+  const std::string path = WriteTestFile(dir / "small.prototxt", kSmallNet);
   const NetworkDef def = ImportCaffePrototxt(path);
   EXPECT_EQ(def.name, "small");
   EXPECT_EQ(def.source_format, "caffe");
@@ -150,7 +146,7 @@ TEST(CaffeImporterTest, ImportsLayersAndParameters) {
 
 TEST(CaffeImporterTest, InPlaceLayersAreAddressedByTheirName) {
   TempDir dir;
-  const NetworkDef def = ImportCaffePrototxt(WriteFile(dir / "small.prototxt", kSmallNet));
+  const NetworkDef def = ImportCaffePrototxt(WriteTestFile(dir / "small.prototxt", kSmallNet));
   auto inputs = [&](const std::string& name) { return def.layers[def.FindLayer(name)].inputs; };
   EXPECT_THAT(inputs("conv1"), ElementsAre("data"));
   EXPECT_THAT(inputs("relu1"), ElementsAre("conv1"));
@@ -162,7 +158,7 @@ TEST(CaffeImporterTest, InPlaceLayersAreAddressedByTheirName) {
 
 TEST(CaffeImporterTest, InputShapeAndInputLayerForms) {
   TempDir dir;
-  const NetworkDef a = ImportCaffePrototxt(WriteFile(dir / "a.prototxt", R"(
+  const NetworkDef a = ImportCaffePrototxt(WriteTestFile(dir / "a.prototxt", R"(
 input: "img"
 input_shape { dim: 2 dim: 3 dim: 8 dim: 6 }
 layer { name: "relu" type: "ReLU" bottom: "img" top: "relu" }
@@ -171,7 +167,7 @@ layer { name: "relu" type: "ReLU" bottom: "img" top: "relu" }
   EXPECT_THAT(a.input_shape, ElementsAre(2, 3, 8, 6));
   EXPECT_THAT(a.layers.at(0).inputs, ElementsAre("img"));
 
-  const NetworkDef b = ImportCaffePrototxt(WriteFile(dir / "b.prototxt", R"(
+  const NetworkDef b = ImportCaffePrototxt(WriteTestFile(dir / "b.prototxt", R"(
 layer { name: "input" type: "Input" top: "data" input_param { shape { dim: 1 dim: 3 dim: 7 dim: 7 } } }
 layer { name: "pool" type: "Pooling" bottom: "data" top: "pool" pooling_param { pool: MAX global_pooling: true } }
 )"));
@@ -184,7 +180,7 @@ layer { name: "pool" type: "Pooling" bottom: "data" top: "pool" pooling_param { 
 
 TEST(CaffeImporterTest, ConcatEltwiseFlattenReshape) {
   TempDir dir;
-  const NetworkDef def = ImportCaffePrototxt(WriteFile(dir / "m.prototxt", R"(
+  const NetworkDef def = ImportCaffePrototxt(WriteTestFile(dir / "m.prototxt", R"(
 input: "data" input_dim: 1 input_dim: 4 input_dim: 3 input_dim: 3
 layer { name: "a" type: "ReLU" bottom: "data" top: "a" }
 layer { name: "sum" type: "Eltwise" bottom: "a" bottom: "data" top: "sum" }
@@ -206,10 +202,10 @@ layer { name: "shape" type: "Reshape" bottom: "flat" top: "shape" reshape_param 
 TEST(CaffeImporterTest, ErrorsNameTheFileLayerAndProblem) {
   TempDir dir;
   auto import = [&](const std::string& body) {
-    const std::string path = WriteFile(dir / "model.prototxt",
-                                       "input: \"data\" input_dim: 1 input_dim: 3 input_dim: 8 "
-                                       "input_dim: 8\n" +
-                                           body);
+    const std::string path = WriteTestFile(dir / "model.prototxt",
+                                           "input: \"data\" input_dim: 1 input_dim: 3 input_dim: 8 "
+                                           "input_dim: 8\n" +
+                                               body);
     return ErrorOf([&] { ImportCaffePrototxt(path); });
   };
   const std::string model = (dir / "model.prototxt").string();
@@ -241,7 +237,7 @@ TEST(CaffeImporterTest, ErrorsNameTheFileLayerAndProblem) {
               HasSubstr(model + ":4:"));
   EXPECT_THAT(ErrorOf([&] { ImportCaffePrototxt((dir / "missing.prototxt").string()); }),
               HasSubstr("missing.prototxt"));
-  const std::string no_input = WriteFile(dir / "no_input.prototxt", "name: \"empty\"\n");
+  const std::string no_input = WriteTestFile(dir / "no_input.prototxt", "name: \"empty\"\n");
   EXPECT_THAT(ErrorOf([&] { ImportCaffePrototxt(no_input); }),
               HasSubstr(no_input + ": no network input"));
 }
@@ -261,7 +257,7 @@ layer { name: "fc" type: "InnerProduct" bottom: "conv" top: "fc" inner_product_p
 
 TEST(CaffeImporterTest, BatchNormAndScaleBecomeChannelAffine) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "affine.prototxt", kAffineNet);
+  const std::string prototxt = WriteTestFile(dir / "affine.prototxt", kAffineNet);
   const NetworkDef def = ImportCaffePrototxt(prototxt);
   const LayerDef& bn = def.layers[def.FindLayer("bn")];
   const LayerDef& scale = def.layers[def.FindLayer("scale")];
@@ -275,7 +271,7 @@ TEST(CaffeImporterTest, BatchNormAndScaleBecomeChannelAffine) {
   // Caffe: mean and variance are divided by the moving-average factor (2 here), y = (x - mean)
   // / sqrt(variance + eps).
   const std::vector<float> w(3 * 2 * 3 * 3, 0.5f);
-  const std::string caffemodel = WriteFile(
+  const std::string caffemodel = WriteTestFile(
       dir / "affine.caffemodel",
       Pb().Message(100, Layer("conv", {Blob({3, 2, 3, 3}, w), Blob({3}, {1, 2, 3})}))
           .Message(100,
@@ -308,11 +304,11 @@ TEST(CaffeImporterTest, BatchNormAndScaleBecomeChannelAffine) {
 
 TEST(CaffeImporterTest, BatchNormWithZeroFactorUsesZeroStatisticsLikeCaffe) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "bn.prototxt", R"(
+  const std::string prototxt = WriteTestFile(dir / "bn.prototxt", R"(
 input: "data" input_dim: 1 input_dim: 2 input_dim: 1 input_dim: 1
 layer { name: "bn" type: "BatchNorm" bottom: "data" top: "bn" }
 )");
-  const std::string caffemodel = WriteFile(
+  const std::string caffemodel = WriteTestFile(
       dir / "bn.caffemodel",
       Pb().Message(100, Layer("bn", {Blob({2}, {5, 6}), Blob({2}, {7, 8}), Blob({1}, {0})})).str());
   const LayerDef bn = ImportCaffe(prototxt, caffemodel).layers.at(0);
@@ -323,12 +319,12 @@ layer { name: "bn" type: "BatchNorm" bottom: "data" top: "bn" }
 // The weights of the V1 `layers` format (NetParameter.layers = 2, name = 4, blobs = 6).
 TEST(CaffeImporterTest, ReadsLegacyV1Models) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "v1.prototxt", R"(
+  const std::string prototxt = WriteTestFile(dir / "v1.prototxt", R"(
 input: "data" input_dim: 1 input_dim: 1 input_dim: 2 input_dim: 2
 layer { name: "fc" type: "InnerProduct" bottom: "data" top: "fc"
         inner_product_param { num_output: 2 bias_term: false } }
 )");
-  const std::string caffemodel = WriteFile(
+  const std::string caffemodel = WriteTestFile(
       dir / "v1.caffemodel",
       Pb().Message(2,
                    Pb().Bytes(4, "fc").Message(6, LegacyBlob(1, 1, 2, 4, {1, 2, 3, 4, 5, 6, 7, 8})))
@@ -341,10 +337,10 @@ layer { name: "fc" type: "InnerProduct" bottom: "data" top: "fc"
 
 TEST(CaffeImporterTest, WeightErrorsNameTheModelLayerAndCounts) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "affine.prototxt", kAffineNet);
+  const std::string prototxt = WriteTestFile(dir / "affine.prototxt", kAffineNet);
   const std::string model = (dir / "w.caffemodel").string();
   auto import = [&](const Pb& net) {
-    WriteFile(model, net.str());
+    WriteTestFile(model, net.str());
     return ErrorOf([&] { ImportCaffe(prototxt, model); });
   };
   const Pb conv = Layer("conv", {Blob({3, 2, 3, 3}, std::vector<float>(54)), Blob({3}, {0, 0, 0})});
@@ -352,12 +348,12 @@ TEST(CaffeImporterTest, WeightErrorsNameTheModelLayerAndCounts) {
   const Pb scale = Layer("scale", {Blob({3}, {1, 1, 1}), Blob({3}, {0, 0, 0})});
   const Pb fc = Layer("fc", {Blob({4, 27}, std::vector<float>(108)), Blob({4}, {0, 0, 0, 0})});
   // A complete model, with an extra layer that the prototxt does not have (ignored).
-  WriteFile(model, Pb().Message(100, conv)
-                       .Message(100, bn)
-                       .Message(100, scale)
-                       .Message(100, fc)
-                       .Message(100, Layer("unused", {Blob({1}, {1})}))
-                       .str());
+  WriteTestFile(model, Pb().Message(100, conv)
+                           .Message(100, bn)
+                           .Message(100, scale)
+                           .Message(100, fc)
+                           .Message(100, Layer("unused", {Blob({1}, {1})}))
+                           .str());
   EXPECT_NO_THROW(ImportCaffe(prototxt, model));
 
   EXPECT_THAT(import(Pb().Message(100, conv).Message(100, bn).Message(100, scale)),
@@ -377,7 +373,7 @@ TEST(CaffeImporterTest, WeightErrorsNameTheModelLayerAndCounts) {
 
 TEST(CaffeImporterTest, TruncatedOrMissingModelIsAnErrorNamingTheFile) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "affine.prototxt", kAffineNet);
+  const std::string prototxt = WriteTestFile(dir / "affine.prototxt", kAffineNet);
   NetworkDef def = ImportCaffePrototxt(prototxt);
   FillRandomWeights(def, 1);
   const std::string model = (dir / "full.caffemodel").string();
@@ -385,10 +381,10 @@ TEST(CaffeImporterTest, TruncatedOrMissingModelIsAnErrorNamingTheFile) {
   std::ifstream in(model, std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const std::string truncated =
-      WriteFile(dir / "half.caffemodel", bytes.substr(0, bytes.size() / 2));
+      WriteTestFile(dir / "half.caffemodel", bytes.substr(0, bytes.size() / 2));
   EXPECT_THAT(ErrorOf([&] { ImportCaffe(prototxt, truncated); }),
               HasSubstr("cannot parse Caffe model " + truncated));
-  const std::string garbage = WriteFile(dir / "garbage.caffemodel", std::string(100, '\xff'));
+  const std::string garbage = WriteTestFile(dir / "garbage.caffemodel", std::string(100, '\xff'));
   EXPECT_THAT(ErrorOf([&] { ImportCaffe(prototxt, garbage); }), HasSubstr(garbage));
   const std::string missing = (dir / "missing.caffemodel").string();
   EXPECT_THAT(ErrorOf([&] { ImportCaffe(prototxt, missing); }), HasSubstr(missing));
@@ -396,7 +392,7 @@ TEST(CaffeImporterTest, TruncatedOrMissingModelIsAnErrorNamingTheFile) {
 
 TEST(CaffeImporterTest, WritingAModelWithoutWeightsIsAnError) {
   TempDir dir;
-  const NetworkDef def = ImportCaffePrototxt(WriteFile(dir / "affine.prototxt", kAffineNet));
+  const NetworkDef def = ImportCaffePrototxt(WriteTestFile(dir / "affine.prototxt", kAffineNet));
   const std::string model = (dir / "empty.caffemodel").string();
   EXPECT_THAT(ErrorOf([&] { WriteCaffeModel(def, model); }),
               HasSubstr(model + ": layer 'conv' (Convolution) has no weights to write"));
@@ -440,7 +436,7 @@ std::vector<float> ReferenceAffineNet(const NetworkDef& def, const std::vector<f
 
 TEST(CaffeImporterTest, RandomWeightsRoundTripAndOpenCvAgrees) {
   TempDir dir;
-  const std::string prototxt = WriteFile(dir / "affine.prototxt", kAffineNet);
+  const std::string prototxt = WriteTestFile(dir / "affine.prototxt", kAffineNet);
   NetworkDef def = ImportCaffePrototxt(prototxt);
   FillRandomWeights(def, 7);
   const std::string model = (dir / "affine.caffemodel").string();
@@ -481,11 +477,11 @@ TEST(CaffeImporterTest, RandomWeightsRoundTripAndOpenCvAgrees) {
 TEST(CaffeImporterTest, ReadsBinaryprotoChannelMeans) {
   TempDir dir;
   const std::string a =
-      WriteFile(dir / "a.binaryproto", LegacyBlob(1, 2, 1, 2, {1, 2, 10, 30}).str());
+      WriteTestFile(dir / "a.binaryproto", LegacyBlob(1, 2, 1, 2, {1, 2, 10, 30}).str());
   EXPECT_THAT(ReadBinaryprotoChannelMeans(a), ElementsAre(1.5f, 20.0f));
-  const std::string b = WriteFile(dir / "b.binaryproto", Blob({3, 1, 1}, {4, 5, 6}).str());
+  const std::string b = WriteTestFile(dir / "b.binaryproto", Blob({3, 1, 1}, {4, 5, 6}).str());
   EXPECT_THAT(ReadBinaryprotoChannelMeans(b), ElementsAre(4.0f, 5.0f, 6.0f));
-  const std::string bad = WriteFile(dir / "bad.binaryproto", Blob({2, 2}, {1, 2, 3, 4}).str());
+  const std::string bad = WriteTestFile(dir / "bad.binaryproto", Blob({2, 2}, {1, 2, 3, 4}).str());
   EXPECT_THAT(ErrorOf([&] { ReadBinaryprotoChannelMeans(bad); }), HasSubstr(bad));
 }
 

@@ -22,11 +22,7 @@ using testing::ErrorMessageOf;
 using ::testing::HasSubstr;
 using testing::Pb;
 using testing::TempDir;
-
-std::string WriteFile(const std::filesystem::path& path, const std::string& content) {
-  std::ofstream(path, std::ios::binary) << content;
-  return path.string();
-}
+using testing::WriteTestFile;
 
 // BlobProto: shape = 7 (BlobShape.dim = 1), data = 5. LayerParameter: name = 1, blobs = 7.
 Pb Blob(const std::vector<int64_t>& dims, const std::vector<float>& values) {
@@ -44,7 +40,7 @@ constexpr char kInput[] = "input: \"data\" input_dim: 1 input_dim: 2 input_dim: 
 class CaffeLimits : public ::testing::Test {
  protected:
   std::string Prototxt(const std::string& body, const std::string& input = kInput) {
-    return WriteFile(dir_ / "model.prototxt", input + body);
+    return WriteTestFile(dir_ / "model.prototxt", input + body);
   }
   std::string ImportError(const std::string& body, const std::string& input = kInput) {
     const std::string path = Prototxt(body, input);
@@ -61,7 +57,7 @@ TEST_F(CaffeLimits, BlobDeclaringMoreElementsThanItHoldsIsRefused) {
   const std::string prototxt = Prototxt(kConv);
   const std::string model = (dir_ / "w.caffemodel").string();
   auto import = [&](const Pb& weights) {
-    WriteFile(model, Pb().Message(100, Layer("conv", {weights, Blob({3}, {0, 0, 0})})).str());
+    WriteTestFile(model, Pb().Message(100, Layer("conv", {weights, Blob({3}, {0, 0, 0})})).str());
     return ErrorMessageOf([&] { ImportCaffe(prototxt, model); });
   };
   const std::string where = model + ": layer 'conv' (Convolution): blob 0 (weights)";
@@ -84,14 +80,14 @@ TEST_F(CaffeLimits, BlobDeclaringMoreElementsThanItHoldsIsRefused) {
 }
 
 TEST_F(CaffeLimits, MeanFileDeclaringAHugeShapeIsRefused) {
-  const std::string mean = WriteFile(dir_ / "mean.binaryproto",
-                                     Blob({3, 1000000, 1000000}, std::vector<float>(12)).str());
+  const std::string mean = WriteTestFile(dir_ / "mean.binaryproto",
+                                         Blob({3, 1000000, 1000000}, std::vector<float>(12)).str());
   EXPECT_EQ(ErrorMessageOf([&] { ReadBinaryprotoChannelMeans(mean); }),
             "Caffe mean file " + mean +
                 ": shape 3x1000000x1000000 has 3000000000000 elements, more than the limit of "
                 "17179869184");
-  const std::string overflow = WriteFile(dir_ / "overflow.binaryproto",
-                                         Blob({3, int64_t{1} << 32, int64_t{1} << 32}, {}).str());
+  const std::string overflow = WriteTestFile(
+      dir_ / "overflow.binaryproto", Blob({3, int64_t{1} << 32, int64_t{1} << 32}, {}).str());
   EXPECT_EQ(ErrorMessageOf([&] { ReadBinaryprotoChannelMeans(overflow); }),
             "Caffe mean file " + overflow +
                 ": shape 3x4294967296x4294967296 has more elements than int64 can count");

@@ -26,11 +26,6 @@ layer { name: "conv1" type: "Convolution" bottom: "data" top: "conv1"
 layer { name: "relu1" type: "ReLU" bottom: "conv1" top: "conv1" }
 )";
 
-std::string WriteFile(const std::filesystem::path& path, const std::string& content) {
-  std::ofstream(path, std::ios::binary) << content;
-  return path.string();
-}
-
 class ModelIdentityTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -55,9 +50,9 @@ class ModelIdentityTest : public ::testing::Test {
 
 TEST(Sha256Test, KnownDigests) {
   testing::TempDir dir;
-  EXPECT_EQ(Sha256OfFile(WriteFile(dir / "empty", "")),
+  EXPECT_EQ(Sha256OfFile(testing::WriteTestFile(dir / "empty", "")),
             "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  EXPECT_EQ(Sha256OfFile(WriteFile(dir / "abc", "abc")),
+  EXPECT_EQ(Sha256OfFile(testing::WriteTestFile(dir / "abc", "abc")),
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   EXPECT_THROW(Sha256OfFile((dir / "missing").string()), Error);
 }
@@ -67,7 +62,7 @@ TEST(Sha256Test, StreamsLargeFilesQuickly) {
   // 5 MB + a partial chunk: the 1 MiB chunks must join up exactly.
   std::string content(5'000'003, '\0');
   for (size_t i = 0; i < content.size(); ++i) content[i] = static_cast<char>(i * 31 + (i >> 11));
-  const std::string path = WriteFile(dir / "big", content);
+  const std::string path = testing::WriteTestFile(dir / "big", content);
   const auto start = std::chrono::steady_clock::now();
   const std::string digest = Sha256OfFile(path);
   const double seconds =
@@ -76,7 +71,7 @@ TEST(Sha256Test, StreamsLargeFilesQuickly) {
   EXPECT_LT(seconds, 1.0);
   // Differs when one byte at a chunk boundary changes.
   content[1 << 20] ^= 1;
-  EXPECT_NE(Sha256OfFile(WriteFile(dir / "big2", content)), digest);
+  EXPECT_NE(Sha256OfFile(testing::WriteTestFile(dir / "big2", content)), digest);
 }
 
 TEST_F(ModelIdentityTest, CaffeModelHasModelAndWeightsFiles) {
