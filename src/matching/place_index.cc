@@ -5,9 +5,10 @@
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
-#include <faiss/IndexIVFFastScan.h>
 #include <faiss/IndexIVFPQ.h>
+#include <faiss/IndexPQ.h>
 #include <faiss/IndexPreTransform.h>
+#include <faiss/VectorTransform.h>
 #include <faiss/impl/FaissException.h>
 #include <faiss/impl/io.h>
 #include <faiss/index_factory.h>
@@ -16,9 +17,11 @@
 
 #include <algorithm>
 #include <memory>
+#include <new>
 #include <numeric>
 #include <random>
 
+#include "matching/faiss_index_check.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
@@ -83,6 +86,45 @@ struct CountingWriter : faiss::IOWriter {
   }
 };
 
+// FAISS's k-means prints a warning for fewer than 39 training points per centroid; we state the
+// sample size instead (docs/index.md), and the library prints nothing. OPQ trains a product
+// quantizer of its own unless it is given one: `opq_quantizers` keeps those alive for training.
+void QuietenTraining(faiss::Index* index,
+                     std::vector<std::unique_ptr<faiss::ProductQuantizer>>& opq_quantizers) {
+  if (auto* pre = dynamic_cast<faiss::IndexPreTransform*>(index)) {
+    for (faiss::VectorTransform* transform : pre->chain) {
+      if (auto* opq = dynamic_cast<faiss::OPQMatrix*>(transform); opq && opq->pq == nullptr) {
+        opq_quantizers.push_back(std::make_unique<faiss::ProductQuantizer>(opq->d_out, opq->M, 8));
+        opq_quantizers.back()->cp.min_points_per_centroid = 1;
+        opq->pq = opq_quantizers.back().get();
+      }
+    }
+    QuietenTraining(pre->index, opq_quantizers);
+  } else if (auto* ivf = dynamic_cast<faiss::IndexIVF*>(index)) {
+    ivf->cp.min_points_per_centroid = 1;
+    if (auto* ivfpq = dynamic_cast<faiss::IndexIVFPQ*>(ivf)) {
+      ivfpq->pq.cp.min_points_per_centroid = 1;
+      // Polysemous codes only serve Hamming pre-filtering, which we do not use; their training
+      // (simulated annealing) costs minutes.
+      ivfpq->do_polysemous_training = false;
+    }
+  } else if (auto* pq = dynamic_cast<faiss::IndexPQ*>(index)) {
+    pq->pq.cp.min_points_per_centroid = 1;
+    pq->do_polysemous_training = false;
+  } else if (auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index)) {
+    QuietenTraining(hnsw->storage, opq_quantizers);
+  }
+}
+
+// After training: the index must not point at QuietenTraining's quantizers.
+void ForgetOpqQuantizers(faiss::Index* index) {
+  if (auto* pre = dynamic_cast<faiss::IndexPreTransform*>(index)) {
+    for (faiss::VectorTransform* transform : pre->chain) {
+      if (auto* opq = dynamic_cast<faiss::OPQMatrix*>(transform)) opq->pq = nullptr;
+    }
+  }
+}
+
 // Lists ranked by their centroids' distance beyond far_lists, so empty ones can be skipped.
 constexpr int64_t kSpareFarLists = 8;
 // Centroid scores held at once (queries x nlist floats, 16 MiB: 1,024 queries at IVF4096).
@@ -146,24 +188,14 @@ PlaceIndex PlaceIndex::Build(const ReferenceRows& references, const PlaceIndexOp
                 std::to_string(dim) + "-long descriptors: " + e.msg);
   }
   faiss::Index* index = result.impl_->index.get();
+  // Only kinds a database file can be read back with (faiss_index_check.h).
+  internal::CheckIndexKind(*index, field);
   if (dynamic_cast<const faiss::IndexFlat*>(Core(index)) != nullptr && options.pca_dim == 0 &&
       dynamic_cast<const faiss::IndexPreTransform*>(index) == nullptr) {
     throw Error(field +
                 " is the exact search, which the database does without an index: leave "
                 "the factory empty");
   }
-  // FAISS prints a warning for fewer than 39 training points per list; we state the sample size
-  // instead (docs/index.md), and the library prints nothing.
-  if (faiss::IndexIVF* ivf = faiss::ivflib::try_extract_index_ivf(index)) {
-    ivf->cp.min_points_per_centroid = 1;
-    if (auto* ivfpq = dynamic_cast<faiss::IndexIVFPQ*>(ivf)) {
-      ivfpq->pq.cp.min_points_per_centroid = 1;
-      // Polysemous codes only serve Hamming pre-filtering, which we do not use; their training
-      // (simulated annealing) costs minutes.
-      ivfpq->do_polysemous_training = false;
-    }
-  }
-
   const int64_t train = std::min(options.train_size, n);
   std::vector<int64_t> rows(n);
   std::iota(rows.begin(), rows.end(), 0);
@@ -175,12 +207,15 @@ PlaceIndex PlaceIndex::Build(const ReferenceRows& references, const PlaceIndexOp
   }
   try {
     if (!index->is_trained) {
+      std::vector<std::unique_ptr<faiss::ProductQuantizer>> opq_quantizers;
+      QuietenTraining(index, opq_quantizers);
       std::vector<float> sample(train * dim);
       for (int64_t i = 0; i < train; ++i) {
         std::copy_n(references.Row(rows[i]), dim, sample.data() + i * dim);
       }
       faiss::fvec_renorm_L2(dim, train, sample.data());
       index->train(train, sample.data());
+      ForgetOpqQuantizers(index);
     }
   } catch (const faiss::FaissException& e) {
     throw Error(field + ": FAISS could not train it on " + std::to_string(train) +
@@ -236,17 +271,28 @@ PlaceIndex::Candidates PlaceIndex::Search(const float* queries, int64_t num_quer
   try {
     if (!impl_->far_centroids.empty()) {
       impl_->SearchIvf(q, num_queries, k, options, out);
-      return out;
+    } else {
+      std::vector<float> distances(num_queries * k);
+      index->search(num_queries, q.data(), k, distances.data(), out.nearest.data(), params);
+      std::vector<float> negated(q.size());
+      for (size_t i = 0; i < q.size(); ++i) negated[i] = -q[i];
+      out.far.resize(num_queries);
+      index->search(num_queries, negated.data(), 1, distances.data(), out.far.data(), params);
+      for (int64_t i = 0; i < num_queries; ++i) out.far_begin[i + 1] = out.far_begin[i] + 1;
     }
-    std::vector<float> distances(num_queries * k);
-    index->search(num_queries, q.data(), k, distances.data(), out.nearest.data(), params);
-    std::vector<float> negated(q.size());
-    for (size_t i = 0; i < q.size(); ++i) negated[i] = -q[i];
-    out.far.resize(num_queries);
-    index->search(num_queries, negated.data(), 1, distances.data(), out.far.data(), params);
-    for (int64_t i = 0; i < num_queries; ++i) out.far_begin[i + 1] = out.far_begin[i] + 1;
   } catch (const faiss::FaissException& e) {
     throw Error("PlaceIndex::Search: FAISS failed: " + e.msg);
+  }
+  // The ids address the references directly (the exact re-ranking): a loaded index is checked
+  // for this, and an id out of range is never used.
+  const int64_t n = index->ntotal;
+  for (const std::vector<int64_t>* ids : {&out.nearest, &out.far}) {
+    for (const int64_t id : *ids) {
+      if (id < -1 || id >= n) {
+        throw Error("PlaceIndex::Search: FAISS returned reference id " + std::to_string(id) +
+                    ", outside [0, " + std::to_string(n) + "): the index is corrupt");
+      }
+    }
   }
   return out;
 }
@@ -262,12 +308,8 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
   const int64_t nprobe = std::min(options.nprobe, nlist);
   const int64_t far = std::min(options.far_lists, nlist);
   const int64_t ranked = std::min(far + kSpareFarLists, nlist);
-  // Fast-scan IVF indexes scan only through their own search; they get the far lists alone.
-  const bool preassigned = dynamic_cast<const faiss::IndexIVFFastScan*>(ivf) == nullptr;
   faiss::SearchParametersIVF params;
   params.nprobe = static_cast<size_t>(nprobe);
-  faiss::SearchParametersPreTransform pre;
-  pre.index_params = &params;
   const float* core = queries.data();
   std::unique_ptr<const float[]> transformed;
   if (const auto* chain = dynamic_cast<const faiss::IndexPreTransform*>(top)) {
@@ -316,13 +358,8 @@ void PlaceIndex::Impl::SearchIvf(const std::vector<float>& queries, int64_t num_
       for (; taken < far; ++taken) far_list_ids[i * far + taken] = -1;
     }
     int64_t* nearest = out.nearest.data() + start * k;
-    if (preassigned) {
-      ivf->search_preassigned(rows, core + start * d, k, assign.data(), coarse.data(),
-                              distances.data(), nearest, false, &params);
-    } else {
-      top->search(rows, queries.data() + start * top->d, k, distances.data(), nearest,
-                  top == ivf ? static_cast<faiss::SearchParameters*>(&params) : &pre);
-    }
+    ivf->search_preassigned(rows, core + start * d, k, assign.data(), coarse.data(),
+                            distances.data(), nearest, false, &params);
     for (int64_t i = 0; i < rows; ++i) {
       for (int64_t j = 0; j < far; ++j) {
         const int64_t list = far_list_ids[i * far + j];
@@ -359,16 +396,26 @@ PlaceIndex PlaceIndex::Deserialize(std::vector<uint8_t> bytes, const nlohmann::j
                                    const std::string& what) {
   faiss::VectorIOReader reader;
   reader.data = std::move(bytes);
+  internal::CheckIndexStream(reader.data, what);
   PlaceIndex result;
   try {
-    result.impl_->index.reset(faiss::read_index(&reader));
+    // The IVF-PQ table is computed from codebooks that are checked first.
+    result.impl_->index.reset(faiss::read_index(&reader, faiss::IO_FLAG_SKIP_PRECOMPUTE_TABLE));
   } catch (const faiss::FaissException& e) {
     throw Error(what + ": FAISS cannot read its index: " + e.msg);
+  } catch (const std::bad_alloc&) {
+    throw Error(what +
+                ": FAISS cannot read its index: a length in it asks for more memory than "
+                "there is");
   }
+  // (FAISS versions after 1.7.3 read "null" as no index.)
+  if (!result.impl_->index) throw Error(what + ": its index is FAISS's empty (\"null\") index");
   if (reader.rp != reader.data.size()) {
     throw Error(what + ": its index has " + std::to_string(reader.data.size() - reader.rp) +
                 " bytes FAISS did not read");
   }
+  internal::CheckLoadedIndex(*result.impl_->index, what);
+  internal::PrepareLoadedIndex(*result.impl_->index);
   result.impl_->PrepareFarthest();
   result.info_ = info;
   result.info_["num_references"] = result.impl_->index->ntotal;
