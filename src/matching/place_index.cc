@@ -1,7 +1,6 @@
 #include "vprfilter/matching/place_index.h"
 
 #include <dnnl.h>
-#include <faiss/IVFlib.h>
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
