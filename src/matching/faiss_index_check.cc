@@ -72,6 +72,15 @@ const faiss::ProductQuantizer* PqOf(const faiss::Index& index) {
   return nullptr;
 }
 
+// The scalar quantizer of an index of a checked kind, or nullptr.
+const faiss::ScalarQuantizer* SqOf(const faiss::Index& index) {
+  if (const auto* sq = dynamic_cast<const faiss::IndexScalarQuantizer*>(&index)) return &sq->sq;
+  if (const auto* ivfsq = dynamic_cast<const faiss::IndexIVFScalarQuantizer*>(&index)) {
+    return &ivfsq->sq;
+  }
+  return nullptr;
+}
+
 constexpr const char* kCheckedKinds =
     "Flat, PQ or SQ codes, IVF with Flat, PQ or SQ lists, HNSW over Flat, PQ or SQ storage, "
     "after PCA, OPQ, rotation, normalisation, centring or dimension-remapping transforms";
@@ -172,19 +181,25 @@ class Checker {
   }
 
  private:
+  // The index's quantizer (PQ, SQ or none) checked, then its code size against the one the
+  // quantizer gives (none: d floats).
+  void QuantizerAndCodeSize(const faiss::Index& index, size_t code_size,
+                            const std::string& part) const {
+    size_t expected = index.d * sizeof(float);
+    if (const faiss::ProductQuantizer* pq = PqOf(index)) {
+      Pq(*pq, index.d, part + "'s product quantizer");
+      expected = pq->code_size;
+    } else if (const faiss::ScalarQuantizer* sq = SqOf(index)) {
+      Sq(*sq, index.d, part + "'s scalar quantizer");
+      expected = sq->code_size;
+    }
+    Require(code_size == expected, part,
+            fmt::format("has codes of {} bytes where its kind has {}", code_size, expected));
+  }
+
   // Codes stored one after the other: Flat (the floats), PQ, SQ.
   void Codes(const faiss::IndexFlatCodes& index, const std::string& part) const {
-    size_t expected_code_size = index.d * sizeof(float);
-    if (const auto* pq = dynamic_cast<const faiss::IndexPQ*>(&index)) {
-      Pq(pq->pq, index.d, part + "'s product quantizer");
-      expected_code_size = pq->pq.code_size;
-    } else if (const auto* sq = dynamic_cast<const faiss::IndexScalarQuantizer*>(&index)) {
-      Sq(sq->sq, index.d, part + "'s scalar quantizer");
-      expected_code_size = sq->sq.code_size;
-    }
-    Require(index.code_size == expected_code_size, part,
-            fmt::format("has codes of {} bytes where its kind has {}", index.code_size,
-                        expected_code_size));
+    QuantizerAndCodeSize(index, index.code_size, part);
     Require(index.code_size > 0 && index.codes.size() % index.code_size == 0 &&
                 index.codes.size() / index.code_size == static_cast<size_t>(index.ntotal),
             part,
@@ -249,17 +264,7 @@ class Checker {
             fmt::format("holds {} centroids for {} lists", quantizer.ntotal, ivf.nlist));
     Require(ivf.direct_map.type == faiss::DirectMap::NoMap, part,
             "has a direct map, which vprfilter never builds");
-    size_t expected_code_size = ivf.d * sizeof(float);
-    if (const auto* pq = dynamic_cast<const faiss::IndexIVFPQ*>(&ivf)) {
-      Pq(pq->pq, ivf.d, part + "'s product quantizer");
-      expected_code_size = pq->pq.code_size;
-    } else if (const auto* sq = dynamic_cast<const faiss::IndexIVFScalarQuantizer*>(&ivf)) {
-      Sq(sq->sq, ivf.d, part + "'s scalar quantizer");
-      expected_code_size = sq->sq.code_size;
-    }
-    Require(ivf.code_size == expected_code_size, part,
-            fmt::format("has codes of {} bytes where its kind has {}", ivf.code_size,
-                        expected_code_size));
+    QuantizerAndCodeSize(ivf, ivf.code_size, part);
     const auto& lists = static_cast<const faiss::ArrayInvertedLists&>(*ivf.invlists);
     Require(lists.nlist == ivf.nlist && lists.ids.size() == ivf.nlist &&
                 lists.codes.size() == ivf.nlist && lists.code_size == ivf.code_size,
