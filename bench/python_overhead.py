@@ -15,9 +15,21 @@ Describer::DescribeFiles, decoding included, descriptor cache off on both sides)
 The descriptors are checked: the Python result equals a second d.describe of the same array, and
 equals the C++ binary's output (written as .npy) bit for bit.
 
+With --localize it compares online localization instead (requirement: Python within 10 % of the
+CLI's frames/s, quiet and beside 2 busy processes, default environment). A database of --images
+is built once with `vprfilter build-database`; the frames are the first --frames images of
+--queries. Each side runs in a fresh process of its own, in the default environment (the
+caller's, without OMP_WAIT_POLICY and OMP_NUM_THREADS): `Localizer.open(db).localize(path)` frame
+by frame in /usr/bin/python3, timed in the loop after one warm-up frame, against `vprfilter
+localize --database db --images DIR` (one frame per forward pass as well), timed as the whole
+process with --frames + 1 frames minus the whole process with 1 frame (startup, model load and the
+first frame cancel). The sides alternate for --rounds rounds, first quiet, then with 2 busy
+processes (`yes > /dev/null`) beside them; the verdict compares the median frames/s of each side.
+
 Needs Debian's Python (/usr/bin/python3) with python3-numpy and python3-opencv, and the vprfilter
 package; from the repository root after a build:
   PYTHONPATH=build/python /usr/bin/python3 bench/python_overhead.py [--threads 2]
+  PYTHONPATH=build/python /usr/bin/python3 bench/python_overhead.py --localize [--rounds 5]
 Exits 0 when both overheads are within --limit percent, 1 otherwise, 77 without the data.
 """
 
@@ -29,10 +41,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-import vprfilter
+import vprfilter  # before cv2, which would load OpenMP with its default wait policy first
+
+import cv2  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("VPRFILTER_SHARED", ROOT.parent / "shared"))
@@ -90,6 +103,96 @@ def report(name, python_times, cpp_times, limit):
     return within
 
 
+# The Python side of --localize, run as its own process: prints frames/s of the loop.
+LOCALIZE_CHILD = """
+import sys, time
+import vprfilter
+paths = sys.argv[2:]
+loc = vprfilter.Localizer.open(sys.argv[1])
+loc.localize(paths[0])  # warm-up: oneDNN primitives are created on the first frame
+start = time.perf_counter()
+for path in paths[1:]:
+    loc.localize(path)
+print(len(paths[1:]) / (time.perf_counter() - start))
+print(vprfilter.__version_info__["omp_wait_policy"], vprfilter.__version_info__["omp_wait_policy_origin"])
+"""
+
+
+def default_environment():
+    """The caller's environment as a user has it: no OpenMP policy or thread count chosen."""
+    return {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "OMP_NUM_THREADS")}
+
+
+def localize_comparison(args):
+    """Python Localizer.localize against `vprfilter localize`, frames/s, quiet and busy."""
+    if not Path(args.cli).exists():
+        sys.exit("error: {} not found (cmake --build build --target vprfilter_cli)".format(args.cli))
+    env = default_environment()
+    queries = vprfilter.list_images(args.queries)[:args.frames + 1]
+    ok = True
+    with tempfile.TemporaryDirectory(prefix="python_localize.") as scratch:
+        scratch = Path(scratch)
+        database = scratch / "references.vpr"
+        subprocess.run([args.cli, "build-database", "--model", args.model, "--layer", args.layer,
+                        "--images", args.images, "--out", str(database), "--quiet"],
+                       env=env, check=True)
+        folders = {}
+        for name, frames in (("all", queries), ("one", queries[:1])):
+            folders[name] = scratch / name
+            folders[name].mkdir()
+            for i, path in enumerate(frames):
+                (folders[name] / "{:04d}{}".format(i, Path(path).suffix)).symlink_to(path)
+
+        def cli_seconds(folder):
+            start = time.perf_counter()
+            subprocess.run([args.cli, "localize", "--database", str(database), "--images",
+                            str(folder), "--out", str(scratch / "out.jsonl"), "--quiet"],
+                           env=env, check=True)
+            return time.perf_counter() - start
+
+        def cli_fps():
+            return args.frames / (cli_seconds(folders["all"]) - cli_seconds(folders["one"]))
+
+        def python_fps():
+            done = subprocess.run(["/usr/bin/python3", "-c", LOCALIZE_CHILD, str(database)] +
+                                  queries, env=env, capture_output=True, text=True, check=True)
+            lines = done.stdout.split("\n")
+            return float(lines[0]), lines[1]
+
+        print("localize: {} frames of {} against {} references of {} ({}, {}), default "
+              "environment, {} rounds per condition".format(
+                  args.frames, args.queries, len(vprfilter.list_images(args.images)), args.images,
+                  Path(args.model).stem, args.layer, args.rounds))
+        for condition in ("quiet", "beside 2 busy processes"):
+            busy = []
+            if condition != "quiet":
+                busy = [subprocess.Popen("exec yes > /dev/null", shell=True) for _ in range(2)]
+            try:
+                python_rates, cli_rates, policy = [], [], ""
+                for r in range(args.rounds):
+                    for side in (("py", "cli") if r % 2 == 0 else ("cli", "py")):
+                        if side == "py":
+                            rate, policy = python_fps()
+                            python_rates.append(rate)
+                        else:
+                            cli_rates.append(cli_fps())
+            finally:
+                for p in busy:
+                    p.kill()  # the shell; `exec` below makes it the yes process itself
+                    p.wait()
+            py_median, cli_median = float(np.median(python_rates)), float(np.median(cli_rates))
+            ratio = 100.0 * (py_median / cli_median - 1.0)
+            within = ratio >= -10.0
+            ok &= within
+            print("{}: Python {:.1f} frames/s, CLI {:.1f} frames/s (medians), Python {:+.1f} % "
+                  "-> {} (Python's OpenMP wait policy: {})".format(
+                      condition, py_median, cli_median, ratio,
+                      "within 10 %" if within else "MORE THAN 10 % SLOWER", policy))
+            print("  rounds, Python: {}".format(" ".join("{:.1f}".format(x) for x in python_rates)))
+            print("  rounds, CLI:    {}".format(" ".join("{:.1f}".format(x) for x in cli_rates)))
+    return 0 if ok else 1
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default=str(ROOT / "models" / "squeezenet_v1.0_caffe.json"))
@@ -105,12 +208,21 @@ def main():
     parser.add_argument("--no-files", action="store_true",
                         help="skip the comparison on image files")
     parser.add_argument("--limit", type=float, default=3.0, help="allowed overhead, percent")
+    parser.add_argument("--localize", action="store_true",
+                        help="compare Localizer.localize with `vprfilter localize` instead")
+    parser.add_argument("--queries", default=str(SHARED / "data" / "GardensPointWalking" /
+                                                 "night_right"),
+                        help="--localize: the frames' folder")
+    parser.add_argument("--frames", type=int, default=60, help="--localize: frames timed")
+    parser.add_argument("--cli", default=str(ROOT / "build" / "tools" / "vprfilter"))
     args = parser.parse_args()
-    for path in (args.model, args.images):
+    for path in (args.model, args.images) + ((args.queries,) if args.localize else ()):
         if not Path(path).exists():
             print("skipped: {} does not exist (set VPRFILTER_SHARED)".format(path),
                   file=sys.stderr)
             return 77
+    if args.localize:
+        return localize_comparison(args)
     if not Path(args.cpp_bench).exists():
         sys.exit("error: {} not found (cmake --build build --target describer_call_bench)"
                  .format(args.cpp_bench))

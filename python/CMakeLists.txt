@@ -14,7 +14,10 @@ pybind11_add_module(_vprfilter MODULE NO_EXTRAS
   src/bind_core.cc
   src/bind_evaluation.cc
   src/bind_calibration.cc
+  src/bind_options.cc
   src/bind_facade.cc
+  src/bind_place_database.cc
+  src/bind_localizer.cc
   src/bind_match.cc
   src/bind_sequence.cc)
 target_link_libraries(_vprfilter PRIVATE vprfilter)

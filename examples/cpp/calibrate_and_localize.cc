@@ -52,17 +52,16 @@ int main(int argc, char** argv) {
     describe.filter_path = calibrate.out;
     auto describer = std::make_shared<const vprfilter::Describer>(describe);
     const std::vector<std::string> references = vprfilter::ListImages(argv[4]);
-    vprfilter::PlaceDatabase database(describer->dim(), describer->identity());
+    vprfilter::PlaceDatabase database(*describer);  // records the describer with the rows
     database.Add(describer->DescribeFiles(references));
     const std::string database_path = (out / "references.vpr").string();
     database.Save(database_path);
 
-    // 3. Localize every query frame, one at a time, as a robot would.
-    auto loaded = std::make_shared<const vprfilter::PlaceDatabase>(
-        vprfilter::PlaceDatabase::Load(database_path));
+    // 3. Localize every query frame, one at a time, as a robot would: the saved file alone
+    // opens the localizer (its describer is rebuilt from the record in the database).
     vprfilter::LocalizerOptions options;
-    options.window = std::stoll(argv[8]);
-    const vprfilter::Localizer localizer(describer, loaded, options);
+    options.search.window = std::stoll(argv[8]);
+    const vprfilter::Localizer localizer = vprfilter::Localizer::Open(database_path, options);
     const std::vector<std::string> queries = vprfilter::ListImages(argv[5]);
     const long long tolerance = std::stoll(argv[8]);
     size_t correct = 0;

@@ -5,12 +5,11 @@ The Python counterpart of examples/cpp/calibrate_and_localize.cc, plus an evalua
 
   1. calibrate a filter on a few query/reference image pairs (vprfilter.calibrate);
   2. describe the reference folder with a Describer that applies the filter, put the descriptors
-     into a PlaceDatabase, save it and load it back;
-  3. localize every query frame on its own, as a robot would (frames read with cv2.imread and
-     passed to a Localizer as numpy arrays);
-  4. describe the whole query folder in one call, build the queries x references cosine distance
-     matrix with numpy and evaluate it against the frame-aligned ground truth
-     (vprfilter.evaluate), with and without the filter.
+     into a PlaceDatabase (which records the describer) and save it;
+  3. open a Localizer from the saved file alone (Localizer.open) and localize every query frame
+     on its own, as a robot would (frames read with cv2.imread and passed as numpy arrays);
+  4. describe the whole query folder in one call and evaluate it against the database and the
+     frame-aligned ground truth (PlaceDatabase.evaluate), with and without the filter.
 
 Needs Debian's Python (/usr/bin/python3, 3.11) with python3-numpy and python3-opencv, and the
 vprfilter package: installed with pip (see README.md, "Python") or, from a build folder,
@@ -37,23 +36,17 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
-import numpy as np
-
+# vprfilter before cv2: it sets the OpenMP wait policy, which cv2 would otherwise fix first
+# (README.md, "Python").
 import vprfilter
+
+import cv2  # noqa: E402  (after vprfilter, see above)
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = Path(os.environ.get("VPRFILTER_SHARED", ROOT.parent / "shared"))
 GARDENS_POINT = SHARED / "data" / "GardensPointWalking"
 SKIP = 77  # "skipped" for ctest (SKIP_RETURN_CODE)
 
-
-
-def cosine_distances(queries, references):
-    """Queries x references float32 matrix of 1 - cos (the library's distance)."""
-    q = queries / np.linalg.norm(queries, axis=1, keepdims=True)
-    r = references / np.linalg.norm(references, axis=1, keepdims=True)
-    return (1.0 - q @ r.T).astype(np.float32)
 
 
 def metric(value):
@@ -113,12 +106,12 @@ def main():
     database = vprfilter.PlaceDatabase(reference_descriptors, names=references,
                                        describer=describer)
     database.save(str(out / "references.vpr"))
-    database = vprfilter.PlaceDatabase.load(str(out / "references.vpr"))
     print("database: {} references x {} dims in {}".format(len(database), database.dim,
                                                            out / "references.vpr"))
 
-    # 3. Localize every query frame, one at a time, as a robot would.
-    localizer = vprfilter.Localizer(describer, database, top_k=3, window=args.tolerance)
+    # 3. Localize every query frame, one at a time, as a robot would: the saved file alone opens
+    #    the localizer (the database records its describer).
+    localizer = vprfilter.Localizer.open(str(out / "references.vpr"), k=3, window=args.tolerance)
     queries = vprfilter.list_images(args.query)
     correct = 0
     for i, path in enumerate(queries):
@@ -128,21 +121,19 @@ def main():
     print("localized {} frames against {} references: {} within {} frames ({:.1f} %)".format(
         len(queries), len(database), correct, args.tolerance, 100.0 * correct / len(queries)))
 
-    # 4. Evaluate: all queries described in one call, the distance matrix from numpy, and the
-    #    ground truth of frame-aligned traverses (reference j matches query i if |i - j| <= T).
+    # 4. Evaluate: all queries described in one call and compared with the database, against
+    #    the ground truth of frame-aligned traverses (reference j matches query i if |i - j| <= T).
     ground_truth = vprfilter.GroundTruth.from_frame_tolerance(len(references), len(queries),
                                                               args.tolerance)
-    query_descriptors = describer.describe(queries)
-    filtered = vprfilter.evaluate(cosine_distances(query_descriptors, database.descriptors),
-                                  ground_truth, window=args.tolerance)
+    filtered = database.evaluate(describer.describe(queries), ground_truth, window=args.tolerance)
     print("with filter:    recall@1 {}, max F1 {}".format(metric(filtered["recall_at_1"]),
                                                           metric(filtered["max_f1_paper"])))
 
     # The same without the filter, for comparison.
     plain = vprfilter.Describer(args.model, layer=args.extract_layer)
-    unfiltered = vprfilter.evaluate(cosine_distances(plain.describe(queries),
-                                                     plain.describe(references)),
-                                    ground_truth, window=args.tolerance)
+    plain_database = vprfilter.PlaceDatabase(plain.describe(references), describer=plain)
+    unfiltered = plain_database.evaluate(plain.describe(queries), ground_truth,
+                                         window=args.tolerance)
     print("without filter: recall@1 {}, max F1 {}".format(metric(unfiltered["recall_at_1"]),
                                                           metric(unfiltered["max_f1_paper"])))
     print("filter: recall@1 {} -> {}, max F1 {} -> {} (without -> with)".format(

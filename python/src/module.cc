@@ -16,7 +16,10 @@ PYBIND11_MODULE(_vprfilter, m) {
   vprfilter::python::BindCore(m);
   vprfilter::python::BindEvaluation(m);
   vprfilter::python::BindCalibration(m);
+  vprfilter::python::BindOptions(m);
   vprfilter::python::BindFacade(m);
+  vprfilter::python::BindPlaceDatabase(m);
+  vprfilter::python::BindLocalizer(m);
   vprfilter::python::BindMatch(m);
   vprfilter::python::BindSequence(m);
 }

@@ -61,6 +61,10 @@ py::object JsonToPython(const nlohmann::json& value) {
   return py::module_::import("json").attr("loads")(value.dump());
 }
 
+py::object OrderedJsonToPython(const nlohmann::ordered_json& value) {
+  return py::module_::import("json").attr("loads")(value.dump());
+}
+
 nlohmann::json PythonToJson(const py::handle& value, const std::string& argument) {
   std::string text;
   try {

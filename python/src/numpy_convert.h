@@ -33,6 +33,8 @@ py::array_t<float> TensorToNumpy(Tensor&& tensor);
 // JSON <-> Python (dict, list, str, int, float, bool, None) through the json module, so NaN and
 // the number formats are exactly what the library writes into its files.
 py::object JsonToPython(const nlohmann::json& value);
+// The same keeping the object keys' order (dicts in the order the library wrote them).
+py::object OrderedJsonToPython(const nlohmann::ordered_json& value);
 nlohmann::json PythonToJson(const py::handle& value, const std::string& argument);
 
 // A numpy array that owns `values` (moved, never copied) through a capsule.

@@ -1,5 +1,6 @@
 """Describer, PlaceDatabase, Localizer (include/vprfilter/facade/)."""
 
+import os
 import threading
 from pathlib import Path
 
@@ -142,9 +143,11 @@ def test_place_database_search_equals_the_distance_matrix(tiny_data, describer, 
     dist, idx = db.search(Q, k=5)
     assert dist.dtype == np.float32 and idx.dtype == np.int64
     assert dist.shape == idx.shape == (14, 5)
+    full = db.distances(Q)  # the exact queries x references cosine distance matrix
+    assert full.shape == (14, 14) and full.dtype == np.float32
     Rn = R / np.linalg.norm(R, axis=1, keepdims=True)
     Qn = Q / np.linalg.norm(Q, axis=1, keepdims=True)
-    full = 1 - Qn @ Rn.T
+    np.testing.assert_allclose(full, 1 - Qn @ Rn.T, atol=1e-5)
     np.testing.assert_array_equal(idx[:, 0], np.argmin(full, axis=1))
     np.testing.assert_allclose(dist, np.take_along_axis(full, idx, axis=1), atol=1e-5)
     assert np.all(np.diff(dist, axis=1) >= 0)
@@ -159,6 +162,15 @@ def test_place_database_search_equals_the_distance_matrix(tiny_data, describer, 
     np.testing.assert_array_equal(loaded.descriptors, R)
     assert not loaded.descriptors.flags.writeable
     assert loaded.identity == db.identity
+    # The describer is recorded and saved with it.
+    assert db.describer == describer.to_dict() and loaded.describer == db.describer
+    assert vprfilter.PlaceDatabase(R).describer is None
+    # Evaluation straight from the database: the same as evaluate on its distance matrix.
+    gt = vprfilter.GroundTruth.from_frame_tolerance(14, 14, 1)
+    assert db.evaluate(Q, gt) == vprfilter.evaluate(full, gt)
+    options = vprfilter.PlaceSearchOptions(k=3)
+    np.testing.assert_array_equal(db.search(Q, options)[1], idx3)
+    np.testing.assert_array_equal(db.search(Q, options, k=2)[1], idx[:, :2])
 
 
 def test_place_database_argument_errors(describer):
@@ -210,24 +222,65 @@ def test_localizer(tiny_data, describer):
     R = describer.describe(image_paths(tiny_data))
     names = ["ref{}".format(i) for i in range(14)]
     db = vprfilter.PlaceDatabase(R, names=names, describer=describer)
-    loc = vprfilter.Localizer(describer, db, top_k=3)
+    loc = vprfilter.Localizer(describer, db, k=3)
+    assert loc.options.k == 3 and loc.options.window == vprfilter.LocalizerOptions().window
     path = image_paths(tiny_data)[4]
     result = loc.localize(path)
     assert result["best"] == 4 and result["best_name"] == "ref4"
     assert result["distance"] == pytest.approx(0, abs=1e-5)
-    assert result["top"].tolist()[0] == 4 and len(result["top_distances"]) == 3
+    # One shape with the CLI's JSON lines: top is a list of {index, name, distance}.
+    assert [t["index"] for t in result["top"]][0] == 4 and len(result["top"]) == 3
+    assert result["top"][0] == {"index": 4, "name": "ref4", "distance": result["distance"]}
     frame = cv2.imread(path)
     assert loc.localize(frame)["best"] == 4
     assert loc.localize(np.ascontiguousarray(frame[..., ::-1]), rgb=True)["best"] == 4
     batch = loc.localize_batch(np.stack([cv2.imread(p) for p in image_paths(tiny_data)[:3]]))
     assert [r["best"] for r in batch] == [0, 1, 2]
+    # Paths, as localize and describe take them.
+    assert loc.localize_batch(image_paths(tiny_data)[:3]) == batch
     assert [r["best"] for r in loc.localize_descriptors(R[5:7].copy())] == [5, 6]
+    # Options as objects, their fields as keywords; the old keyword still works, with a warning.
+    options = vprfilter.LocalizerOptions(k=2, min_quality=0.5)
+    assert len(vprfilter.Localizer(describer, db, options).localize(path)["top"]) == 2
+    assert len(vprfilter.Localizer(describer, db, options, k=4).localize(path)["top"]) == 4
+    with pytest.warns(DeprecationWarning, match="'top_k' is deprecated, use 'k'"):
+        old = vprfilter.Localizer(describer, db, top_k=2)
+    assert old.options.k == 2
+    with pytest.raises(TypeError, match="unexpected keyword 'kk'"):
+        vprfilter.Localizer(describer, db, kk=2)
     with pytest.raises(ValueError, match="frame: expected shape H x W x 3"):
         loc.localize(np.zeros((1, 30, 40, 3), dtype=np.uint8))
     other = vprfilter.Describer(tiny_data["prototxt"], layer="relu1",
                                 weights=tiny_data["weights"], cache=False)
-    with pytest.raises(vprfilter.Error, match="layer"):
+    with pytest.raises(vprfilter.Error, match="built with another describer.*layer"):
         vprfilter.Localizer(other, db)
+
+
+def test_database_built_in_python_opens_alone_in_python_and_in_the_cli(tiny_data, describer,
+                                                                       tmp_path, cli):
+    import json
+    import subprocess
+    paths = image_paths(tiny_data)
+    db = vprfilter.PlaceDatabase(describer.describe(paths), names=[os.path.basename(p) for p in paths],
+                                 describer=describer)
+    db.save(str(tmp_path / "db.vpr"))
+    opened = vprfilter.Localizer.open(str(tmp_path / "db.vpr"), k=3)
+    direct = vprfilter.Localizer(describer, db, k=3)
+    queries = image_paths(tiny_data, "query")
+    assert opened.localize_batch(queries) == direct.localize_batch(queries)
+    lines = subprocess.run([str(cli), "localize", "--database", str(tmp_path / "db.vpr"),
+                            "--images", tiny_data["query"], "--top", "3", "--out", "-", "--quiet"],
+                           capture_output=True, text=True, check=True).stdout.splitlines()
+    from_cli = [json.loads(line) for line in lines]
+    assert len(from_cli) == len(queries)
+    # The CLI localizes frame by frame (one image per forward pass), as localize does.
+    for line, query in zip(from_cli, queries):
+        assert {k: v for k, v in line.items() if k not in ("frame", "file")} == \
+            direct.localize(query)
+    # Without a describer the file cannot open alone.
+    vprfilter.PlaceDatabase(describer.describe(paths)).save(str(tmp_path / "bare.vpr"))
+    with pytest.raises(vprfilter.Error, match="records no describer"):
+        vprfilter.Localizer.open(str(tmp_path / "bare.vpr"))
 
 
 def test_fast_decode_equals_the_cli(cli, tiny_data, tmp_path):

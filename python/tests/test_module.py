@@ -51,3 +51,46 @@ def test_list_images_natural_order(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(vprfilter.Error, match="no image"):
         vprfilter.list_images(str(tmp_path / "empty"))
+
+
+def _import_in_fresh_interpreter(prelude, env_update):
+    """__version_info__ and the child's OMP_WAIT_POLICY after `prelude; import vprfilter`."""
+    import json
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env.update(env_update)
+    code = (prelude + "\nimport json, os, warnings\nwarnings.simplefilter('always')\n"
+            "with warnings.catch_warnings(record=True) as caught:\n"
+            "    import vprfilter\n"
+            "print(json.dumps([vprfilter.__version_info__, os.environ.get('OMP_WAIT_POLICY'),\n"
+            "                  [str(w.message) for w in caught]]))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
+def test_openmp_waits_passively_by_default_without_changing_the_environment():
+    info, env_after, warned = _import_in_fresh_interpreter("", {})
+    assert info["omp_wait_policy"] == "PASSIVE"
+    assert info["omp_wait_policy_origin"] == "set by vprfilter"
+    assert env_after is None  # children see the user's environment
+    assert warned == []
+    assert info["version"] == vprfilter.__version__
+
+
+def test_openmp_wait_policy_of_the_user_is_kept():
+    info, env_after, warned = _import_in_fresh_interpreter("", {"OMP_WAIT_POLICY": "ACTIVE"})
+    assert (info["omp_wait_policy"], info["omp_wait_policy_origin"]) == ("ACTIVE", "environment")
+    assert env_after == "ACTIVE"
+    assert warned == []
+
+
+def test_openmp_loaded_before_vprfilter_is_reported():
+    # cv2 (Debian's OpenCV) loads libgomp, which then has read its policy already.
+    info, env_after, warned = _import_in_fresh_interpreter("import cv2", {})
+    assert info["omp_wait_policy"] == "default"
+    assert info["omp_wait_policy_origin"] == "OpenMP runtime loaded before vprfilter"
+    assert env_after is None
+    assert any("import vprfilter first" in w for w in warned)

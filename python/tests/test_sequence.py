@@ -57,11 +57,12 @@ def test_localizer_sequence_mode(tiny_data):
     db = vprfilter.PlaceDatabase(R, names=["ref{}".format(i) for i in range(14)],
                                  describer=describer)
     options = {"ds": 4, "contrast_window": 4, "uniqueness_window": 2}
-    loc = vprfilter.Localizer(describer, db, top_k=3, sequence=options)
+    loc = vprfilter.Localizer(describer, db, k=3, sequence=options)
     results = [loc.localize(p) for p in paths]
     assert [r["sequence"]["status"] for r in results[:4]] == ["no_sequence"] * 4
-    assert [r["sequence"]["reference"] for r in results[4:]] == list(range(4, 14))
-    assert results[7]["sequence"]["name"] == "ref7" and len(results[7]["sequence"]["top"]) == 3
+    assert [r["sequence"]["best"] for r in results[4:]] == list(range(4, 14))
+    assert results[7]["sequence"]["best_name"] == "ref7" and len(results[7]["sequence"]["top"]) == 3
+    assert results[7]["sequence"]["top"][0]["name"] == "ref7"
     loc.reset_sequence()
     assert loc.localize(paths[9])["sequence"]["status"] == "no_sequence"
     assert "sequence" not in vprfilter.Localizer(describer, db).localize(paths[0])

@@ -5,8 +5,12 @@
 namespace vprfilter {
 
 std::filesystem::path SharedDataDir() {
+  // Absolute like every other path variable: a relative value means the working directory's, not
+  // the folder of the card or config that names ${VPRFILTER_SHARED}.
   const char* env = std::getenv("VPRFILTER_SHARED");
-  if (env != nullptr && env[0] != '\0') return std::filesystem::path(env);
+  if (env != nullptr && env[0] != '\0') {
+    return std::filesystem::absolute(std::filesystem::path(env)).lexically_normal();
+  }
   return (std::filesystem::path(VPRFILTER_SOURCE_DIR) / ".." / "shared").lexically_normal();
 }
 

@@ -43,6 +43,9 @@ void DescriberOptions::Check() const {
 }
 
 std::string DescriptorIdentity::Difference(const DescriptorIdentity& other) const {
+  if (descriptor != other.descriptor) {
+    return fmt::format("descriptor: {} vs {}", ToString(descriptor), ToString(other.descriptor));
+  }
   if (model_key != other.model_key) {
     return fmt::format("model: '{}' ({}) vs '{}' ({})", model_name, model_key, other.model_name,
                        other.model_key);
@@ -63,8 +66,23 @@ std::string DescriptorIdentity::Difference(const DescriptorIdentity& other) cons
   return "";
 }
 
+std::string IdentityMismatch(const std::string& what, const DescriptorIdentity& recorded,
+                             const DescriptorIdentity& actual) {
+  if (recorded.empty()) {
+    return what +
+           " records no describer (it was made from descriptors of unknown origin), so these "
+           "descriptors cannot be checked against it: make it with the describer (e.g. "
+           "PlaceDatabase(describer), `vprfilter build-database`)";
+  }
+  const std::string difference = recorded.Difference(actual);
+  if (difference.empty()) return "";
+  return what + " was built with another describer than this one (" + difference +
+         "): use the describer it was built with, or rebuild it with this one";
+}
+
 nlohmann::json DescriptorIdentityToJson(const DescriptorIdentity& i) {
-  return {{"model_name", i.model_name},
+  return {{"descriptor", ToString(i.descriptor)},
+          {"model_name", i.model_name},
           {"model_key", i.model_key},
           {"preprocessing", i.preprocessing},
           {"layer", i.layer},
@@ -77,6 +95,10 @@ DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const s
   if (!doc.is_object()) throw Error(where + ": the descriptor identity must be an object");
   DescriptorIdentity i;
   try {
+    // Files written before the key existed hold CNN descriptors.
+    if (doc.contains("descriptor")) {
+      i.descriptor = DescriptorKindFromString(doc.at("descriptor").get<std::string>());
+    }
     i.model_name = doc.at("model_name").get<std::string>();
     i.model_key = doc.at("model_key").get<std::string>();
     i.preprocessing = doc.at("preprocessing").get<std::string>();
@@ -85,6 +107,8 @@ DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const s
     i.removed_channels = doc.at("removed_channels").get<std::vector<int64_t>>();
     i.dim = doc.at("dim").get<int64_t>();
   } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": malformed descriptor identity (" + e.what() + ")");
+  } catch (const Error& e) {
     throw Error(where + ": malformed descriptor identity (" + e.what() + ")");
   }
   return i;
@@ -95,6 +119,10 @@ namespace {
 // Applies a thread count to this library's own OpenMP loops only (a num_threads clause), never
 // to the process.
 int LoopThreads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }
+
+std::string RequiredBy(const DescriberOptions& o) {
+  return o.required_by.empty() ? "DescriberOptions::required_identity" : o.required_by;
+}
 
 const char* ChannelOrderText(ChannelOrder order) {
   return order == ChannelOrder::kRGB ? "rgb" : "bgr";
@@ -113,10 +141,11 @@ struct Describer::Impl {
   mutable std::once_flag identity_once;
   mutable ModelIdentity model_identity;
   mutable DescriptorIdentity identity;
+  bool model_hashed = false;  // model_identity computed already (required_identity)
 
   void ComputeIdentity() const {
     std::call_once(identity_once, [this] {
-      model_identity = IdentifyModel(model);
+      if (!model_hashed) model_identity = IdentifyModel(model);
       identity.model_name = model.name;
       identity.model_key = ModelIdentityKey(model_identity);
       identity.preprocessing = model.preprocessing.Describe();
@@ -174,6 +203,19 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
   s.options = std::move(options);
   const DescriberOptions& o = s.options;
   s.model = LoadModel(o.model, NetworkOptions{o.num_threads});
+  if (o.required_identity) {
+    // The model first: with another model the layer or filter checks below would fail first,
+    // with a message that does not say what is wrong.
+    s.model_identity = IdentifyModel(s.model);
+    s.model_hashed = true;
+    DescriptorIdentity loaded = *o.required_identity;
+    loaded.descriptor = DescriptorKind::kCnn;
+    loaded.model_name = s.model.name;
+    loaded.model_key = ModelIdentityKey(s.model_identity);
+    loaded.preprocessing = s.model.preprocessing.Describe();
+    const std::string mismatch = IdentityMismatch(RequiredBy(o), *o.required_identity, loaded);
+    if (!mismatch.empty()) throw Error(mismatch);
+  }
   const Shape input = s.model.network->input_shape();
   const PreprocessOptions& p = s.model.preprocessing;
   if (input[1] != p.height || input[2] != p.width) {
@@ -197,6 +239,10 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
   }
   s.describe.layer = o.layer;
   s.describe.batch_size = o.batch_size;
+  if (o.required_identity) {
+    const std::string mismatch = IdentityMismatch(RequiredBy(o), *o.required_identity, identity());
+    if (!mismatch.empty()) throw Error(mismatch);
+  }
 }
 
 Describer::~Describer() = default;

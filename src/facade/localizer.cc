@@ -9,9 +9,9 @@
 namespace vprfilter {
 
 void LocalizerOptions::Check() const {
-  if (top_k < 1) throw Error("LocalizerOptions::top_k must be >= 1, got " + std::to_string(top_k));
-  if (window < 0) {
-    throw Error("LocalizerOptions::window must be >= 0, got " + std::to_string(window));
+  search.Check();
+  if (search.distance != DistanceKind::kCosine) {
+    throw Error("LocalizerOptions::search.distance must be cosine (a Describer's descriptors)");
   }
   if (!(min_quality >= 0 && min_quality <= 1)) {
     throw Error("LocalizerOptions::min_quality must be in [0, 1], got " +
@@ -25,7 +25,6 @@ void LocalizerOptions::Check() const {
           "only the current and past frames");
     }
   }
-  index.Check();
 }
 
 struct Localizer::SequenceState {
@@ -43,8 +42,63 @@ Localizer::Localizer(std::shared_ptr<const Describer> describer,
   database_->CheckCompatible(describer_->identity(), "the place database");
   if (options_.sequence) {
     sequence_.reset(new SequenceState{
-        {}, SequenceMatcher(database_->size(), *options_.sequence, options_.top_k)});
+        {}, SequenceMatcher(database_->size(), *options_.sequence, options_.search.k)});
   }
+}
+
+nlohmann::ordered_json LocalizationToJson(const Localization& l, const PlaceDatabase& database) {
+  nlohmann::ordered_json top = nlohmann::ordered_json::array();
+  for (size_t i = 0; i < l.top.size(); ++i) {
+    top.push_back({{"index", l.top[i]},
+                   {"name", database.names()[l.top[i]]},
+                   {"distance", l.top_distances[i]}});
+  }
+  nlohmann::ordered_json out = {{"best", l.best},         {"best_name", l.best_name},
+                                {"distance", l.distance}, {"quality", l.quality},
+                                {"accepted", l.accepted}, {"top", top}};
+  if (l.sequence) {
+    const SequenceMatch& s = *l.sequence;
+    nlohmann::ordered_json sequence = {{"status", ToString(s.status)}};
+    if (s.matched()) {
+      nlohmann::ordered_json best = nlohmann::ordered_json::array();
+      for (size_t i = 0; i < s.top.size(); ++i) {
+        best.push_back({{"index", s.top[i]},
+                        {"name", database.names()[s.top[i]]},
+                        {"score", s.top_scores[i]}});
+      }
+      sequence.update({{"best", s.reference},
+                       {"best_name", l.sequence_name},
+                       {"score", s.score},
+                       {"uniqueness", s.uniqueness},
+                       {"velocity", s.velocity},
+                       {"accepted", l.sequence_accepted},
+                       {"top", best}});
+    }
+    out["sequence"] = sequence;
+  }
+  return out;
+}
+
+Localizer Localizer::Open(const std::string& database_path, LocalizerOptions options,
+                          const DescriberOverrides& overrides) {
+  auto database = std::make_shared<const PlaceDatabase>(PlaceDatabase::Load(database_path));
+  const std::string where = "place database " + database_path;
+  if (database->describer().is_null()) {
+    throw Error(where +
+                " records no describer (model, layer, filter): it was made from bare "
+                "descriptors; make it with a Describer (PlaceDatabase(describer), `vprfilter "
+                "build-database`) to open it alone, or give the Localizer a Describer");
+  }
+  DescriberOptions describer = Describer::OptionsFromJson(database->describer(), where);
+  if (!overrides.model.empty()) describer.model.model = overrides.model;
+  if (!overrides.weights.empty()) describer.model.weights = overrides.weights;
+  describer.num_threads = overrides.num_threads;
+  describer.warning = overrides.warning;
+  // Moved files must still be the network the references were described with.
+  describer.required_identity = database->identity();
+  describer.required_by = where;
+  return Localizer(std::make_shared<const Describer>(std::move(describer)), std::move(database),
+                   std::move(options));
 }
 
 Localizer::~Localizer() = default;
@@ -59,11 +113,7 @@ void Localizer::ResetSequence() const {
 
 std::vector<Localization> Localizer::LocalizeDescriptors(const float* descriptors,
                                                          int64_t num_frames) const {
-  PlaceSearchOptions search;
-  search.k = options_.top_k;
-  search.window = options_.window;
-  search.index = options_.index;
-  const PlaceSearchResult found = database_->Search(descriptors, num_frames, search);
+  const PlaceSearchResult found = database_->Search(descriptors, num_frames, options_.search);
   std::vector<Localization> out(num_frames);
   for (int64_t i = 0; i < num_frames; ++i) {
     Localization& l = out[i];
@@ -107,6 +157,13 @@ std::vector<Localization> Localizer::LocalizeBatch(const std::vector<cv::Mat>& f
 
 Localization Localizer::Localize(const cv::Mat& frame, PixelFormat format) const {
   return LocalizeBatch({frame}, format).front();
+}
+
+std::vector<Localization> Localizer::LocalizeFiles(const std::vector<std::string>& paths) const {
+  std::vector<cv::Mat> frames;
+  frames.reserve(paths.size());
+  for (const std::string& path : paths) frames.push_back(ReadImage(path));
+  return LocalizeBatch(frames, PixelFormat::kBGR);
 }
 
 Localization Localizer::LocalizeFile(const std::string& path) const {

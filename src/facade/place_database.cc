@@ -1,5 +1,6 @@
 #include "vprfilter/facade/place_database.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -29,6 +30,31 @@ PlaceDatabase::PlaceDatabase(int64_t dim, DescriptorIdentity identity)
     throw Error("PlaceDatabase: identity.dim " + std::to_string(identity_.dim) +
                 " differs from dim " + std::to_string(dim));
   }
+}
+
+PlaceDatabase::PlaceDatabase(const Describer& describer)
+    : PlaceDatabase(describer.dim(), describer.identity()) {
+  describer_ = describer.ToJson();
+}
+
+void PlaceDatabase::SetDescriber(const Describer& describer) {
+  SetDescriber(describer.ToJson(), describer.identity(), "PlaceDatabase::SetDescriber");
+}
+
+void PlaceDatabase::SetDescriber(const nlohmann::json& record, const DescriptorIdentity& identity,
+                                 const std::string& where) {
+  Describer::OptionsFromJson(record, where);  // Error naming `where` for a malformed record
+  if (identity.dim != dim_) {
+    throw Error(fmt::format("{}: the describer's descriptors have length {}, the database's {}",
+                            where, identity.dim, dim_));
+  }
+  // Rows made by another describer must not be labelled as this one's.
+  if (size() > 0 && !identity_.empty()) {
+    const std::string mismatch = IdentityMismatch("this database", identity_, identity);
+    if (!mismatch.empty()) throw Error(where + ": " + mismatch);
+  }
+  identity_ = identity;
+  describer_ = record;
 }
 
 void PlaceDatabase::Add(const float* descriptors, int64_t count,
@@ -145,13 +171,23 @@ PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_querie
   return result;
 }
 
+Tensor PlaceDatabase::Distances(const float* queries, int64_t num_queries,
+                                DistanceKind distance) const {
+  if (num_queries < 0) throw Error("PlaceDatabase::Distances: num_queries must be >= 0");
+  Tensor rows({num_queries, dim_});
+  if (num_queries > 0) std::copy_n(queries, rows.size(), rows.data());
+  TopMatchOptions options;
+  options.top_n = 1;
+  options.window = 0;
+  options.keep_distances = true;
+  options.distance = distance;
+  return Match(rows, options).distances;
+}
+
 void PlaceDatabase::CheckCompatible(const DescriptorIdentity& describer,
                                     const std::string& what) const {
-  const std::string difference = identity_.Difference(describer);
-  if (!difference.empty()) {
-    throw Error(what + " was built with other descriptors than this describer's (" + difference +
-                "): rebuild it with the same model, preprocessing, layer and filter");
-  }
+  const std::string mismatch = IdentityMismatch(what, identity_, describer);
+  if (!mismatch.empty()) throw Error(mismatch);
 }
 
 }  // namespace vprfilter

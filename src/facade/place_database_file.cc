@@ -110,6 +110,7 @@ void PlaceDatabase::Save(const std::string& path) const {
                                  {"num_references", size()},
                                  {"dim", dim_},
                                  {"identity", DescriptorIdentityToJson(identity_)},
+                                 {"describer", describer_},
                                  {"names", names_},
                                  {"tool_version", ToolkitVersion()},
                                  {"metadata", metadata_}};
@@ -179,7 +180,7 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
   int64_t n = 0, dim = 0;
   std::vector<std::string> names;
   DescriptorIdentity identity;
-  nlohmann::json metadata, index_info;
+  nlohmann::json metadata, index_info, describer;
   uint64_t index_bytes = 0;
   try {
     n = header.at("num_references").get<int64_t>();
@@ -187,6 +188,12 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
     names = header.at("names").get<std::vector<std::string>>();
     identity = DescriptorIdentityFromJson(header.at("identity"), where);
     metadata = header.value("metadata", nlohmann::json::object());
+    describer = header.value("describer", nlohmann::json(nullptr));
+    // Files written before the describer was a field of its own kept it in the metadata.
+    if (describer.is_null() && metadata.is_object() && metadata.contains("describer")) {
+      describer = metadata.at("describer");
+      metadata.erase("describer");
+    }
     if (version >= 2) {
       index_info = header.at("index");
       index_bytes = header.at("index_bytes").get<uint64_t>();
@@ -235,6 +242,11 @@ PlaceDatabase PlaceDatabase::Load(const std::string& path) {
                 Hex(stored));
   }
   PlaceDatabase database(dim, identity);
+  if (!describer.is_null()) {
+    // Checked here, so that a record Localizer::Open cannot read is refused at load.
+    Describer::OptionsFromJson(describer, where + ": describer");
+    database.describer_ = std::move(describer);
+  }
   database.metadata_ = metadata.is_object() ? metadata : nlohmann::json::object();
   database.names_ = std::move(names);
   const uint64_t data_offset = kFixedHeader + header_length + Padding(header_length);

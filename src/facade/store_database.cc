@@ -19,7 +19,7 @@ PlaceDatabase PlaceDatabaseFromStore(const DescriptorStore& store) {
                  std::vector<std::string>(store.names().begin() + shard.first,
                                           store.names().begin() + shard.first + shard.rows));
   }
-  database.metadata()["describer"] = store.provenance().at("describer");
+  database.SetDescriber(store.provenance().at("describer"), database.identity(), store.path());
   database.metadata()["images"] = store.provenance().value("images", "");
   return database;
 }

@@ -104,8 +104,8 @@ TEST(Concurrency, LocalizerEntryPointsMixed) {
   Scene s;
   for (const auto& database : {s.exact, s.indexed}) {
     LocalizerOptions options;
-    options.top_k = 3;
-    options.window = 1;
+    options.search.k = 3;
+    options.search.window = 1;
     const Localizer localizer(s.describer, database, options);
     const size_t n = s.fx.decoded.size();
     std::vector<Localization> frames, files;
@@ -149,7 +149,7 @@ TEST(Concurrency, LocalizerEntryPointsMixed) {
 TEST(Concurrency, LocalizerSequenceModeFromManyThreads) {
   Scene s;
   LocalizerOptions options;
-  options.window = 1;
+  options.search.window = 1;
   SequenceOptions sequence;
   sequence.ds = 3;
   sequence.placement = SequencePlacement::kCausal;

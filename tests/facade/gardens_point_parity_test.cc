@@ -87,8 +87,8 @@ TEST(GardensPointParityTest, FacadeEqualsMatch) {
   auto database = std::make_shared<PlaceDatabase>(describer->dim(), describer->identity());
   database->Add(describer->DescribeFiles(ListImages((data / "day_left").string())));
   LocalizerOptions lo;
-  lo.window = 3;
-  lo.top_k = 20;
+  lo.search.window = 3;
+  lo.search.k = 20;
   const Localizer localizer(describer, database, lo);
   const std::vector<std::string> night = ListImages((data / "night_right").string());
   ASSERT_EQ(matches.size(), 25u);

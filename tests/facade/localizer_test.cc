@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <filesystem>
 #include <thread>
 
 #include "facade_fixture.h"
@@ -33,8 +34,8 @@ struct World {
 TEST(LocalizerTest, EqualsDescribeThenSearch) {
   World w;
   LocalizerOptions options;
-  options.top_k = 4;
-  options.window = 1;
+  options.search.k = 4;
+  options.search.window = 1;
   options.min_quality = 0.5;
   const Localizer localizer(w.describer, w.database, options);
   const Tensor queries = w.describer->DescribeImages(w.fx.decoded);
@@ -91,7 +92,7 @@ TEST(LocalizerTest, RefusesAnotherDescriberAndBadOptions) {
     EXPECT_NE(std::string(e.what()).find("LocalizerOptions::min_quality"), std::string::npos);
   }
   bad = LocalizerOptions{};
-  bad.top_k = 0;
+  bad.search.k = 0;
   EXPECT_THROW(Localizer(w.describer, w.database, bad), Error);
   EXPECT_THROW(Localizer(nullptr, w.database), Error);
 }
@@ -101,7 +102,7 @@ TEST(LocalizerTest, RefusesAnotherDescriberAndBadOptions) {
 TEST(LocalizerTest, SequenceModeIsTheCausalSearchOfTheStream) {
   World w;
   LocalizerOptions options;
-  options.top_k = 3;
+  options.search.k = 3;
   options.min_quality = 0.9;
   SequenceOptions sequence;
   sequence.ds = 2;
@@ -165,6 +166,106 @@ TEST(LocalizerTest, ThreadSafe) {
   }
   for (std::thread& t : threads) t.join();
   EXPECT_EQ(mismatches.load(), 0);
+}
+
+// The database records its describer: saved and reopened alone, it localizes as the describer
+// and database it was made from.
+TEST(LocalizerTest, OpenRebuildsTheDescriberTheDatabaseRecords) {
+  World w;
+  PlaceDatabase recorded(*w.describer);
+  recorded.Add(w.describer->DescribeFiles(w.fx.images), w.database->names());
+  EXPECT_FALSE(recorded.describer().is_null());
+  const std::string path = (w.fx.dir / "db.vpr").string();
+  recorded.Save(path);
+  EXPECT_EQ(PlaceDatabase::Load(path).describer(), recorded.describer());
+  LocalizerOptions options;
+  options.search.k = 3;
+  const Localizer opened = Localizer::Open(path, options);
+  const Localizer direct(w.describer, w.database, options);
+  EXPECT_EQ(opened.describer().identity().Difference(w.describer->identity()), "");
+  for (const cv::Mat& frame : w.fx.decoded) {
+    const Localization a = opened.Localize(frame), b = direct.Localize(frame);
+    EXPECT_EQ(a.top, b.top);
+    EXPECT_EQ(a.top_distances, b.top_distances);
+    EXPECT_EQ(a.quality, b.quality);
+    EXPECT_EQ(LocalizationToJson(a, opened.database()), LocalizationToJson(b, *w.database));
+  }
+  // SetDescriber records it on a database made from bare rows.
+  PlaceDatabase bare(w.describer->dim());
+  bare.Add(w.describer->DescribeFiles(w.fx.images));
+  bare.SetDescriber(*w.describer);
+  EXPECT_EQ(bare.describer(), recorded.describer());
+  EXPECT_EQ(bare.identity().Difference(w.describer->identity()), "");
+}
+
+TEST(LocalizerTest, OpenRefusesADatabaseWithoutADescriber) {
+  World w;
+  PlaceDatabase bare(w.describer->dim());
+  bare.Add(w.describer->DescribeFiles(w.fx.images));
+  const std::string path = (w.fx.dir / "bare.vpr").string();
+  bare.Save(path);
+  try {
+    Localizer::Open(path);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("records no describer"), std::string::npos) << e.what();
+  }
+  // Nor does a Localizer take it with a describer: nothing says the rows are its descriptors.
+  try {
+    Localizer(w.describer, std::make_shared<const PlaceDatabase>(bare));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("records no describer"), std::string::npos) << e.what();
+  }
+}
+
+// Another network given for moved model files, even one without the database's layer, is
+// reported as another model, not as a missing layer.
+TEST(LocalizerTest, OpenWithAnotherModelSaysItIsAnotherModel) {
+  World w;
+  PlaceDatabase recorded(*w.describer);
+  recorded.Add(w.describer->DescribeFiles(w.fx.images));
+  const std::string path = (w.fx.dir / "db.vpr").string();
+  recorded.Save(path);
+  std::filesystem::create_directories(w.fx.dir / "other");
+  const std::string other_prototxt = R"(name: "other"
+input: "data"
+input_dim: 1
+input_dim: 3
+input_dim: 32
+input_dim: 32
+layer { name: "c" type: "Convolution" bottom: "data" top: "c"
+        convolution_param { num_output: 4 kernel_size: 3 } }
+)";
+  const testing::TinyModelFiles other =
+      testing::WriteRandomCaffeModel(w.fx.dir / "other", other_prototxt, 9);
+  const testing::TinyModelFiles same_net_other_weights =
+      testing::WriteRandomCaffeModel(w.fx.dir / "other", testing::kTinyPrototxt, 99);
+  for (const testing::TinyModelFiles& files : {other, same_net_other_weights}) {
+    DescriberOverrides overrides;
+    overrides.model = files.prototxt;
+    overrides.weights = files.weights;
+    try {
+      Localizer::Open(path, {}, overrides);
+      FAIL() << "expected an error";
+    } catch (const Error& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find("place database " + path + " was built with another describer"),
+                std::string::npos)
+          << message;
+      EXPECT_NE(message.find("model: "), std::string::npos) << message;
+      EXPECT_EQ(message.find("layer"), std::string::npos) << message;
+    }
+  }
+  // The same files at another place are accepted.
+  std::filesystem::create_directories(w.fx.dir / "moved");
+  std::filesystem::copy(w.fx.model.prototxt, w.fx.dir / "moved" / "net.prototxt");
+  std::filesystem::copy(w.fx.model.weights, w.fx.dir / "moved" / "net.caffemodel");
+  DescriberOverrides moved;
+  moved.model = (w.fx.dir / "moved" / "net.prototxt").string();
+  moved.weights = (w.fx.dir / "moved" / "net.caffemodel").string();
+  EXPECT_NO_THROW(Localizer::Open(path, {}, moved));
 }
 
 }  // namespace

@@ -163,6 +163,36 @@ TEST_F(ModelCardTest, SharedDirIsExpanded) {
   EXPECT_EQ(fs::path(card.model_path), (dir_ / "net.prototxt").lexically_normal());
 }
 
+// A relative VPRFILTER_SHARED (the documented "../shared") means the working directory's, like any
+// other path variable, not the card's folder.
+TEST_F(ModelCardTest, RelativeSharedDirIsResolvedAgainstTheWorkingDirectory) {
+  const char* old = std::getenv("VPRFILTER_SHARED");
+  const std::string saved = old ? old : "";
+  const fs::path cwd = fs::current_path();
+  fs::create_directories(dir_ / "work");
+  fs::create_directories(dir_ / "cards");
+  fs::current_path(dir_ / "work");
+  ::setenv("VPRFILTER_SHARED", "..", 1);
+  const std::string path = Write(R"({"name": "s", "format": "caffe",
+      "model": "${VPRFILTER_SHARED}/net.prototxt", "weights": "${VPRFILTER_SHARED}/net.caffemodel",
+      "preprocessing": {"width": 1, "height": 1}})",
+                                 "cards/card.json");
+  std::string model_path, error;
+  try {
+    model_path = ReadModelCard(path).model_path;
+  } catch (const Error& e) {
+    error = e.what();
+  }
+  fs::current_path(cwd);
+  if (old) {
+    ::setenv("VPRFILTER_SHARED", saved.c_str(), 1);
+  } else {
+    ::unsetenv("VPRFILTER_SHARED");
+  }
+  ASSERT_EQ(error, "");
+  EXPECT_EQ(fs::path(model_path), (dir_ / "net.prototxt").lexically_normal());
+}
+
 TEST_F(ModelCardTest, BadCardsGiveClearErrors) {
   EXPECT_THAT(ErrorOf("{ not json"), HasSubstr("not valid JSON"));
   // Found by fuzzing: a number beyond double's range is the parser's out_of_range, not a

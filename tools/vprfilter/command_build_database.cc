@@ -75,9 +75,8 @@ void RunBuildDatabase(const BuildDatabaseFlags& f) {
   // References are named by their file name: what a user recognises in localize's output.
   std::vector<std::string> names;
   for (const std::string& path : images) names.push_back(fs::path(path).filename().string());
-  PlaceDatabase database(describer.dim(), describer.identity());
+  PlaceDatabase database(describer);  // records the describer: `localize` needs only the file
   database.Add(descriptors, names);
-  database.metadata()["describer"] = describer.ToJson();
   database.metadata()["images"] = fs::absolute(f.images).lexically_normal().string();
   IndexAndSave(database, f,
                fmt::format("{} references ({} at {}, descriptors of length {})", database.size(),

@@ -39,39 +39,6 @@ struct LocalizeFlags {
   bool quiet = false;
 };
 
-nlohmann::ordered_json LocalizationJson(const Localization& l, const PlaceDatabase& database) {
-  nlohmann::ordered_json top = nlohmann::ordered_json::array();
-  for (size_t i = 0; i < l.top.size(); ++i) {
-    top.push_back({{"index", l.top[i]},
-                   {"name", database.names()[l.top[i]]},
-                   {"distance", l.top_distances[i]}});
-  }
-  nlohmann::ordered_json line = {{"best", l.best},         {"best_name", l.best_name},
-                                 {"distance", l.distance}, {"quality", l.quality},
-                                 {"accepted", l.accepted}, {"top", top}};
-  if (l.sequence) {
-    const SequenceMatch& s = *l.sequence;
-    nlohmann::ordered_json sequence = {{"status", ToString(s.status)}};
-    if (s.matched()) {
-      nlohmann::ordered_json best = nlohmann::ordered_json::array();
-      for (size_t i = 0; i < s.top.size(); ++i) {
-        best.push_back({{"index", s.top[i]},
-                        {"name", database.names()[s.top[i]]},
-                        {"score", s.top_scores[i]}});
-      }
-      sequence.update({{"best", s.reference},
-                       {"best_name", l.sequence_name},
-                       {"score", s.score},
-                       {"uniqueness", s.uniqueness},
-                       {"velocity", s.velocity},
-                       {"accepted", l.sequence_accepted},
-                       {"top", best}});
-    }
-    line["sequence"] = sequence;
-  }
-  return line;
-}
-
 // Where the lines go: stdout, or a temporary file renamed into place when the run completes.
 class LineSink {
  public:
@@ -91,24 +58,6 @@ class LineSink {
  private:
   std::unique_ptr<AtomicFileWriter> file_;
 };
-
-std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f,
-                                         const LocalizerOptions& localizer) {
-  auto database = std::make_shared<const PlaceDatabase>(PlaceDatabase::Load(f.database));
-  const auto it = database->metadata().find("describer");
-  if (it == database->metadata().end()) {
-    throw Error("--database " + f.database +
-                ": records no describer (model, layer, filter); build it with "
-                "`vprfilter build-database`");
-  }
-  DescriberOptions options = Describer::OptionsFromJson(*it, "--database " + f.database);
-  if (!f.model.empty()) options.model.model = f.model;
-  if (!f.weights.empty()) options.model.weights = f.weights;
-  options.num_threads = f.threads;
-  options.warning = PrintWarning;
-  auto describer = std::make_shared<const Describer>(std::move(options));
-  return std::make_unique<Localizer>(describer, database, localizer);
-}
 
 void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
   RequireSequenceFlag(command, f.sequence, "--sequence");
@@ -138,7 +87,13 @@ void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
     video.emplace(f.video);
     if (!video->isOpened()) throw Error("--video " + f.video + ": OpenCV cannot open it");
   }
-  const std::unique_ptr<Localizer> localizer = OpenLocalizer(f, options);
+  DescriberOverrides overrides;
+  overrides.model = f.model;
+  overrides.weights = f.weights;
+  overrides.num_threads = f.threads;
+  overrides.warning = PrintWarning;
+  const auto localizer =
+      std::make_unique<Localizer>(Localizer::Open(f.database, options, overrides));
   const PlaceDatabase& database = localizer->database();
 
   // Only the root writes; in a parallel run the other ranks keep their lines for it.
@@ -152,7 +107,7 @@ void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
     try {
       if (!read_error.empty()) throw Error(read_error);
       if (frame.empty()) throw Error("the frame could not be decoded");
-      line.update(LocalizationJson(localizer->Localize(frame), database));
+      line.update(LocalizationToJson(localizer->Localize(frame), database));
       accepted += line["accepted"].get<bool>();
       if (line.contains("sequence")) sequence_accepted += line["sequence"].value("accepted", false);
     } catch (const std::exception& e) {
@@ -236,16 +191,16 @@ void RegisterLocalize(CLI::App& app) {
   command->add_option("--images", f->images, "Folder of frames (natural sort order)");
   command->add_option("--video", f->video, "Video file (anything OpenCV's videoio reads)");
   command->add_option("--out", f->out, "Output .jsonl, or - for stdout")->required();
-  command->add_option("--top", f->options.top_k, "Nearest references reported per frame")
+  command->add_option("--top", f->options.search.k, "Nearest references reported per frame")
       ->capture_default_str();
   command
       ->add_option("--min-quality", f->options.min_quality,
                    "Accept a match when its quality is <= Q (lower = more distinctive; 1 "
                    "accepts all)")
       ->capture_default_str();
-  command->add_option("--window", f->options.window, "Quality window in reference frames")
+  command->add_option("--window", f->options.search.window, "Quality window in reference frames")
       ->capture_default_str();
-  AddIndexSearchFlags(*command, f->options.index);
+  AddIndexSearchFlags(*command, f->options.search.index);
   command->add_option("--model", f->model,
                       "The database's model file or card, if it moved (its SHA-256 must match)");
   command->add_option("--weights", f->weights, "The database's Caffe weights, if they moved");

@@ -148,9 +148,11 @@ int main(int argc, char** argv) {
            {"--report", "MatchPipelineOptions::report"},
            {"--gt-tolerance", "GroundTruthSource::tolerance"},
            {"--radius", "GroundTruthSource::radius_m"},
-           {"--top", "LocalizerOptions::top_k"},
+           {"--top", "PlaceSearchOptions::k"},
+           {"--window", "PlaceSearchOptions::window"},
            {"--min-quality", "LocalizerOptions::min_quality"},
-           {"--window", "LocalizerOptions::window"}}) {
+           {"--model", "DescriberOverrides::model"},
+           {"--weights", "DescriberOverrides::weights"}}) {
     vprfilter::cli::BindFlagEverywhere(flag, field);
   }
   // Messages of a command name its own flags.

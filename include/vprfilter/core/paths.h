@@ -5,8 +5,10 @@
 
 namespace vprfilter {
 
-// Where the shared data and models live: $VPRFILTER_SHARED if set, else ../shared beside the
-// repository root (resolved at build time, so it does not depend on the working directory).
+// Where the shared data and models live, as an absolute path: $VPRFILTER_SHARED if set (a
+// relative value is resolved against the working directory, as for any other path), else
+// ../shared beside the repository root (fixed at build time, so it does not depend on the working
+// directory).
 std::filesystem::path SharedDataDir();
 
 // Replaces every "${VPRFILTER_SHARED}" in `text` by SharedDataDir().

@@ -17,6 +17,7 @@
 #include "vprfilter/core/callbacks.h"
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
+#include "vprfilter/descriptors/pixel_descriptor.h"
 #include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model.h"
 #include "vprfilter/model/model_identity.h"
@@ -28,6 +29,32 @@ namespace vprfilter {
 enum class PixelFormat { kBGR, kRGB };
 const char* PixelFormatName(PixelFormat format);             // "bgr" | "rgb"
 PixelFormat PixelFormatFromString(const std::string& name);  // Error naming the value
+
+// What a descriptor depends on: the model files, the preprocessing, the layer and the filter.
+// Databases record it, and descriptors from two different identities must never be compared.
+struct DescriptorIdentity {
+  DescriptorKind descriptor = DescriptorKind::kCnn;  // what the descriptor is made of
+  std::string model_name;                            // for messages only
+  std::string model_key;                  // ModelIdentityKey: SHA-256 of every model file
+  std::string preprocessing;              // PreprocessOptions::Describe()
+  std::string layer;                      // extraction layer
+  std::string filter_layer;               // empty: no filter
+  std::vector<int64_t> removed_channels;  // ascending
+  int64_t dim = 0;                        // descriptor length
+
+  // "" when equal, else a sentence naming the first differing field and both values.
+  std::string Difference(const DescriptorIdentity& other) const;
+  // Whether anything is recorded (a database made from bare descriptors has no identity).
+  bool empty() const { return model_key.empty() && layer.empty(); }
+};
+// The message for descriptors of identity `actual` used with `recorded`, which `what` (e.g.
+// "place database map.vpr") records: "" when they are equal, else a sentence naming the first
+// differing field and both values (or that `what` records no identity).
+std::string IdentityMismatch(const std::string& what, const DescriptorIdentity& recorded,
+                             const DescriptorIdentity& actual);
+nlohmann::json DescriptorIdentityToJson(const DescriptorIdentity& identity);
+// Error naming `where` and the key for a malformed object.
+DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const std::string& where);
 
 struct DescriberOptions {
   // The network and its preprocessing; `model.model` is required. For a card the other fields
@@ -51,29 +78,18 @@ struct DescriberOptions {
   DescriptorCacheOptions cache;
   // Receives warnings (filter used with `force`, ignored cache entries).
   WarningCallback warning;
+  // The identity the descriptors must have, e.g. a place database's when it is opened with model
+  // files that moved (Localizer::Open). Checked as soon as the model is loaded, so that another
+  // model is reported as another model (not as a missing layer), and again once the layer and
+  // filter are known; the Error names the differing field and `required_by` (e.g. the database
+  // file). Empty: no requirement.
+  std::optional<DescriptorIdentity> required_identity;
+  std::string required_by;
 
   // Error naming the field for a missing model or layer, batch_size < 1, num_threads < 0, or
   // both filter_path and filter given.
   void Check() const;
 };
-
-// What a descriptor depends on: the model files, the preprocessing, the layer and the filter.
-// Databases record it, and descriptors from two different identities must never be compared.
-struct DescriptorIdentity {
-  std::string model_name;                 // for messages only
-  std::string model_key;                  // ModelIdentityKey: SHA-256 of every model file
-  std::string preprocessing;              // PreprocessOptions::Describe()
-  std::string layer;                      // extraction layer
-  std::string filter_layer;               // empty: no filter
-  std::vector<int64_t> removed_channels;  // ascending
-  int64_t dim = 0;                        // descriptor length
-
-  // "" when equal, else a sentence naming the first differing field and both values.
-  std::string Difference(const DescriptorIdentity& other) const;
-};
-nlohmann::json DescriptorIdentityToJson(const DescriptorIdentity& identity);
-// Error naming `where` and the key for a malformed object.
-DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const std::string& where);
 
 // Describes images with one network, layer and filter. Thread-safe: calls from several threads
 // are serialised on the network (one forward pass at a time, each using num_threads threads).

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "vprfilter/facade/describer.h"
@@ -18,25 +19,34 @@
 namespace vprfilter {
 
 struct LocalizerOptions {
-  // Nearest references reported per frame.
-  int64_t top_k = 5;
+  // The search of every frame: `k` nearest references reported (default 5), the quality window
+  // (the authors' 10 reference frames), the block size and, with a database that has an index
+  // (docs/index.md), its search parameters. The sequence's distance rows are always exact.
+  // `distance` must stay cosine (a Describer's descriptors).
+  PlaceSearchOptions search;
   // A match is accepted when its quality is <= min_quality. The paper's quality is lower for more
   // distinctive matches (0 = best, 1 = no better than any other reference), so this is the least
   // distinctive match still trusted; 1 accepts every match.
   double min_quality = 1.0;
-  // Quality exclusion window in reference frames (method.md §6); the authors' value.
-  int64_t window = 10;
   // Optional online sequence matching (docs/sequence.md): each frame is also matched as the last
   // frame of a sequence with the ds frames localized before it. The placement must be kCausal
   // (only current and past frames); num_threads is not used (one frame at a time).
   std::optional<SequenceOptions> sequence;
-  // With a database that has an index (docs/index.md): its search parameters. The sequence's
-  // distance rows are always exact.
-  IndexSearchOptions index;
 
-  // Error naming the field for top_k < 1, window < 0, min_quality outside [0, 1], bad or
-  // non-causal sequence options, or bad index search options.
+  // Error naming the field for bad search options (PlaceSearchOptions::Check), a distance other
+  // than cosine, min_quality outside [0, 1], or bad or non-causal sequence options.
   void Check() const;
+};
+
+// Where a database's model files are now, when they moved since it was built, and this process's
+// settings for the describer Localizer::Open rebuilds from the database.
+struct DescriberOverrides {
+  // A model card or model file to load instead of the recorded one; it must be the same network
+  // (its files' SHA-256 are compared with the database's identity). Empty: the recorded file.
+  std::string model;
+  std::string weights;      // the same for a Caffe weights file
+  int num_threads = 0;      // DescriberOptions::num_threads (0 = all cores)
+  WarningCallback warning;  // DescriberOptions::warning
 };
 
 struct Localization {
@@ -45,15 +55,23 @@ struct Localization {
   float distance = 0;                // cosine distance to it
   double quality = 0;                // the paper's quality (lower = more distinctive)
   bool accepted = false;             // quality <= min_quality
-  std::vector<int64_t> top;          // the top_k nearest references, nearest first
+  std::vector<int64_t> top;          // the k nearest references, nearest first
   std::vector<float> top_distances;  // their distances
   // With LocalizerOptions::sequence: this frame's causal sequence match (status kNoSequence for
-  // the first ds frames of the stream; its top list has top_k entries), the matched reference's
+  // the first ds frames of the stream; its top list has k entries), the matched reference's
   // name, and whether it is accepted (matched and uniqueness <= min_quality).
   std::optional<SequenceMatch> sequence;
   std::string sequence_name;
   bool sequence_accepted = false;
 };
+
+// One localization as `vprfilter localize` writes it and Python returns it (docs/cli.md,
+// "localize"): best, best_name, distance, quality, accepted, top (a list of {index, name,
+// distance}, nearest first) and, in sequence mode, sequence (status and, when matched, best,
+// best_name, score, uniqueness, velocity, accepted, top of {index, name, score}). Names come from
+// `database`.
+nlohmann::ordered_json LocalizationToJson(const Localization& localization,
+                                          const PlaceDatabase& database);
 
 // Thread-safe: Localize may be called from several threads at once. Forward passes are
 // serialised by the Describer, searches run concurrently on the read-only database. With
@@ -69,8 +87,17 @@ class Localizer {
   Localizer(Localizer&&) noexcept;
   Localizer& operator=(Localizer&&) noexcept;
 
+  // Loads the place database file `database_path` and rebuilds its describer from the record it
+  // holds (PlaceDatabase::describer), so that the file alone is enough. Error naming the file when
+  // it records no describer, or when `overrides` name another model than the one it was built
+  // with.
+  static Localizer Open(const std::string& database_path, LocalizerOptions options = {},
+                        const DescriberOverrides& overrides = {});
+
   Localization Localize(const cv::Mat& frame, PixelFormat format = PixelFormat::kBGR) const;
   Localization LocalizeFile(const std::string& path) const;
+  // Image files (decoded with OpenCV, BGR), in one forward pass per Describer batch.
+  std::vector<Localization> LocalizeFiles(const std::vector<std::string>& paths) const;
   // Several frames in one forward pass (higher throughput, more latency).
   std::vector<Localization> LocalizeBatch(const std::vector<cv::Mat>& frames,
                                           PixelFormat format = PixelFormat::kBGR) const;

@@ -8,15 +8,14 @@
 // Saved to a versioned, checksummed file (docs/formats.md, "Place database"), index included.
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
-#include <memory>
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/facade/describer.h"
-
 #include "vprfilter/matching/place_index.h"
 #include "vprfilter/matching/top_matches.h"
 
@@ -51,7 +50,11 @@ struct PlaceSearchResult {
 class PlaceDatabase {
  public:
   // An empty database of `dim`-long descriptors. The identity's dim, when set, must equal `dim`.
+  // Without a describer (describer() null) the database can be searched with descriptors from
+  // anywhere, but not reopened as a Localizer (Localizer::Open) or used with a Describer.
   explicit PlaceDatabase(int64_t dim, DescriptorIdentity identity = {});
+  // An empty database for `describer`'s descriptors: its dim, identity and describer record.
+  explicit PlaceDatabase(const Describer& describer);
   PlaceDatabase() = default;
 
   // Appends `count` row-major descriptors (count x dim floats) with one name each; empty `names`
@@ -65,10 +68,23 @@ class PlaceDatabase {
   int64_t dim() const { return dim_; }
   const std::vector<std::string>& names() const { return names_; }
   const DescriptorIdentity& identity() const { return identity_; }
+  // How to open the describer of these descriptors again (Describer::ToJson: model files,
+  // resolved preprocessing, layer, filter); null when the database was made from descriptors
+  // without one. Saved with the database, so that Localizer::Open needs only the file.
+  const nlohmann::json& describer() const { return describer_; }
+  // Records `describer` as the maker of these descriptors: its identity and its record. Error when
+  // its dim differs, or when the database already has an identity (rows added) that differs from
+  // the describer's, naming the differing field.
+  void SetDescriber(const Describer& describer);
+  // The same from a record and identity saved elsewhere (a descriptor store's provenance); Error
+  // naming `where` when the record does not read as a Describer's options or the identity's dim
+  // differs.
+  void SetDescriber(const nlohmann::json& record, const DescriptorIdentity& identity,
+                    const std::string& where);
   // size() x dim() descriptors, row-major. For a loaded database they are the file's, memory-
   // mapped (read on use, not copied; valid while this database or a copy of it lives).
   const float* descriptors() const { return mapped_ != nullptr ? mapped_ : descriptors_.data(); }
-  // Free-form provenance saved with the database (image folder, tool version, ...).
+  // Free-form provenance saved with the database (image folder, ...).
   nlohmann::json& metadata() { return metadata_; }
   const nlohmann::json& metadata() const { return metadata_; }
 
@@ -93,8 +109,15 @@ class PlaceDatabase {
   TopMatchResult Match(const Tensor& queries, const TopMatchOptions& options,
                        const IndexSearchOptions& search = {}) const;
 
+  // The full num_queries x size() distance matrix of row-major queries (num_queries x dim),
+  // exact (never through the index), with `distance`: what `vprfilter match` writes as
+  // distances.npy, and what evaluation takes. Memory: num_queries x size() floats.
+  Tensor Distances(const float* queries, int64_t num_queries,
+                   DistanceKind distance = DistanceKind::kCosine) const;
+
   // Error unless `describer` (a Describer's identity) equals this database's identity, naming the
-  // differing field; `what` names the database in the message (e.g. its file).
+  // differing field (a database without an identity says that it records none); `what` names the
+  // database in the message (e.g. its file).
   void CheckCompatible(const DescriptorIdentity& describer, const std::string& what) const;
 
   // Writes the file atomically (temporary name, then rename). Error naming the file.
@@ -111,6 +134,7 @@ class PlaceDatabase {
 
   int64_t dim_ = 0;
   DescriptorIdentity identity_;
+  nlohmann::json describer_;  // null: none recorded
   // The rows: owned (descriptors_, what Add appends to) or, for a loaded database, the mapped
   // file's (mapped_, kept alive by mapping_; shared by copies, never written).
   Tensor descriptors_;
