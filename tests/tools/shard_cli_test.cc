@@ -93,6 +93,23 @@ TEST_F(ShardCliTest, ShardsConcatenateToTheUnshardedDescriptors) {
   EXPECT_EQ(DescriptorStore::Open(pixel_store).ReadAll().values(), ReadNpy(pixels).values());
 }
 
+// The summary of a shard run names the store it belongs to and both files it wrote.
+TEST_F(ShardCliTest, ShardSummaryNamesTheStore) {
+  const std::string manifest = (tmp_ / "map.json").string();
+  std::string flags = Describer();
+  flags.replace(flags.find(" --quiet"), 8, "");
+  const auto r = RunCli(fmt::format("describe {} --images {} --out {} --shard 0/2", flags,
+                                    Folder("reference"), manifest));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("wrote shard 0 of 2 of the descriptor store " + manifest + " ("),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find(ShardNpyPath(manifest, {0, 2}) + " and " +
+                          ShardManifestPath(manifest, {0, 2})),
+            std::string::npos)
+      << r.output;
+}
+
 TEST_F(ShardCliTest, BuildDatabaseFromAManifestEqualsFromTheFolder) {
   const std::string manifest = (tmp_ / "map.json").string();
   DescribeShards(Folder("reference"), manifest, 3, Describer());

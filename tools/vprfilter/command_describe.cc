@@ -115,8 +115,11 @@ void RunDescribe(const DescribeFlags& f) {
   if (store) {
     WriteDescriptorShard(f.out, shard, info, descriptors);
     if (!f.quiet) {
-      fmt::print(stderr, "wrote shard {} of {} ({} descriptors of length {}) to {}\n", shard.index,
-                 shard.count, descriptors.dim(0), info.dim, ShardNpyPath(f.out, shard));
+      fmt::print(stderr,
+                 "wrote shard {} of {} of the descriptor store {} ({} descriptors of length {}) "
+                 "to {} and {}\n",
+                 shard.index, shard.count, f.out, descriptors.dim(0), info.dim,
+                 ShardNpyPath(f.out, shard), ShardManifestPath(f.out, shard));
     }
     CompleteStore(f.out, shard, f.quiet);
     return;

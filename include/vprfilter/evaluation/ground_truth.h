@@ -49,8 +49,10 @@ class GroundTruth {
   // "4151 references x 4151 queries".
   std::string ShapeString() const;
   // Error stating both shapes unless this relation is num_references x num_queries; `what` says
-  // where the ground truth came from (a file or flag).
-  void CheckShape(int64_t num_references, int64_t num_queries, const std::string& what) const;
+  // where the ground truth came from (a file or flag), `compared` what the other shape is of
+  // ("the descriptors", "the distance matrix"). A swapped shape is named as such.
+  void CheckShape(int64_t num_references, int64_t num_queries, const std::string& what,
+                  const std::string& compared = "the descriptors") const;
 
  private:
   int64_t num_references_ = 0;
