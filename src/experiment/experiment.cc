@@ -8,6 +8,7 @@
 
 #include "experiment_baselines.h"
 #include "experiment_outputs.h"
+#include "row_comparisons.h"
 #include "sequence_rows.h"
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibration_run.h"
@@ -243,6 +244,7 @@ class ExperimentRunner {
     const EvaluatedMatches evaluated = MatchTestSet(references, queries, DistanceKind::kCosine);
     const EvaluationReport& report = *evaluated.evaluation;
     row.metrics = MetricsToJson(report);
+    row.outcomes = QueryOutcomesOf(evaluated.matches.matches, truth_, test_set_.queries);
     if (!filter.removed_channels.empty()) {
       WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
     }
@@ -280,7 +282,9 @@ class ExperimentRunner {
     row.baseline = b.name;
     row.extraction_layer = b.layer;
     const Tensor queries = sequences ? TestRowsOf(d.queries) : d.queries;
-    row.metrics = MetricsToJson(*MatchTestSet(d.references, queries, d.distance).evaluation);
+    const EvaluatedMatches evaluated = MatchTestSet(d.references, queries, d.distance);
+    row.metrics = MetricsToJson(*evaluated.evaluation);
+    row.outcomes = QueryOutcomesOf(evaluated.matches.matches, truth_, test_set_.queries);
     Done(rows, row);
     if (sequences) SequenceTwins(rows, row, d.references, d.queries, d.distance);
   }
@@ -323,8 +327,8 @@ class ExperimentRunner {
     for (const SequenceOptions& options : c_.sequences) {
       ExperimentRow twin = single;
       twin.sequence = options;
-      twin.metrics =
-          internal::SequenceMetrics(distances, span_, test_set_.queries, truth_, options);
+      twin.metrics = internal::SequenceMetrics(distances, span_, test_set_.queries, truth_, options,
+                                               &twin.outcomes);
       Done(rows, twin);
     }
   }
@@ -424,6 +428,7 @@ ExperimentResult RunExperiment(const ExperimentConfig& config, const ExperimentO
   result.test_set = runner.test_set();
   result.rows = runner.Run();
   if (!runner.root()) return result;
+  internal::CompareRows(config, result.rows);
   result.files = WriteExperimentOutputs(config, result.test_set, result.rows, options.out_dir);
   return result;
 }

@@ -116,8 +116,21 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
           r.where() + ": 'sequence" + (sequence.is_array() ? fmt::format("[{}]'", k) : "'")));
     }
   }
+  const json comparison = r.Get<json>(doc, "comparison", "", json::object());
+  if (!comparison.is_object()) throw Error(r.where() + ": key 'comparison' must be an object");
+  PairedBootstrapOptions& bootstrap = c.comparison;
+  bootstrap.resamples = r.Get<int64_t>(comparison, "resamples", "comparison.", bootstrap.resamples);
+  bootstrap.confidence =
+      r.Get<double>(comparison, "confidence", "comparison.", bootstrap.confidence);
+  bootstrap.seed = r.Get<uint64_t>(comparison, "seed", "comparison.", bootstrap.seed);
+  try {
+    bootstrap.Check();
+  } catch (const Error& e) {
+    throw Error(r.where() + ": 'comparison': " + e.what());
+  }
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
+  r.RejectUnknown(comparison, "comparison.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");
   if (c.calibration_queries.empty()) throw Error(r.where() + ": 'calibration.queries' is empty");
   const auto num_sets = static_cast<int64_t>(c.calibration_queries.size());

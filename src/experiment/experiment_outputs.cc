@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <filesystem>
 
 #include "experiment_baselines.h"
@@ -17,18 +18,46 @@ namespace {
 
 using nlohmann::json;
 
-// The columns of the tables: metric key, header.
-const std::vector<std::pair<std::string, std::string>> kColumns = {
-    {"max_f1_paper", "max F1 (paper)"},
-    {"f1_floor", "F1 floor"},
-    {"f1_from_recall_at_1", "F1 from R@1"},
-    {"recall_at_1", "R@1"},
-    {"recall_at_5", "R@5"},
-    {"auprc", "AUPRC"},
-    {"max_f1_standard", "max F1 (standard)"}};
-
 std::string Number(const json& value) {
   return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
+}
+
+// The comparison columns appended to results.csv: empty where the row has no comparison.
+const char kComparisonCsvHeader[] =
+    ",max_f1_at_floor,delta_recall_at_1,delta_recall_at_1_lower,delta_recall_at_1_upper,"
+    "delta_max_f1_paper,delta_max_f1_paper_lower,delta_max_f1_paper_upper,mcnemar_p_no_filter,"
+    "mcnemar_p_random_control";
+
+std::string ComparisonCsv(const ExperimentRow& r) {
+  auto number = [](double v, bool p_value) {
+    if (std::isnan(v)) return std::string("nan");
+    return p_value ? fmt::format("{:.4g}", v) : fmt::format("{:.4f}", v);
+  };
+  std::string csv = fmt::format(",{}", internal::MaxF1AtFloor(r) ? 1 : 0);
+  for (const bool max_f1 : {false, true}) {
+    if (!r.vs_no_filter) {
+      csv += ",,,";
+      continue;
+    }
+    const BootstrapInterval& i = max_f1 ? r.vs_no_filter->max_f1 : r.vs_no_filter->recall_at_1;
+    csv += fmt::format(",{},{},{}", number(i.delta, false), number(i.lower, false),
+                       number(i.upper, false));
+  }
+  for (const auto* c : {&r.vs_no_filter, &r.vs_random_control}) {
+    csv += fmt::format(",{}", *c ? number((*c)->mcnemar.p_value, true) : "");
+  }
+  return csv;
+}
+
+// results.json's record of a comparison: the figures and the row compared against.
+json ComparisonJson(const PairedComparison& c, const std::vector<ExperimentRow>& rows,
+                    int64_t against) {
+  json j = PairedComparisonToJson(c);
+  const ExperimentRow& a = rows[static_cast<size_t>(against)];
+  j["against"] = {{"row", against},
+                  {"extraction_layer", a.extraction_layer},
+                  {"configuration", ConfigurationName(a)}};
+  return j;
 }
 
 // "180 test queries (20 dropped: 17 dark, 3 duplicate) against 200 references".
@@ -116,37 +145,52 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   const std::filesystem::path dir(out_dir);
   std::string md = fmt::format(
       "# {}\n\nreference {}, query {}, frame tolerance {}, window {}, {} calibration queries; "
-      "{}. Metrics as in docs/metrics.md.\n\n| extraction layer | configuration | maps removed |",
+      "{}. Metrics as in docs/metrics.md.\n\n|",
       config.name, config.reference_dir, config.query_dir, config.gt_tolerance, config.window,
       config.calibration_queries.size(), DescribeTestSet(test_set));
+  const ExperimentTable table = MakeExperimentTable(config, rows);
+  for (const std::string& header : table.headers) md += fmt::format(" {} |", header);
+  md += "\n|";
+  for (size_t i = 0; i < table.headers.size(); ++i) md += "---|";
+  md += "\n";
+  for (const std::vector<std::string>& cells : table.cells) {
+    md += "|";
+    for (const std::string& cell : cells) md += fmt::format(" {} |", cell);
+    md += "\n";
+  }
+  for (const std::string& note : table.notes) md += "\n" + note + "\n";
   std::string csv =
       "extraction_layer,kind,filter_layer,maps_removed,calibration_sets,baseline,sequence";
-  for (const auto& [key, header] : kColumns) {
-    md += fmt::format(" {} |", header);
-    csv += fmt::format(",{}", key);
-  }
-  md += "\n|---|---|---|";
-  for (size_t i = 0; i < kColumns.size(); ++i) md += "---|";
-  md += "\n";
+  for (const auto& [key, header] : internal::MetricColumns()) csv += fmt::format(",{}", key);
+  csv += kComparisonCsvHeader;
   csv += "\n";
   json all = json::array();
   for (const ExperimentRow& r : rows) {
-    md += fmt::format("| {} | {} | {} |", r.extraction_layer.empty() ? "-" : r.extraction_layer,
-                      ConfigurationName(r), r.maps_removed);
     csv += fmt::format("{},{},{},{},{},{},{}", r.extraction_layer, ToString(r.kind), r.filter_layer,
                        r.maps_removed, r.calibration_sets, r.baseline,
                        r.sequence ? ToString(r.sequence->placement) : "");
-    for (const auto& [key, header] : kColumns) {
+    for (const auto& [key, header] : internal::MetricColumns()) {
       // (fmt rather than "," + std::string: GCC 12 warns falsely (-Wrestrict) on the latter)
-      const std::string value = Number(r.metrics.value(key, json()));
-      md += fmt::format(" {} |", value);
-      csv += fmt::format(",{}", value);
+      csv += fmt::format(",{}", Number(r.metrics.value(key, json())));
     }
-    md += "\n";
+    csv += ComparisonCsv(r);
     csv += "\n";
-    json record = {{"extraction_layer", r.extraction_layer}, {"kind", ToString(r.kind)},
-                   {"filter_layer", r.filter_layer},         {"maps_removed", r.maps_removed},
-                   {"calibration_sets", r.calibration_sets}, {"metrics", r.metrics}};
+    json record = {{"extraction_layer", r.extraction_layer},
+                   {"kind", ToString(r.kind)},
+                   {"filter_layer", r.filter_layer},
+                   {"maps_removed", r.maps_removed},
+                   {"calibration_sets", r.calibration_sets},
+                   {"metrics", r.metrics},
+                   {"max_f1_at_floor", internal::MaxF1AtFloor(r)}};
+    json comparisons = json::object();
+    if (r.vs_no_filter) {
+      comparisons["no_filter"] = ComparisonJson(*r.vs_no_filter, rows, r.no_filter_row);
+    }
+    if (r.vs_random_control) {
+      comparisons["random_control"] =
+          ComparisonJson(*r.vs_random_control, rows, r.random_control_row);
+    }
+    record["comparisons"] = std::move(comparisons);
     if (r.sequence) record["sequence"] = SequenceOptionsToJson(*r.sequence);
     if (r.kind == ExperimentRowKind::kBaseline) {
       for (const ExperimentBaseline& b : config.baselines) {
@@ -157,12 +201,14 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
   }
   WriteFileAtomically((dir / "results.md").string(), md);
   WriteFileAtomically((dir / "results.csv").string(), csv);
-  WriteFileAtomically((dir / "results.json").string(), json{{"experiment", config.name},
-                                                            {"config", config.config_path},
-                                                            {"tool_version", ToolkitVersion()},
-                                                            {"test_set", TestSetJson(test_set)},
-                                                            {"rows", all}}
-                                                           .dump(2));
+  WriteFileAtomically((dir / "results.json").string(),
+                      json{{"experiment", config.name},
+                           {"config", config.config_path},
+                           {"tool_version", ToolkitVersion()},
+                           {"test_set", TestSetJson(test_set)},
+                           {"comparison", PairedBootstrapOptionsToJson(config.comparison)},
+                           {"rows", all}}
+                          .dump(2));
   std::vector<std::string> written = {"results.md", "results.csv", "results.json"};
   for (std::string& chart : WriteExperimentCharts(rows, out_dir))
     written.push_back(std::move(chart));

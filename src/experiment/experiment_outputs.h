@@ -3,6 +3,7 @@
 // Internal: the experiment's tables (markdown, CSV, JSON) and charts.
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "vprfilter/experiment/experiment.h"
@@ -17,6 +18,13 @@ std::string MatchingSuffix(const ExperimentRow& row);
 
 // `name` with every character other than [A-Za-z0-9_-] replaced by '_' (layer names in file names).
 std::string FileSafe(std::string name);
+
+namespace internal {
+// The metric columns of the tables: metric key, header.
+const std::vector<std::pair<std::string, std::string>>& MetricColumns();
+// The row's max F1 (paper) equals its f1_floor (MaxF1AtFloor).
+bool MaxF1AtFloor(const ExperimentRow& row);
+}  // namespace internal
 
 // Writes the tables and charts into out_dir; returns the file names written (relative to out_dir).
 std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,

@@ -17,7 +17,8 @@ std::vector<int64_t> TestSpan(const std::vector<int64_t>& test_queries) {
 
 nlohmann::json SequenceMetrics(const Tensor& span_distances, const std::vector<int64_t>& span,
                                const std::vector<int64_t>& test_queries,
-                               const GroundTruth& test_truth, const SequenceOptions& options) {
+                               const GroundTruth& test_truth, const SequenceOptions& options,
+                               QueryOutcomes* outcomes) {
   if (span_distances.dim(0) != static_cast<int64_t>(span.size()) ||
       test_truth.num_queries() != static_cast<int64_t>(test_queries.size())) {
     throw Error("SequenceMetrics: the span distances, span and test truth do not agree");
@@ -43,7 +44,13 @@ nlohmann::json SequenceMetrics(const Tensor& span_distances, const std::vector<i
   std::vector<int64_t> evaluated_positions;
   for (int64_t i : evaluated_tests) evaluated_positions.push_back(positions[i]);
   const std::vector<QueryMatch> matches = ToQueryMatches(all, evaluated_positions);
-  nlohmann::json metrics = MetricsToJson(Evaluate(matches, test_truth.Select(evaluated_tests)));
+  const GroundTruth evaluated_truth = test_truth.Select(evaluated_tests);
+  nlohmann::json metrics = MetricsToJson(Evaluate(matches, evaluated_truth));
+  if (outcomes) {
+    std::vector<int64_t> ids;
+    for (int64_t i : evaluated_tests) ids.push_back(test_queries[i]);
+    *outcomes = QueryOutcomesOf(matches, evaluated_truth, ids);
+  }
   metrics["sequence"] = SequenceOptionsToJson(options);
   metrics["sequence_unmatched"] = unmatched;
   return metrics;

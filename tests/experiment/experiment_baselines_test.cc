@@ -284,7 +284,7 @@ TEST_F(ExperimentBaselinesTest, CommandPrintsBaselineRowsAndTheRowKindRoundTrips
   EXPECT_THAT(r.output, ::testing::ContainsRegex("baseline SeqSLAM pixels: max F1 \\(paper\\) "
                                                  "[0-9]\\.[0-9]{4}\n"));
   EXPECT_THAT(r.output, ::testing::ContainsRegex("\n- +SeqSLAM pixels +0 "));
-  EXPECT_THAT(r.output, HasSubstr("F1(R@1)"));
+  EXPECT_THAT(r.output, HasSubstr("F1 from R@1"));  // the table's headers are never cut
   EXPECT_EQ(ExperimentRowKindFromString("baseline"), ExperimentRowKind::kBaseline);
   EXPECT_STREQ(ToString(ExperimentRowKind::kBaseline), "baseline");
 }

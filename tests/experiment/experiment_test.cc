@@ -268,6 +268,16 @@ TEST_F(ExperimentTest, SequenceTwinsFollowEveryRow) {
   EXPECT_EQ(twin.metrics.value("num_queries", 0), 9);
   EXPECT_EQ(result.rows[2].metrics["sequence"].value("placement", ""), "causal");
   EXPECT_EQ(result.rows[0].metrics.value("num_queries", 0), 13);  // the single frame row
+  // Each twin is compared with the no-filter row's twin of the same options, the baseline with
+  // the no-filter row (of the first extraction layer), the early twin with the random twin.
+  const std::vector<int64_t> no_filter = {-1, -1, -1, 0, 1, 2, 0, 1, 2, 0, 1, 2};
+  const std::vector<int64_t> random = {-1, -1, -1, 6, 7, 8, -1, -1, -1, -1, -1, -1};
+  for (size_t i = 0; i < result.rows.size(); ++i) {
+    EXPECT_EQ(result.rows[i].no_filter_row, no_filter[i]) << i;
+    EXPECT_EQ(result.rows[i].random_control_row, random[i]) << i;
+  }
+  EXPECT_EQ(result.rows[4].vs_no_filter->queries, 9);  // the twins' evaluated queries
+  EXPECT_EQ(result.rows[4].outcomes.queries, result.rows[1].outcomes.queries);
   std::ifstream csv(tmp_ / "out" / "results.csv");
   const std::string table((std::istreambuf_iterator<char>(csv)), std::istreambuf_iterator<char>());
   EXPECT_THAT(table, HasSubstr("relu2,none,,0,0,,original,"));
@@ -359,8 +369,18 @@ TEST_F(ExperimentTest, CommandPrintsProgress) {
   const testing::CommandResult quiet = testing::RunCommand(command + " --quiet");
   ASSERT_EQ(quiet.exit_code, 0) << quiet.output;
   EXPECT_THAT(quiet.output, ::testing::Not(HasSubstr("describe")));
-  EXPECT_THAT(quiet.output, ::testing::Not(HasSubstr("max F1 (paper)")));
+  EXPECT_THAT(quiet.output, ::testing::Not(HasSubstr("maps): max F1 (paper)")));
   EXPECT_THAT(quiet.output, HasSubstr("wrote in"));
+  // The table: every header whole, and the notes that explain the comparison columns.
+  EXPECT_THAT(quiet.output, ::testing::ContainsRegex(
+                                "extraction layer +configuration +maps removed +max F1 \\(paper\\) "
+                                "+F1 floor +F1 from R@1 +R@1 +R@5 +AUPRC +max F1 \\(standard\\) "
+                                "+delta R@1 \\[95% CI\\] +delta max F1 \\(paper\\) \\[95% CI\\] "
+                                "+p vs no filter +p vs random\n"));
+  EXPECT_THAT(quiet.output,
+              ::testing::ContainsRegex("relu2 +early relu1 +[0-9]+ +[0-9.]+ \\(= floor\\)"));
+  EXPECT_THAT(quiet.output, HasSubstr("(10000 resamples, seed 1; docs/metrics.md)"));
+  EXPECT_THAT(quiet.output, HasSubstr("(= floor): max F1 (paper) equals"));
 }
 
 TEST(ExperimentRowKindTest, NamesRoundTrip) {
@@ -445,6 +465,95 @@ TEST_F(ExperimentTest, ConfigErrorsNameTheKey) {
   }
   WriteConfig(R"(, "calibration_counts": [4])");
   EXPECT_THROW(ReadExperimentConfig(config_), Error);
+  auto error = [&](const std::string& extra) {
+    WriteConfig(extra);
+    try {
+      ReadExperimentConfig(config_);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_THAT(error(R"(, "comparison": {"resamples": 0})"),
+              HasSubstr("'comparison': PairedBootstrapOptions::resamples must be >= 1, got 0"));
+  EXPECT_THAT(error(R"(, "comparison": {"confidence": 95})"),
+              HasSubstr("PairedBootstrapOptions::confidence"));
+  EXPECT_THAT(error(R"(, "comparison": {"samples": 10})"),
+              HasSubstr("unknown key 'comparison.samples'"));
+  EXPECT_THAT(error(R"(, "comparison": 10)"), HasSubstr("'comparison' must be an object"));
+  EXPECT_EQ(error(R"(, "comparison": {"resamples": 20, "seed": 5, "confidence": 0.9})"), "");
+  const PairedBootstrapOptions read = ReadExperimentConfig(config_).comparison;
+  EXPECT_EQ(read.resamples, 20);
+  EXPECT_EQ(read.seed, 5u);
+  EXPECT_EQ(read.confidence, 0.9);
+  WriteConfig("");
+  EXPECT_EQ(ReadExperimentConfig(config_).comparison.resamples, PairedBootstrapOptions{}.resamples);
+}
+
+// Every row against the no-filter row, the early filter against its random control: the figures
+// in the rows, results.md, results.csv and results.json.
+TEST_F(ExperimentTest, ComparesRowsWithNoFilterAndTheRandomControl) {
+  WriteConfig(R"(, "calibration_counts": [1], "comparison": {"resamples": 500, "seed": 3})");
+  const ExperimentConfig config = ReadExperimentConfig(config_);
+  const std::vector<ExperimentRow> rows = RunExperiment(config, Options()).rows;
+  ASSERT_EQ(rows.size(), 5u);  // none, same-layer, early, random, 1 set
+  EXPECT_FALSE(rows[0].vs_no_filter);
+  EXPECT_EQ(rows[0].no_filter_row, -1);
+  for (size_t i = 1; i < rows.size(); ++i) {
+    ASSERT_TRUE(rows[i].vs_no_filter) << i;
+    EXPECT_EQ(rows[i].no_filter_row, 0);
+    const PairedComparison& c = *rows[i].vs_no_filter;
+    EXPECT_EQ(c.queries, 13);
+    // A is the no-filter row, B this row: the figures are the rows' own metrics.
+    EXPECT_EQ(c.a.recall_at_1, rows[0].metrics["recall_at_1"].get<double>());
+    EXPECT_EQ(c.b.recall_at_1, rows[i].metrics["recall_at_1"].get<double>());
+    EXPECT_EQ(c.b.max_f1, rows[i].metrics["max_f1_paper"].get<double>());
+    EXPECT_EQ(c.b.f1_floor, rows[i].metrics["f1_floor"].get<double>());
+    EXPECT_DOUBLE_EQ(c.recall_at_1.delta, c.b.recall_at_1 - c.a.recall_at_1);
+    EXPECT_LE(c.recall_at_1.lower, c.recall_at_1.upper);
+    EXPECT_EQ(c.options.resamples, 500);
+    EXPECT_EQ(c.mcnemar.p_value, McNemarExactP(c.mcnemar.b, c.mcnemar.c));
+    EXPECT_EQ(rows[i].vs_random_control.has_value(), i == 2) << i;
+  }
+  EXPECT_EQ(rows[2].random_control_row, 3);
+  EXPECT_EQ(rows[2].vs_random_control->a.recall_at_1, rows[3].metrics["recall_at_1"]);
+
+  const auto read = [&](const char* file) {
+    std::ifstream in(tmp_ / "out" / file);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  const std::string md = read("results.md");
+  EXPECT_THAT(md, HasSubstr("| extraction layer | configuration | maps removed | max F1 (paper) "
+                            "| F1 floor | F1 from R@1 | R@1 | R@5 | AUPRC | max F1 (standard) | "
+                            "delta R@1 [95% CI] | delta max F1 (paper) [95% CI] | p vs no filter "
+                            "| p vs random |\n"));
+  EXPECT_THAT(md, HasSubstr("(= floor)"));  // the paper's max F1 is always its floor
+  EXPECT_THAT(md, HasSubstr("paired bootstrap over those queries (500 resamples, seed 3;"));
+  EXPECT_THAT(md, HasSubstr("exact two-sided McNemar test of R@1"));
+  // The no-filter row has no comparison; the early row has both p-values.
+  EXPECT_THAT(md, ::testing::ContainsRegex("\\| no filter \\| 0 \\|.* \\| - \\| - \\| - "
+                                           "\\| - \\|\n"));
+  EXPECT_THAT(md, ::testing::ContainsRegex(
+                      "\\| early relu1 \\|.* \\| [+-][0-9.]+ \\[[+-][0-9.]+, [+-][0-9.]+\\] "
+                      "\\| [+-][0-9.]+ \\[[+-][0-9.]+, [+-][0-9.]+\\] \\| [0-9.e-]+ "
+                      "\\| [0-9.e-]+ \\|\n"));
+  const std::string csv = read("results.csv");
+  EXPECT_THAT(csv, HasSubstr(",max_f1_standard,max_f1_at_floor,delta_recall_at_1,"
+                             "delta_recall_at_1_lower,delta_recall_at_1_upper,delta_max_f1_paper,"
+                             "delta_max_f1_paper_lower,delta_max_f1_paper_upper,"
+                             "mcnemar_p_no_filter,mcnemar_p_random_control\n"));
+
+  const json results = ReadJsonObject((tmp_ / "out" / "results.json").string(), "results");
+  EXPECT_EQ(results["comparison"], json({{"resamples", 500}, {"confidence", 0.95}, {"seed", 3}}));
+  const json& early = results["rows"][2];
+  EXPECT_EQ(early["max_f1_at_floor"], true);
+  EXPECT_EQ(early["comparisons"]["no_filter"]["against"]["configuration"], "no filter");
+  EXPECT_EQ(early["comparisons"]["random_control"]["against"]["row"], 3);
+  EXPECT_EQ(early["comparisons"]["random_control"]["mcnemar"]["b"],
+            rows[2].vs_random_control->mcnemar.b);
+  EXPECT_EQ(early["comparisons"]["no_filter"]["delta_recall_at_1"]["lower"],
+            rows[2].vs_no_filter->recall_at_1.lower);
+  EXPECT_TRUE(results["rows"][0]["comparisons"].empty());
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <optional>
+#include <vector>
 
 #include "commands.h"
 #include "interrupt.h"
@@ -20,8 +22,26 @@ struct ExperimentFlags {
   bool no_cache = false, quiet = false;
 };
 
-std::string Number(const nlohmann::json& v) {
-  return v.is_number() ? fmt::format("{:.4f}", v.get<double>()) : std::string("n/a");
+// Every column as wide as its header or widest cell, so that no header is cut; the two name
+// columns left-aligned, the figures right-aligned. The notes follow the table.
+void PrintTable(const ExperimentTable& table) {
+  std::vector<size_t> widths;
+  for (const std::string& header : table.headers) widths.push_back(header.size());
+  for (const auto& cells : table.cells) {
+    for (size_t i = 0; i < cells.size(); ++i) widths[i] = std::max(widths[i], cells[i].size());
+  }
+  auto line = [&](const std::vector<std::string>& cells) {
+    std::string text;
+    for (size_t i = 0; i < cells.size(); ++i) {
+      if (i > 0) text += "  ";
+      text += i < 2 ? fmt::format("{:<{}}", cells[i], widths[i])
+                    : fmt::format("{:>{}}", cells[i], widths[i]);
+    }
+    fmt::print("{}\n", text);
+  };
+  line(table.headers);
+  for (const auto& cells : table.cells) line(cells);
+  for (const std::string& note : table.notes) fmt::print("{}\n", note);
 }
 
 void RunExperimentCommand(const ExperimentFlags& f) {
@@ -73,17 +93,7 @@ void RunExperimentCommand(const ExperimentFlags& f) {
                       CommandLineWith(""));
   }
   if (!IsRootRank()) return;
-  fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8} {:>8}\n", "extraction", "configuration",
-             "maps", "maxF1 pap", "floor", "F1(R@1)", "R@1", "AUPRC");
-  for (const ExperimentRow& r : result.rows) {
-    fmt::print("{:<16} {:<34} {:>6} {:>10} {:>8} {:>8} {:>8} {:>8}\n",
-               r.extraction_layer.empty() ? "-" : r.extraction_layer, ConfigurationName(r),
-               r.maps_removed, Number(r.metrics.value("max_f1_paper", nlohmann::json())),
-               Number(r.metrics.value("f1_floor", nlohmann::json())),
-               Number(r.metrics.value("f1_from_recall_at_1", nlohmann::json())),
-               Number(r.metrics.value("recall_at_1", nlohmann::json())),
-               Number(r.metrics.value("auprc", nlohmann::json())));
-  }
+  PrintTable(MakeExperimentTable(config, result.rows));
   fmt::print("wrote in {}: {}, reports/, filters/\n", options.out_dir,
              fmt::join(result.files, ", "));
 }

@@ -13,6 +13,7 @@
 #include "vprfilter/core/callbacks.h"
 #include "vprfilter/descriptors/descriptor_cache.h"
 #include "vprfilter/descriptors/pixel_descriptor.h"
+#include "vprfilter/evaluation/paired_comparison.h"
 #include "vprfilter/matching/distance.h"
 #include "vprfilter/model/model.h"
 #include "vprfilter/parallel/communicator.h"
@@ -98,6 +99,9 @@ struct ExperimentConfig {
   // "sequence": an object of SequenceOptions fields (docs/sequence.md), or a list of them. Each
   // adds a SeqSLAM twin after every row, on the same descriptors (docs/experiment.md).
   std::vector<SequenceOptions> sequences;
+  // "comparison": {"resamples", "confidence", "seed"}: the paired bootstrap of every row's
+  // comparison with its no-filter row and random control (docs/experiment.md, "Comparisons").
+  PairedBootstrapOptions comparison;
 };
 
 ExperimentConfig ReadExperimentConfig(const std::string& path);
@@ -128,12 +132,34 @@ struct ExperimentRow {
   // A sequence twin: the row's descriptors matched by SeqSLAM with these options.
   std::optional<SequenceOptions> sequence;
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
+  // Per evaluated test query (named by its query folder index): what the comparisons resample.
+  QueryOutcomes outcomes;
+  // This row (B) against rows[no_filter_row] (A): the no-filter row of the same extraction layer
+  // and matching (a baseline: of the headline's, else the first, extraction layer). Empty for
+  // that row itself (docs/experiment.md, "Comparisons").
+  std::optional<PairedComparison> vs_no_filter;
+  int64_t no_filter_row = -1;
+  // An early filter (B) against its random control rows[random_control_row] (A: the random
+  // filter of the same layer and size, same matching); empty for every other kind.
+  std::optional<PairedComparison> vs_random_control;
+  int64_t random_control_row = -1;
 };
 
 // The row's configuration as the tables name it: "no filter", "early fire3/concat",
 // "fire2/concat filter, 1 set", ..., a baseline's name; a sequence twin adds " + SeqSLAM"
 // (" + SeqSLAM causal" for the causal placement).
 std::string ConfigurationName(const ExperimentRow& row);
+
+// The results table as results.md and the `experiment` command show it: the column headers, one
+// row of cells per ExperimentRow (numbers as printed, "-" where a row has no comparison), and the
+// notes that explain the comparison columns and the "(= floor)" marker.
+struct ExperimentTable {
+  std::vector<std::string> headers;
+  std::vector<std::vector<std::string>> cells;
+  std::vector<std::string> notes;
+};
+ExperimentTable MakeExperimentTable(const ExperimentConfig& config,
+                                    const std::vector<ExperimentRow>& rows);
 
 // A descriptor pass of the experiment: `done` of `total` images of `what` ("references",
 // "test queries") described at `layer` (a pixel baseline: its PixelDescriptorOptions::Describe()).
