@@ -17,6 +17,8 @@ packages=(
   # Python module (python/, pip install .) and its tests; Debian's /usr/bin/python3.
   python3-dev pybind11-dev python3-pybind11 python3-numpy python3-pytest python3-opencv
   python3-venv python3-setuptools python3-wheel python3-pip
+  # Test-only: python/tests/test_compare.py checks the McNemar p-values against scipy's binomtest.
+  python3-scipy
   # `localize --video` (OpenCV's videoio, CLI only); scripts/fetch_data.sh and its offline test.
   libopencv-videoio-dev curl
 )

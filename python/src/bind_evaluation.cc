@@ -12,6 +12,7 @@
 #include "vprfilter/core/error.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
+#include "vprfilter/evaluation/paired_comparison.h"
 #include "vprfilter/evaluation/place_matching.h"
 
 namespace vprfilter::python {
@@ -109,56 +110,118 @@ PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query
               "GPS ground truth " + reference_csv + " " + query_csv + " (rows of the CSV files)");
 }
 
-py::object Evaluate(const py::object& distances, const py::object& ground_truth,
-                    const std::optional<int64_t>& window_arg,
-                    const std::optional<std::string>& queries) {
-  // Read in place; only the evaluated rows are copied, once, into the Tensor MatchPlaces takes.
-  const auto all = RequireFloat32(distances, "distances", 2, "queries x references");
-  const int64_t num_queries = all.shape(0), num_references = all.shape(1);
-  const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
-  int64_t window = gt.default_window;
+// The queries a distance matrix is evaluated on, and the quality window, as `evaluate` and
+// `compare` read them from their arguments (GIL held).
+struct QuerySelection {
+  std::vector<int64_t> indices;  // original row of each evaluated query
+  int64_t window = 0;
+};
+
+QuerySelection SelectQueries(int64_t num_queries, const PyGroundTruth& gt,
+                             const std::optional<int64_t>& window_arg,
+                             const std::optional<std::string>& queries) {
+  QuerySelection s;
+  s.window = gt.default_window;
   if (window_arg) {
     if (*window_arg < 0) throw py::value_error("window: must be >= 0");
-    window = *window_arg;
+    s.window = *window_arg;
   }
-  std::vector<int64_t> indices;
   if (queries) {
-    indices = Expand(ParseIndexRange(*queries, "queries"));
-    if (indices.back() >= num_queries) {
-      throw Error("queries " + *queries + ": index " + std::to_string(indices.back()) +
+    s.indices = Expand(ParseIndexRange(*queries, "queries"));
+    if (s.indices.back() >= num_queries) {
+      throw Error("queries " + *queries + ": index " + std::to_string(s.indices.back()) +
                   " is outside the " + std::to_string(num_queries) + " queries (0.." +
                   std::to_string(num_queries - 1) + ")");
     }
   } else {
-    indices.resize(static_cast<size_t>(num_queries));
-    for (int64_t i = 0; i < num_queries; ++i) indices[i] = i;
+    s.indices.resize(static_cast<size_t>(num_queries));
+    for (int64_t i = 0; i < num_queries; ++i) s.indices[i] = i;
   }
+  return s;
+}
+
+// The selected rows matched (no GIL needed): only they are copied, once, into the Tensor
+// MatchPlaces takes. Recall@20 needs the 20 nearest references (as in `vprfilter evaluate`).
+std::vector<QueryMatch> MatchRows(const float* data, int64_t num_references,
+                                  const QuerySelection& s) {
+  Tensor rows({static_cast<int64_t>(s.indices.size()), num_references});
+  for (size_t i = 0; i < s.indices.size(); ++i) {
+    std::copy_n(data + s.indices[i] * num_references, num_references,
+                rows.data() + i * num_references);
+  }
+  return MatchPlaces(rows, s.window, 20);
+}
+
+py::object Evaluate(const py::object& distances, const py::object& ground_truth,
+                    const std::optional<int64_t>& window_arg,
+                    const std::optional<std::string>& queries) {
+  // Read in place.
+  const auto all = RequireFloat32(distances, "distances", 2, "queries x references");
+  const int64_t num_queries = all.shape(0), num_references = all.shape(1);
+  const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
+  const QuerySelection selection = SelectQueries(num_queries, gt, window_arg, queries);
   gt.truth.CheckShape(num_references, num_queries, gt.what);
   const float* data = all.data();
 
   nlohmann::json summary;
   {
     py::gil_scoped_release release;
-    const GroundTruth selected = gt.truth.Select(indices);
-    Tensor rows({static_cast<int64_t>(indices.size()), num_references});
-    for (size_t i = 0; i < indices.size(); ++i) {
-      std::copy_n(data + indices[i] * num_references, num_references,
-                  rows.data() + i * num_references);
-    }
-    // Recall@20 needs the 20 nearest references of each query (as in `vprfilter evaluate`).
-    const std::vector<QueryMatch> matches = MatchPlaces(rows, window, 20);
+    const GroundTruth selected = gt.truth.Select(selection.indices);
+    const std::vector<QueryMatch> matches = MatchRows(data, num_references, selection);
     const EvaluationReport report = vprfilter::Evaluate(matches, selected);
     nlohmann::json protocol = {{"ground_truth", gt.source},
-                               {"window", window},
+                               {"window", selection.window},
                                {"queries", queries ? *queries : "all"},
-                               {"query_indices", indices}};
+                               {"query_indices", selection.indices}};
     protocol["sources"] = {
         {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
     protocol["distance"] = "given";  // as `vprfilter evaluate --distances` records it
     protocol["filter"] = nullptr;    // distances are evaluated as given
-    summary = EvaluationSummary(report, protocol, indices);
+    summary = EvaluationSummary(report, protocol, selection.indices);
+    // Python only (the CLI has matches.csv): what a paired comparison of two methods needs.
+    summary["per_query"] =
+        QueryOutcomesToJson(QueryOutcomesOf(matches, selected, selection.indices));
   }
   return JsonToPython(summary);
+}
+
+py::object Compare(const py::object& first, const py::object& second,
+                   const py::object& ground_truth, const std::optional<int64_t>& window_arg,
+                   const std::optional<std::string>& queries, int64_t resamples, double confidence,
+                   uint64_t seed) {
+  const auto a = RequireFloat32(first, "distances_a", 2, "queries x references");
+  const auto b = RequireFloat32(second, "distances_b", 2, "queries x references");
+  if (a.shape(0) != b.shape(0) || a.shape(1) != b.shape(1)) {
+    throw py::value_error(
+        "distances_a and distances_b: the same queries x references expected, "
+        "got " +
+        ShapeText(a) + " and " + ShapeText(b));
+  }
+  const int64_t num_queries = a.shape(0), num_references = a.shape(1);
+  const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
+  const QuerySelection selection = SelectQueries(num_queries, gt, window_arg, queries);
+  gt.truth.CheckShape(num_references, num_queries, gt.what);
+  PairedBootstrapOptions options;
+  options.resamples = resamples;
+  options.confidence = confidence;
+  options.seed = seed;
+  options.Check();
+  const float *data_a = a.data(), *data_b = b.data();
+
+  nlohmann::json result;
+  {
+    py::gil_scoped_release release;
+    const GroundTruth selected = gt.truth.Select(selection.indices);
+    const QueryOutcomes outcomes_a =
+        QueryOutcomesOf(MatchRows(data_a, num_references, selection), selected, selection.indices);
+    const QueryOutcomes outcomes_b =
+        QueryOutcomesOf(MatchRows(data_b, num_references, selection), selected, selection.indices);
+    result = PairedComparisonToJson(ComparePaired(outcomes_a, outcomes_b, options));
+    result["protocol"] = {{"ground_truth", gt.source},
+                          {"window", selection.window},
+                          {"queries", queries ? *queries : "all"}};
+  }
+  return JsonToPython(result);
 }
 
 }  // namespace
@@ -296,7 +359,22 @@ void BindEvaluation(py::module_& m) {
         "(vprfilter.GroundTruth or a dense references x queries bool/int array). Returns the "
         "dict `vprfilter evaluate --out` writes as summary.json. window: the quality exclusion "
         "window (default: the frame tolerance of a from_frame_tolerance ground truth, else 10); "
-        "queries: 'S:T:E' evaluates only those queries.");
+        "queries: 'S:T:E' evaluates only those queries. Besides summary.json's keys, "
+        "'per_query' lists per evaluated query its index, whether its best match is correct, "
+        "whether it has a true match, and its quality.");
+  const PairedBootstrapOptions defaults;
+  m.def("compare", &Compare, py::arg("distances_a"), py::arg("distances_b"),
+        py::arg("ground_truth"), py::kw_only(), py::arg("window") = py::none(),
+        py::arg("queries") = py::none(), py::arg("resamples") = defaults.resamples,
+        py::arg("confidence") = defaults.confidence, py::arg("seed") = defaults.seed,
+        "Compares method B (distances_b) with method A (distances_a), two queries x references "
+        "float32 distance matrices over the same queries and references, on the queries and "
+        "window `evaluate` would use (docs/metrics.md, 'Paired comparison'). Returns a dict: "
+        "'a' and 'b' (recall_at_1, max_f1_paper, f1_floor, max_f1_at_floor), "
+        "'delta_recall_at_1' and 'delta_max_f1_paper' (B - A: delta, lower, upper of the "
+        "paired-bootstrap percentile interval, undefined_resamples), 'mcnemar' (b: queries only "
+        "A gets right at R@1, c: only B, p_value: exact two-sided McNemar test), 'queries', "
+        "'bootstrap' (resamples, confidence, seed) and 'protocol'.");
 }
 
 }  // namespace vprfilter::python

@@ -35,7 +35,8 @@ def cli_summary(cli, tmp_path, d, *flags):
 
 
 def without_sources(summary):
-    summary = dict(summary)
+    """The summary without the recorded sources and the Python-only per-query lists."""
+    summary = {k: v for k, v in summary.items() if k != "per_query"}
     summary["protocol"] = {k: v for k, v in summary["protocol"].items() if k != "sources"}
     return summary
 
@@ -44,7 +45,8 @@ def test_keys_and_values_equal_the_cli_summary(cli, tmp_path):
     d = distances(30, 32)
     expected = cli_summary(cli, tmp_path, d, "--gt-tolerance", "2")
     got = vprfilter.evaluate(d, vprfilter.GroundTruth.from_frame_tolerance(32, 30, 2))
-    assert set(got) == set(expected)
+    assert set(got) == set(expected) | {"per_query"}
+    got = {k: v for k, v in got.items() if k != "per_query"}
     assert key_tree(got) == key_tree(expected)
     assert without_sources(got) == without_sources(expected)
     assert got["protocol"]["window"] == 2  # the tolerance, as in the CLI
@@ -67,6 +69,22 @@ def test_window_queries_and_npy_ground_truth_equal_the_cli(cli, tmp_path):
     for key in expected:
         if key != "protocol":
             assert from_array[key] == expected[key], key
+
+
+def test_per_query_lists_every_evaluated_query():
+    d = distances(20, 25)
+    dense = np.zeros((25, 20), dtype=bool)
+    dense[np.arange(20), np.arange(20)] = True
+    dense[:, 8] = False  # query 8 has no true match
+    summary = vprfilter.evaluate(d, dense, queries="2:3:17")
+    got = summary["per_query"]
+    assert set(got) == {"query", "correct", "has_match", "quality"}
+    assert got["query"] == [2, 5, 8, 11, 14, 17]
+    best = d.argmin(axis=1)
+    assert got["correct"] == [bool(dense[best[q], q]) for q in got["query"]]
+    assert got["has_match"] == [q != 8 for q in got["query"]]
+    assert all(0 <= v <= 1 for v in got["quality"])
+    assert sum(got["correct"]) == summary["correct_best_matches"]
 
 
 def test_default_window_is_10_without_a_tolerance(cli, tmp_path):

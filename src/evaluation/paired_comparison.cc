@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 
 #include "evaluation/match_correctness.h"
+#include "evaluation/paper_sweep.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/evaluation/metrics.h"
 
@@ -28,59 +29,30 @@ nlohmann::json Value(double v) {
   return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
 }
 
-// The paper's exact PR sweep on queries with multiplicities: the queries are sorted by quality
-// once, so a resample costs one pass that adds up its counts (no sort per resample).
-class PaperSweep {
- public:
-  explicit PaperSweep(const QueryOutcomes& o) : order_(o.size()), group_end_(o.size()) {
-    std::iota(order_.begin(), order_.end(), 0);
-    std::sort(order_.begin(), order_.end(),
-              [&](int64_t x, int64_t y) { return o.quality[x] < o.quality[y]; });
-    for (size_t i = 0; i < order_.size(); ++i) {
-      // Equal qualities are accepted together: a curve point only after the last of them.
-      group_end_[i] = i + 1 == order_.size() || o.quality[order_[i + 1]] != o.quality[order_[i]];
-      correct_.push_back(o.correct[order_[i]]);
-    }
-  }
-
-  // The same arithmetic as PaperPrCurve + SetMaxF1, so that all-ones weights give its max_f1 to
-  // the bit. `weights[q]` is the multiplicity of query q, `total` their sum.
-  double MaxF1(const std::vector<int32_t>& weights, int64_t total) const {
-    int64_t accepted = 0, tp = 0;
-    double best = kNaN;
-    for (size_t i = 0; i < order_.size(); ++i) {
-      const int64_t w = weights[order_[i]];
-      accepted += w;
-      tp += correct_[i] ? w : 0;
-      if (!group_end_[i]) continue;
-      const double f1 = internal::F1(Ratio(tp, accepted), Ratio(tp, tp + (total - accepted)));
-      if (!std::isnan(f1) && (std::isnan(best) || f1 > best)) best = f1;
-    }
-    return best;
-  }
-
- private:
-  std::vector<int64_t> order_;  // query positions by ascending quality
-  std::vector<char> group_end_, correct_;
+// The weighted correct queries (R@1's hits and the paper's TP when everything is accepted) and
+// the weighted queries with a true match (R@1's denominator).
+struct WeightedCounts {
+  int64_t correct = 0, with_match = 0;
 };
 
-double RecallAt1(const QueryOutcomes& o, const std::vector<int32_t>& weights) {
-  int64_t hits = 0, denominator = 0;
+WeightedCounts CountsOf(const QueryOutcomes& o, const std::vector<int32_t>& weights) {
+  WeightedCounts counts;
   for (size_t q = 0; q < o.size(); ++q) {
-    hits += o.correct[q] ? weights[q] : 0;
-    denominator += o.has_match[q] ? weights[q] : 0;
+    counts.correct += o.correct[q] ? weights[q] : 0;
+    counts.with_match += o.has_match[q] ? weights[q] : 0;
   }
-  return Ratio(hits, denominator);
+  return counts;
 }
 
-OutcomeMetrics MetricsOf(const QueryOutcomes& o, const PaperSweep& sweep) {
+// The observed metrics, with Evaluate's arithmetic.
+OutcomeMetrics MetricsOf(const QueryOutcomes& o, const internal::PaperSweep& sweep) {
   const std::vector<int32_t> ones(o.size(), 1);
   const auto n = static_cast<int64_t>(o.size());
+  const WeightedCounts counts = CountsOf(o, ones);
   OutcomeMetrics m;
-  m.recall_at_1 = RecallAt1(o, ones);
+  m.recall_at_1 = Ratio(counts.correct, counts.with_match);
   m.max_f1 = sweep.MaxF1(ones, n);
-  const int64_t correct = std::count(o.correct.begin(), o.correct.end(), 1);
-  m.f1_floor = F1FromRecallAt1(Ratio(correct, n));
+  m.f1_floor = F1FromRecallAt1(Ratio(counts.correct, n));
   m.max_f1_at_floor = MaxF1AtFloor(m.max_f1, m.f1_floor);
   return m;
 }
@@ -161,6 +133,47 @@ nlohmann::json IntervalJson(const BootstrapInterval& i) {
 
 }  // namespace
 
+namespace internal {
+
+PaperSweep::PaperSweep(const QueryOutcomes& o) : order_(o.size()), group_end_(o.size()) {
+  std::iota(order_.begin(), order_.end(), 0);
+  std::sort(order_.begin(), order_.end(),
+            [&](int64_t x, int64_t y) { return o.quality[x] < o.quality[y]; });
+  for (size_t i = 0; i < order_.size(); ++i) {
+    // Equal qualities are accepted together: a curve point only after the last of them.
+    group_end_[i] = i + 1 == order_.size() || o.quality[order_[i + 1]] != o.quality[order_[i]];
+    quality_.push_back(o.quality[order_[i]]);
+    correct_.push_back(o.correct[order_[i]]);
+  }
+}
+
+double PaperSweep::MaxF1(const std::vector<int32_t>& weights, int64_t total) const {
+  int64_t accepted = 0, tp = 0;
+  double best = kNaN;
+  for (size_t i = 0; i < order_.size(); ++i) {
+    const int64_t w = weights[order_[i]];
+    accepted += w;
+    tp += correct_[i] ? w : 0;
+    if (!group_end_[i]) continue;
+    const double f1 = internal::F1(Ratio(tp, accepted), Ratio(tp, tp + (total - accepted)));
+    if (!std::isnan(f1) && (std::isnan(best) || f1 > best)) best = f1;
+  }
+  return best;
+}
+
+double PaperSweep::ClosedFormMaxF1(const std::vector<int32_t>& weights, int64_t total,
+                                   int64_t tp) const {
+  if (tp > 0) return 2 * static_cast<double>(tp) / static_cast<double>(total + tp);
+  // TP = 0 everywhere: F1 is 0 at a point with precision and recall defined (0 < accepted <
+  // total), which exists when the drawn queries hold two different qualities.
+  size_t first = 0, last = order_.size();
+  while (first < order_.size() && weights[order_[first]] == 0) ++first;
+  while (last > first && weights[order_[last - 1]] == 0) --last;
+  return first < last && quality_[first] != quality_[last - 1] ? 0 : kNaN;
+}
+
+}  // namespace internal
+
 void QueryOutcomes::Check() const {
   const size_t n = queries.size();
   if (correct.size() != n || has_match.size() != n || quality.size() != n) {
@@ -226,7 +239,7 @@ std::pair<QueryOutcomes, QueryOutcomes> CommonQueries(const QueryOutcomes& a,
 
 OutcomeMetrics OutcomeMetricsOf(const QueryOutcomes& outcomes) {
   outcomes.Check();
-  return MetricsOf(outcomes, PaperSweep(outcomes));
+  return MetricsOf(outcomes, internal::PaperSweep(outcomes));
 }
 
 bool MaxF1AtFloor(double max_f1, double f1_floor) {
@@ -294,7 +307,7 @@ PairedComparison ComparePaired(const QueryOutcomes& a, const QueryOutcomes& b,
   }
   if (a.size() == 0) throw Error("ComparePaired: no queries to compare");
   const auto n = static_cast<int64_t>(a.size());
-  const PaperSweep sweep_a(a), sweep_b(b);
+  const internal::PaperSweep sweep_a(a), sweep_b(b);
   PairedComparison result;
   result.queries = n;
   result.options = options;
@@ -317,8 +330,10 @@ PairedComparison ComparePaired(const QueryOutcomes& a, const QueryOutcomes& b,
       std::fill(weights.begin(), weights.end(), 0);
       ResampleRng rng(options.seed, static_cast<uint64_t>(r));
       for (int64_t k = 0; k < n; ++k) ++weights[rng.Below(static_cast<uint64_t>(n))];
-      recall[r] = RecallAt1(b, weights) - RecallAt1(a, weights);
-      f1[r] = sweep_b.MaxF1(weights, n) - sweep_a.MaxF1(weights, n);
+      const WeightedCounts ca = CountsOf(a, weights), cb = CountsOf(b, weights);
+      recall[r] = Ratio(cb.correct, cb.with_match) - Ratio(ca.correct, ca.with_match);
+      f1[r] = sweep_b.ClosedFormMaxF1(weights, n, cb.correct) -
+              sweep_a.ClosedFormMaxF1(weights, n, ca.correct);
     }
   }
   result.recall_at_1 =

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 
+#include "evaluation/paper_sweep.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/evaluation/metrics.h"
 
@@ -201,6 +202,45 @@ TEST(OutcomeMetrics, EqualEvaluateOnTheSameMatches) {
   const nlohmann::json j = QueryOutcomesToJson(o);
   EXPECT_EQ(j["query"].size(), 40u);
   EXPECT_EQ(j["has_match"][3], false);
+}
+
+// A resample is the queries repeated by their weights: the weighted sweep must be PaperPrCurve of
+// those repeated matches, and the closed form the resamples use must give the same max F1.
+TEST(PaperSweep, WeightedSweepAndClosedFormEqualPaperPrCurveOnTheRepeatedQueries) {
+  std::mt19937_64 rng(11);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = 1 + static_cast<int64_t>(rng() % 12);
+    QueryOutcomes o;
+    std::vector<int32_t> weights(n, 0);
+    for (int64_t k = 0; k < n; ++k) ++weights[rng() % n];
+    std::vector<QueryMatch> repeated;
+    std::vector<std::vector<int64_t>> truth;
+    int64_t tp = 0;
+    for (int64_t q = 0; q < n; ++q) {
+      o.queries.push_back(q);
+      // Few qualities (ties) and, in some trials, no correct query at all.
+      o.quality.push_back(static_cast<double>(rng() % 3) / 4);
+      o.correct.push_back(trial % 4 != 0 && rng() % 2 == 0);
+      o.has_match.push_back(1);
+      tp += o.correct.back() ? weights[q] : 0;
+      for (int32_t w = 0; w < weights[q]; ++w) {
+        QueryMatch m;
+        m.query = static_cast<int64_t>(repeated.size());
+        m.best = o.correct.back() ? 0 : 1;
+        m.quality = o.quality.back();
+        repeated.push_back(m);
+        truth.push_back({0});
+      }
+    }
+    const double expected = PaperPrCurve(repeated, GroundTruth(2, truth)).max_f1;
+    const internal::PaperSweep sweep(o);
+    const double exact = sweep.MaxF1(weights, n), closed = sweep.ClosedFormMaxF1(weights, n, tp);
+    ASSERT_EQ(std::isnan(exact), std::isnan(expected)) << trial;
+    ASSERT_EQ(std::isnan(closed), std::isnan(expected)) << trial;
+    if (std::isnan(expected)) continue;
+    EXPECT_EQ(exact, expected) << trial;
+    EXPECT_NEAR(closed, expected, 1e-15) << trial;
+  }
 }
 
 TEST(OutcomeMetrics, FloorFlag) {
