@@ -17,6 +17,7 @@
 #include "vprfilter/evaluation/ground_truth.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
+#include "vprfilter/evaluation/paired_comparison.h"
 #include "vprfilter/facade/calibrate.h"
 #include "vprfilter/facade/describer.h"
 #include "vprfilter/facade/localizer.h"
