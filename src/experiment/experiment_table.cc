@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "experiment_outputs.h"
+#include "row_comparisons.h"
 #include "vprfilter/experiment/experiment.h"
 
 namespace vprfilter {
@@ -91,9 +92,7 @@ ExperimentTable MakeExperimentTable(const ExperimentConfig& config,
     const std::string baselines = !any_baseline
                                       ? ""
                                       : fmt::format(" (a baseline: the no-filter row of {})",
-                                                    !config.headline_extraction_layer.empty()
-                                                        ? config.headline_extraction_layer
-                                                        : config.extraction_layers.front());
+                                                    internal::BaselineComparisonLayer(config));
     table.notes.push_back(fmt::format(
         "delta: the row minus the no-filter row of its extraction layer and matching{}, on the "
         "test queries both evaluate; [lower, upper]: the {} percentile interval of a paired "

@@ -35,12 +35,15 @@ std::optional<PairedComparison> Compare(const ExperimentRow& a, const Experiment
 
 }  // namespace
 
+std::string BaselineComparisonLayer(const ExperimentConfig& config) {
+  if (!config.headline_extraction_layer.empty()) return config.headline_extraction_layer;
+  return config.extraction_layers.empty() ? "" : config.extraction_layers.front();
+}
+
 void CompareRows(const ExperimentConfig& config, std::vector<ExperimentRow>& rows) {
   // A baseline has no extraction layer of the grid: it is compared with the headline's no-filter
   // row, or the first extraction layer's.
-  const std::string baseline_layer = !config.headline_extraction_layer.empty()
-                                         ? config.headline_extraction_layer
-                                         : config.extraction_layers.front();
+  const std::string baseline_layer = BaselineComparisonLayer(config);
   for (ExperimentRow& row : rows) {
     if (row.kind == ExperimentRowKind::kNone) continue;
     const std::string& e =

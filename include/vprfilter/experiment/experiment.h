@@ -134,6 +134,8 @@ struct ExperimentRow {
   nlohmann::json metrics;  // MetricsToJson of the evaluation on the test queries
   // Per evaluated test query (named by its query folder index): what the comparisons resample.
   QueryOutcomes outcomes;
+  // The comparisons are made once every row is measured: ExperimentOptions::row_done sees them
+  // empty, ExperimentResult::rows filled.
   // This row (B) against rows[no_filter_row] (A): the no-filter row of the same extraction layer
   // and matching (a baseline: of the headline's, else the first, extraction layer). Empty for
   // that row itself (docs/experiment.md, "Comparisons").
