@@ -13,6 +13,8 @@ target_compile_options(vprfilter_cli PRIVATE ${VPRFILTER_WARNINGS})
 target_sources(vprfilter_cli PRIVATE vprfilter/option_binding.cc vprfilter/progress_output.cc)
 # SIGINT as a clean stop of calibrate and experiment.
 target_sources(vprfilter_cli PRIVATE vprfilter/interrupt.cc)
+# VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT: runs held at a checkpoint, for tests that signal or kill.
+target_sources(vprfilter_cli PRIVATE vprfilter/test_hold.cc)
 # Calibration side commands: random control filter, MATLAB filter import.
 target_sources(vprfilter_cli PRIVATE vprfilter/command_random_filter.cc
                                      vprfilter/command_import_filter.cc)

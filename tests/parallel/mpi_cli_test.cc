@@ -50,24 +50,6 @@ json WithoutTimings(json doc) {
   return doc;
 }
 
-// Slower than the tiny network (80x80 input, 24 maps at relu1): a set takes a good fraction of a
-// second, so a run can be killed between two checkpoints.
-constexpr const char* kSlowerPrototxt = R"(name: "slower"
-input: "data"
-input_dim: 1
-input_dim: 3
-input_dim: 80
-input_dim: 80
-layer { name: "conv1" type: "Convolution" bottom: "data" top: "conv1"
-        convolution_param { num_output: 24 kernel_size: 3 } }
-layer { name: "relu1" type: "ReLU" bottom: "conv1" top: "conv1" }
-layer { name: "pool1" type: "Pooling" bottom: "conv1" top: "pool1"
-        pooling_param { pool: MAX kernel_size: 3 stride: 2 } }
-layer { name: "conv2" type: "Convolution" bottom: "pool1" top: "conv2"
-        convolution_param { num_output: 24 kernel_size: 3 pad: 1 } }
-layer { name: "relu2" type: "ReLU" bottom: "conv2" top: "conv2" }
-)";
-
 int Count(const std::string& text, const std::string& what) {
   int n = 0;
   for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
@@ -149,48 +131,43 @@ TEST_F(MpiCli, AStoppedRunResumesOnOtherRanksToTheSameFilter) {
 
 TEST_F(MpiCli, AKilledRunResumesToTheSameFilter) {
   REQUIRE_MPIRUN();
-  const testing::TinyModelFiles files =
-      (fs::create_directory(tmp_ / "slower"),
-       testing::WriteRandomCaffeModel(tmp_ / "slower", kSlowerPrototxt, 4));
-  const std::string args = "calibrate --model " + files.prototxt + " --weights " + files.weights +
-                           " --resize linear --filter-layer relu1 --extract-layer relu2 --query " +
-                           Folder("query") + " --reference " + Folder("reference") +
-                           " --calib 1:1:8 --hard-offset 3 --negatives 2 --batch-size 1" +
-                           " --threads 1 --quiet --out ";
   const std::string one = (tmp_ / "one.json").string();
-  const auto r = Run(args + one);
+  const auto r = Run(Calibrate(one));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const json expected = WithoutTimings(ReadJsonObject(one, "filter"));
 
-  // SIGKILL to the whole mpirun job as soon as the first round (2 of 8 sets) is checkpointed.
+  // On 2 ranks, held once the first round (sets 1-2 of 6) is checkpointed: rank 0 sleeps in the
+  // hold and rank 1 waits for it in the next round, so the run cannot finish before the SIGKILL
+  // to the whole mpirun job, whatever the machine's speed.
   const std::string killed = (tmp_ / "killed.json").string();
   const std::string pid_file = (tmp_ / "mpirun.pid").string();
+  const std::string hold = (tmp_ / "held").string();
   ASSERT_EQ(std::system(("setsid sh -c 'echo $$ > " + pid_file +
-                         "; exec mpirun --allow-run-as-root --oversubscribe -n 2 " + VPRFILTER_CLI +
-                         " " + args + killed + " >/dev/null 2>&1' &")
+                         "; VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT=" + hold +
+                         " exec mpirun --allow-run-as-root --oversubscribe -n 2" +
+                         " -x VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT " + VPRFILTER_CLI + " " +
+                         Calibrate(killed) + " >/dev/null 2>&1' &")
                             .c_str()),
             0);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (!fs::exists(killed + ".checkpoint.json") && !fs::exists(killed) &&
-         std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
-  }
+  // The shell writes its pid before it becomes mpirun; mpirun ending is a failure (ctest's
+  // timeout ends a hang).
   std::string pid;
-  std::ifstream(pid_file) >> pid;
-  ASSERT_FALSE(pid.empty());
+  while (pid.empty()) {
+    std::ifstream(pid_file) >> pid;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const auto alive = [&] { return std::system(("kill -0 -" + pid + " 2>/dev/null").c_str()) == 0; };
+  while (!fs::exists(hold)) {
+    ASSERT_TRUE(alive()) << "the run ended before its first checkpoint";
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   ASSERT_EQ(std::system(("kill -KILL -" + pid).c_str()), 0);
   // Until the whole process group is gone.
-  while (std::system(("kill -0 -" + pid + " 2>/dev/null").c_str()) == 0) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ASSERT_FALSE(fs::exists(killed)) << "the run finished before it could be killed";
-  ASSERT_TRUE(fs::exists(killed + ".checkpoint.json"));
-  // Whole rounds of 2 sets, and not all 8.
-  const size_t checkpointed =
-      ReadJsonObject(killed + ".checkpoint.json", "checkpoint")["sets"].size();
-  EXPECT_EQ(checkpointed % 2, 0u);
-  EXPECT_LT(checkpointed, 8u);
-  const auto resumed = Run(args + killed + " --resume", 3);
+  while (alive()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_FALSE(fs::exists(killed));
+  // The round it was held after, whole.
+  EXPECT_EQ(ReadJsonObject(killed + ".checkpoint.json", "checkpoint")["sets"].size(), 2u);
+  const auto resumed = Run(Calibrate(killed, "--resume"), 3);
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
   EXPECT_EQ(WithoutTimings(ReadJsonObject(killed, "filter")), expected);
 }
@@ -212,6 +189,8 @@ TEST_F(MpiCli, CommandsThatAreNotSpreadRefuseMoreRanks) {
   EXPECT_THAT(r.output, HasSubstr("`vprfilter info` runs in one process only"));
   EXPECT_EQ(Run("info " + model_).exit_code, 0);
 }
+
+
 
 TEST_F(MpiCli, DescribeAndBuildDatabaseOverRanksAreByteIdentical) {
   REQUIRE_MPIRUN();

@@ -7,13 +7,19 @@
 // plots, the .npy, the database and the descriptor cache's entries parse with the library's readers
 // and hold what the uninterrupted run wrote); the only other files allowed are temporaries of the
 // killed writers. `calibrate` is resumed after every kill and must end with the uninterrupted
-// run's filter (timings aside).
+// run's filter (timings aside). A run may end before its random moment comes: it is then checked
+// as complete, so no outcome depends on the machine's speed; and so that the number of runs does
+// not either, the first `calibrate` run and every one after a run that was not killed are held
+// right after their first checkpoint (VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT, tools/vprfilter/
+// test_hold.h) and killed there: at least every other run is a kill.
 // VPRFILTER_SOAK_SEED reproduces a run's sequence of kill moments (the moments themselves depend
-// on the machine's speed); VPRFILTER_SOAK_KILLS scales the number of kills.
+// on the machine's speed); VPRFILTER_SOAK_KILLS scales the number of kills (calibrate) and of
+// runs (describe and build-database).
 //
 // CliInterrupt: SIGINT stops `calibrate` (vote) and `experiment`, and SIGTERM `calibrate` (joint),
 // after a complete checkpoint, with exit status 128 + the signal and the command that continues
 // it; that command finishes with the uninterrupted run's filter. A second SIGINT kills at once.
+// Each run is held after its first checkpoint while it is signalled, so it cannot finish first.
 
 #include <fcntl.h>
 #include <poll.h>
@@ -92,15 +98,28 @@ std::string ReadText(const fs::path& path) {
   return text.str();
 }
 
-// One run of the executable, its stdout and stderr in `log`.
+constexpr const char* kHoldVariable = "VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT";
+
+// One run of the executable, its stdout and stderr in `log`; with `hold`, held after its first
+// checkpoint until `hold` is removed (tools/vprfilter/test_hold.h).
 class Child {
  public:
-  Child(const std::vector<std::string>& args, const fs::path& log) {
+  Child(const std::vector<std::string>& args, const fs::path& log, const fs::path& hold = {}) {
     std::vector<std::string> words{VPRFILTER_CLI};
     words.insert(words.end(), args.begin(), args.end());
     std::vector<char*> argv;
     for (std::string& w : words) argv.push_back(w.data());
     argv.push_back(nullptr);
+    // The environment is built before fork: the child only calls async-signal-safe functions.
+    std::vector<std::string> variables;
+    const std::string prefix = std::string(kHoldVariable) + "=";
+    for (char** e = environ; *e != nullptr; ++e) {
+      if (std::string(*e).rfind(prefix, 0) != 0) variables.emplace_back(*e);
+    }
+    if (!hold.empty()) variables.push_back(prefix + hold.string());
+    std::vector<char*> envp;
+    for (std::string& v : variables) envp.push_back(v.data());
+    envp.push_back(nullptr);
     const std::string log_path = log.string();
     pid_ = ::fork();
     if (pid_ == 0) {
@@ -109,7 +128,7 @@ class Child {
         ::dup2(fd, 1);
         ::dup2(fd, 2);
       }
-      ::execv(argv[0], argv.data());
+      ::execve(argv[0], argv.data(), envp.data());
       ::_exit(127);
     }
     EXPECT_GT(pid_, 0) << "fork failed";
@@ -189,7 +208,9 @@ class FolderWatch {
   int fd_ = -1;
 };
 
-enum class KillMode { kDelay, kDuringWrite, kAfterRename };
+// kHeld: held after the run's first checkpoint (calibrate only) and killed there, always;
+// kNever: run to the end.
+enum class KillMode { kDelay, kDuringWrite, kAfterRename, kHeld, kNever };
 
 struct KillPlan {
   KillMode mode;
@@ -210,18 +231,45 @@ KillPlan DrawPlan(std::mt19937_64& rng, std::chrono::microseconds run_time) {
 }
 
 const char* ToString(KillMode mode) {
-  return mode == KillMode::kDelay         ? "delay"
-         : mode == KillMode::kDuringWrite ? "during-write"
-                                          : "after-rename";
+  switch (mode) {
+    case KillMode::kDelay:
+      return "delay";
+    case KillMode::kDuringWrite:
+      return "during-write";
+    case KillMode::kAfterRename:
+      return "after-rename";
+    case KillMode::kHeld:
+      return "held";
+    case KillMode::kNever:
+      return "never";
+  }
+  return "?";
+}
+
+// Waits until `path` exists; false if the child ended first. (A hang is ended by ctest's
+// timeout.)
+bool WaitForFile(Child& child, const fs::path& path) {
+  while (!fs::exists(path)) {
+    if (!child.running()) return false;
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+  return true;
 }
 
 // Runs the command and kills it by the plan; true if it was killed (false: it ended first).
+// kHeld uses `hold` (outside `watched`) as the hold file.
 bool RunAndKill(const std::vector<std::string>& args, const fs::path& watched, const fs::path& log,
-                const KillPlan& plan) {
+                const KillPlan& plan, const fs::path& hold = {}) {
   FolderWatch watch(watched);
-  Child child(args, log);
+  const bool held = plan.mode == KillMode::kHeld;
+  Child child(args, log, held ? hold : fs::path());
   bool live = true;
-  if (plan.mode == KillMode::kDelay) {
+  if (held) {
+    live = WaitForFile(child, hold);
+  } else if (plan.mode == KillMode::kNever) {
+    child.Wait();
+    live = false;
+  } else if (plan.mode == KillMode::kDelay) {
     live = child.SleepWhileRunning(plan.delay);
   } else {
     // A file created (an atomic writer's temporary) or changed (written, or truncated by a writer
@@ -235,6 +283,7 @@ bool RunAndKill(const std::vector<std::string>& args, const fs::path& watched, c
   }
   if (live) child.Signal(SIGKILL);
   const int status = child.Wait();
+  if (held) fs::remove(hold);
   if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) return true;
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0)
       << "status " << status << " (kill " << ToString(plan.mode) << "):\n"
@@ -337,11 +386,17 @@ class CliKillResumeSoak : public ::testing::Test {
     std::mt19937_64 rng(seed_ + (joint ? 1 : 0));
     int killed = 0, runs = 0, completed = 0, during_write = 0, checkpoints_seen = 0, plots_seen = 0;
     size_t most_done = 0;
+    // A run that was not killed completed the calibration, so the next starts from nothing and
+    // reaches a first checkpoint: held there, it is killed (and leaves a checkpoint to check).
+    bool hold_next = true;
     for (;;) {
       const bool last = killed >= kills;
       KillPlan plan = DrawPlan(rng, time);
-      if (last) plan = {KillMode::kDelay, std::chrono::hours(1), 0};  // to the end
-      const bool was_killed = RunAndKill(args, dir, log, plan);
+      if (hold_next) plan.mode = KillMode::kHeld;
+      if (last) plan = {KillMode::kNever, {}, 0};  // to the end
+      const bool was_killed = RunAndKill(args, dir, log, plan, tmp_ / "held");
+      EXPECT_TRUE(was_killed || plan.mode != KillMode::kHeld) << "a held run finished";
+      hold_next = !was_killed;
       ++runs;
       killed += was_killed;
       const std::vector<std::string> files = OutputsIn(dir, {out, checkpoint});
@@ -401,7 +456,8 @@ class CliKillResumeSoak : public ::testing::Test {
         if (last) break;
         fs::remove(dir / out);  // again from nothing, until the kills are done
       }
-      ASSERT_LT(runs, 4 * kills + 20) << "calibrate does not complete";
+      // At least every other run is a kill (hold_next).
+      ASSERT_LE(runs, 2 * kills + 2) << "calibrate does not complete";
     }
     std::cout << killed << " kills (" << during_write << " left a temporary) in " << runs
               << " runs, " << completed << " completed calibrations, checkpoint present after "
@@ -483,11 +539,11 @@ TEST_F(CliKillResumeSoak, DescribeAndBuildDatabase) {
     }
   };
 
+  // A fixed number of runs, so that no outcome depends on how many of them end before their kill.
   std::mt19937_64 rng(seed_ + 2);
-  const int kills = Kills(20);
+  const int runs_wanted = 2 * Kills(20);
   int killed = 0, runs = 0;
-  for (int i = 0; killed < kills; ++i) {
-    ASSERT_LT(runs, 4 * kills + 20);
+  for (int i = 0; i < runs_wanted; ++i) {
     const bool db = i % 2 == 1;
     // Every fourth pair of runs starts without a cache, so that describing itself is killed.
     if (i % 8 == 0) fs::remove_all(cache);
@@ -523,14 +579,32 @@ TEST_F(CliKillResumeSoak, DescribeAndBuildDatabase) {
 
 using CliInterrupt = CliKillResumeSoak;
 
-// Waits until `path` exists; false if the child ended first or a minute passed.
-bool WaitForFile(Child& child, const fs::path& path) {
-  const auto end = Clock::now() + std::chrono::minutes(1);
-  while (!fs::exists(path)) {
-    if (!child.running() || Clock::now() > end) return false;
+// Whether the process catches `signal`: false once its handler ran (it restores the default
+// action, SA_RESETHAND).
+bool CatchesSignal(pid_t pid, int signal) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("SigCgt:", 0) == 0) {
+      return (std::stoull(line.substr(7), nullptr, 16) & (1ull << (signal - 1))) != 0;
+    }
+  }
+  return false;
+}
+
+// Sends `signal` to the child and waits until its handler ran (or the child ended).
+void SignalAndWaitUntilHandled(Child& child, int signal) {
+  EXPECT_TRUE(CatchesSignal(child.pid(), signal));
+  child.Signal(signal);
+  while (child.running() && CatchesSignal(child.pid(), signal)) {
     std::this_thread::sleep_for(std::chrono::microseconds(200));
   }
-  return true;
+}
+
+// Sends `signal` to a child held at `hold` and lets it go on once the signal was handled: the
+// run then stops at its next stop check, with the checkpoint it was held after.
+void SignalHeld(Child& child, const fs::path& hold, int signal) {
+  SignalAndWaitUntilHandled(child, signal);
+  fs::remove(hold);
 }
 
 // The command the message says continues the run: the line after "continue with".
@@ -548,10 +622,11 @@ TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue)
   const fs::path dir = tmp_ / "interrupted", log = tmp_ / "interrupted.log";
   fs::create_directories(dir);
   const fs::path out = dir / "filter.json", checkpoint = dir / "filter.json.checkpoint.json";
-  Child child(Calibrate(out, {}), log);
-  // After the first set: the handler is installed and a checkpoint exists.
-  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
-  child.Signal(SIGINT);
+  // Held after the first set: the handler is installed and the checkpoint holds set 1.
+  const fs::path hold = tmp_ / "held";
+  Child child(Calibrate(out, {}), log, hold);
+  ASSERT_TRUE(WaitForFile(child, hold)) << ReadText(log);
+  SignalHeld(child, hold, SIGINT);
   const int status = child.Wait();
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
@@ -564,8 +639,8 @@ TEST_F(CliInterrupt, CalibrateStopsAfterACompleteCheckpointAndSaysHowToContinue)
   EXPECT_FALSE(fs::exists(out));
   const json doc = ReadJsonObject(checkpoint.string(), "checkpoint");
   const std::vector<SetResult> sets = SetResultsFromJson(doc.at("sets"), "checkpoint");
-  ASSERT_GE(sets.size(), 1u);
-  ASSERT_LT(sets.size(), expected["sets"].size()) << "it did not stop early";
+  // Stopped before set 2 (10 sets were left).
+  ASSERT_EQ(sets.size(), 1u);
   EXPECT_THAT(message, HasSubstr(std::to_string(sets.size()) + " of " +
                                  std::to_string(expected["sets"].size()) + " sets"));
   for (size_t i = 0; i < sets.size(); ++i) {
@@ -594,9 +669,10 @@ TEST_F(CliInterrupt, JointCalibrateStopsOnSigtermAfterAnIterationsCheckpoint) {
   const fs::path dir = tmp_ / "interrupted", log = tmp_ / "interrupted.log";
   fs::create_directories(dir);
   const fs::path out = dir / "filter.json", checkpoint = dir / "filter.json.checkpoint.json";
-  Child child(Calibrate(out, {"--aggregate", "joint"}), log);
-  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
-  child.Signal(SIGTERM);
+  const fs::path hold = tmp_ / "held";
+  Child child(Calibrate(out, {"--aggregate", "joint"}), log, hold);
+  ASSERT_TRUE(WaitForFile(child, hold)) << ReadText(log);
+  SignalHeld(child, hold, SIGTERM);
   const int status = child.Wait();
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
@@ -604,6 +680,8 @@ TEST_F(CliInterrupt, JointCalibrateStopsOnSigtermAfterAnIterationsCheckpoint) {
   EXPECT_THAT(message, HasSubstr("interrupted (SIGTERM): calibration stopped"));
   EXPECT_THAT(message, HasSubstr("iterations; continue with"));
   const json doc = ReadJsonObject(checkpoint.string(), "checkpoint");
+  // Held after iteration 1's checkpoint, stopped right after it (of 12).
+  ASSERT_EQ(doc["joint"]["curve"].size(), 1u);
   ASSERT_LT(doc["joint"]["curve"].size(), expected["joint"]["curve"].size());
   const testing::CommandResult resumed = testing::RunCommand(ContinueCommand(message));
   ASSERT_EQ(resumed.exit_code, 0) << message << "\n" << resumed.output;
@@ -688,48 +766,27 @@ TEST_F(CalibrationStop, JointStopsAfterAnIterationsCheckpointAndNotAfterTheLast)
   EXPECT_FALSE(fs::exists(o.out + ".checkpoint.json"));
 }
 
-// True once the process no longer catches SIGINT (its handler ran and restored the default).
-bool CatchesSigint(pid_t pid) {
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  for (std::string line; std::getline(status, line);) {
-    if (line.rfind("SigCgt:", 0) == 0) {
-      return (std::stoull(line.substr(7), nullptr, 16) & (1ull << (SIGINT - 1))) != 0;
-    }
-  }
-  return false;
-}
-
-// The first SIGINT restores the default action, so a second one ends the process at once. The
-// second signal is sent only after the first was handled (seen in /proc), and the attempt is
-// repeated when the run stopped cleanly before that could be seen.
+// The first SIGINT restores the default action, so a second one ends the process at once. The run
+// is held after its first checkpoint (and never let go on), the second signal sent once the first
+// was handled (seen in /proc).
 TEST_F(CliInterrupt, ASecondInterruptKillsAtOnce) {
-  bool killed = false;
-  for (int attempt = 0; attempt < 5 && !killed; ++attempt) {
-    const fs::path dir = tmp_ / ("twice" + std::to_string(attempt));
-    const fs::path log = dir.string() + ".log";
-    fs::create_directories(dir);
-    const fs::path checkpoint = dir / "filter.json.checkpoint.json";
-    // One candidate per forward pass: slower iterations, a wider window between the signals.
-    Child child(Calibrate(dir / "filter.json", {"--candidates-per-pass", "1"}), log);
-    ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
-    ASSERT_TRUE(CatchesSigint(child.pid()));
-    child.Signal(SIGINT);
-    while (child.running() && CatchesSigint(child.pid())) {
-      std::this_thread::sleep_for(std::chrono::microseconds(50));
-    }
-    if (!child.running()) continue;  // it stopped before the second signal: again
-    child.Signal(SIGINT);
-    const int status = child.Wait();
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 130) continue;  // the same race
-    ASSERT_TRUE(WIFSIGNALED(status)) << "status " << status << ": " << ReadText(log);
-    EXPECT_EQ(WTERMSIG(status), SIGINT);
-    // Killed: the last checkpoint is still complete.
-    EXPECT_NO_THROW(SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"),
-                                       "checkpoint"));
-    killed = true;
-    std::cout << "killed by the second SIGINT in attempt " << attempt + 1 << "\n";
-  }
-  EXPECT_TRUE(killed) << "every attempt stopped before the second SIGINT";
+  const fs::path dir = tmp_ / "twice", log = tmp_ / "twice.log", hold = tmp_ / "held";
+  fs::create_directories(dir);
+  const fs::path checkpoint = dir / "filter.json.checkpoint.json";
+  Child child(Calibrate(dir / "filter.json", {}), log, hold);
+  ASSERT_TRUE(WaitForFile(child, hold)) << ReadText(log);
+  SignalAndWaitUntilHandled(child, SIGINT);
+  ASSERT_TRUE(child.running()) << ReadText(log);  // held: it cannot have ended
+  child.Signal(SIGINT);
+  const int status = child.Wait();
+  ASSERT_TRUE(WIFSIGNALED(status)) << "status " << status << ": " << ReadText(log);
+  EXPECT_EQ(WTERMSIG(status), SIGINT);
+  // Killed: the checkpoint it was held after is complete.
+  EXPECT_EQ(
+      SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"), "checkpoint")
+          .size(),
+      1u);
+  EXPECT_FALSE(fs::exists(dir / "filter.json"));
 }
 
 // `experiment` stops in a calibration after a complete checkpoint; the same command continues it
@@ -759,17 +816,20 @@ TEST_F(CliInterrupt, ExperimentStopsAndTheSameCommandContinues) {
 
   const fs::path log = tmp_ / "stopped.log";
   const fs::path checkpoint = tmp_ / "stopped" / (filter.string() + ".checkpoint.json");
-  Child child(experiment("stopped"), log);
-  ASSERT_TRUE(WaitForFile(child, checkpoint)) << ReadText(log);
-  child.Signal(SIGINT);
+  const fs::path hold = tmp_ / "held";
+  Child child(experiment("stopped"), log, hold);
+  ASSERT_TRUE(WaitForFile(child, hold)) << ReadText(log);
+  SignalHeld(child, hold, SIGINT);
   const int status = child.Wait();
   const std::string message = ReadText(log);
   ASSERT_TRUE(WIFEXITED(status)) << "status " << status << ": " << message;
   EXPECT_EQ(WEXITSTATUS(status), 130) << message;
   EXPECT_THAT(message, HasSubstr("interrupted (SIGINT): experiment stopped"));
   EXPECT_FALSE(fs::exists(tmp_ / "stopped" / filter));
-  EXPECT_NO_THROW(SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"),
-                                     "checkpoint"));
+  EXPECT_EQ(
+      SetResultsFromJson(ReadJsonObject(checkpoint.string(), "checkpoint").at("sets"), "checkpoint")
+          .size(),
+      1u);
   const std::string marker = "the same command continues it:\n  ";
   ASSERT_NE(message.find(marker), std::string::npos) << message;
   const size_t begin = message.find(marker) + marker.size();

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <optional>
+#include <utility>
 
 #include "commands.h"
 #include "interrupt.h"
@@ -9,6 +10,7 @@
 #include "option_binding.h"
 #include "parallel_cli.h"
 #include "progress_output.h"
+#include "test_hold.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/facade/calibrate.h"
 
@@ -38,6 +40,7 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.aggregate = AggregationModeFromString(f.aggregate);
   o.cut = CutModeFromString(f.cut);
   if (!f.quiet) o.progress = PrintCalibrationProgress;
+  o.progress = WithTestHold(std::move(o.progress));
   o.communicator = communicator();
   const ScopedInterruptHandler interrupt;
   o.should_stop = interrupt.should_stop();

@@ -2,12 +2,14 @@
 #include <fmt/ranges.h>
 
 #include <optional>
+#include <utility>
 
 #include "commands.h"
 #include "interrupt.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
 #include "progress_output.h"
+#include "test_hold.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/experiment/experiment.h"
 
@@ -61,6 +63,7 @@ void RunExperimentCommand(const ExperimentFlags& f) {
                  ToString(r.kind), r.filter_layer, twin, r.maps_removed, value);
     };
   }
+  options.calibration_progress = WithTestHold(std::move(options.calibration_progress));
   const ScopedInterruptHandler interrupt;
   options.should_stop = interrupt.should_stop();
   ExperimentResult result;
