@@ -221,18 +221,31 @@ def test_ctrl_c_stops_after_a_checkpoint_with_keyboard_interrupt(tiny_data, tmp_
 
 
 def test_ctrl_c_from_outside_stops_the_search(tiny_data, tmp_path):
-    # SIGINT sent by another thread while the search runs (as the terminal sends it): Python's
-    # handler runs when the binding next checks for signals, or in the progress callback if the
-    # main thread is in it; either way the run stops after a checkpoint with KeyboardInterrupt.
-    started = threading.Event()
-    sender = threading.Thread(
-        target=lambda: started.wait(60) and os.kill(os.getpid(), signal.SIGINT))
+    # SIGINT sent by another thread while the search runs (as the terminal sends it). The first
+    # progress event waits until it was sent, so the run cannot finish first, however fast it is:
+    # Python's handler runs in that callback, or when the binding next checks for signals (before
+    # set 2 at the latest); either way the run stops after a checkpoint with KeyboardInterrupt.
+    started, sent, cancelled = threading.Event(), threading.Event(), threading.Event()
+
+    def send():
+        started.wait()
+        if not cancelled.is_set():
+            os.kill(os.getpid(), signal.SIGINT)
+        sent.set()
+
+    def progress(event):
+        if not started.is_set():
+            started.set()
+            sent.wait()
+
+    sender = threading.Thread(target=send)
     sender.start()
     try:
         with pytest.raises(KeyboardInterrupt, match="calibration stopped on KeyboardInterrupt"):
             py_calibrate(tiny_data, calib="1:3:4", out=str(tmp_path / "f.json"), batch_size=1,
-                         progress=lambda e: started.set())
+                         progress=progress)
     finally:
+        cancelled.set()  # a run that failed before its first event: no signal
         started.set()
         sender.join()
     assert not (tmp_path / "f.json").exists()

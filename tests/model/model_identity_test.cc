@@ -3,7 +3,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <fstream>
 #include <vector>
 
@@ -57,18 +56,17 @@ TEST(Sha256Test, KnownDigests) {
   EXPECT_THROW(Sha256OfFile((dir / "missing").string()), Error);
 }
 
-TEST(Sha256Test, StreamsLargeFilesQuickly) {
+// A file of several 1 MiB chunks and a partial one: the digest is coreutils' (the chunks join up
+// exactly). How fast it streams is not tested: no test depends on the machine's speed.
+TEST(Sha256Test, StreamsLargeFilesInChunks) {
   testing::TempDir dir;
-  // 5 MB + a partial chunk: the 1 MiB chunks must join up exactly.
   std::string content(5'000'003, '\0');
   for (size_t i = 0; i < content.size(); ++i) content[i] = static_cast<char>(i * 31 + (i >> 11));
   const std::string path = testing::WriteTestFile(dir / "big", content);
-  const auto start = std::chrono::steady_clock::now();
   const std::string digest = Sha256OfFile(path);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  EXPECT_EQ(digest.size(), 64u);
-  EXPECT_LT(seconds, 1.0);
+  const testing::CommandResult sha256sum = testing::RunCommand("sha256sum " + path);
+  ASSERT_EQ(sha256sum.exit_code, 0) << sha256sum.output;
+  EXPECT_EQ(digest, sha256sum.output.substr(0, 64));
   // Differs when one byte at a chunk boundary changes.
   content[1 << 20] ^= 1;
   EXPECT_NE(Sha256OfFile(testing::WriteTestFile(dir / "big2", content)), digest);
