@@ -2,10 +2,14 @@
 // headers that claim more than the file holds. Every hostile case would allocate terabytes (or
 // wrap around) without its check, so a missing check crashes the test rather than passing it.
 
+#include <sys/resource.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <string>
 
@@ -82,6 +86,22 @@ std::string F4Dict(const std::string& shape) {
   return "{'descr': '<f4', 'fortran_order': False, 'shape': " + shape + ", }";
 }
 
+// Limits this process's address space to what it uses now plus `bytes` (RLIMIT_AS), for a child
+// process: allocations beyond that fail with std::bad_alloc.
+void LimitAddressSpaceGrowth(uint64_t bytes) {
+  std::ifstream status("/proc/self/status");
+  uint64_t used_kb = 0;
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmSize:", 0) == 0) used_kb = std::stoull(line.substr(7));
+  }
+  const rlimit limit{used_kb * 1024 + bytes, used_kb * 1024 + bytes};
+  if (used_kb == 0 || ::setrlimit(RLIMIT_AS, &limit) != 0) {
+    std::fprintf(stderr, "cannot limit the address space\n");
+    std::fflush(stderr);
+    std::_Exit(2);
+  }
+}
+
 class NpyLimits : public ::testing::Test {
  protected:
   std::string Write(const std::string& bytes) {
@@ -144,6 +164,38 @@ TEST_F(NpyLimits, HeaderLengthBeyondTheFileIsATruncatedHeader) {
   const std::string path = Write(bytes);
   EXPECT_EQ(ErrorMessageOf([&] { ReadNpyHeader(path); }), path + ": truncated .npy header");
   EXPECT_EQ(ErrorMessageOf([&] { ReadNpy(path); }), path + ": truncated .npy header");
+}
+
+// 0xF0000000 header bytes announced in a 27-byte file: 8 + 4 + 0xF0000000 does not wrap in 32 bits
+// (0xffffffff above does), so only the clamp of the announced size to the file's keeps the reader
+// from allocating 4 GB. Read in a child process (a death test: forked, so the limit stays there)
+// whose address space may grow by 1 GiB only, the allocation would fail with std::bad_alloc
+// instead of giving the message.
+TEST_F(NpyLimits, AnnouncedHeaderLengthIsClampedToTheFileSize) {
+  std::string bytes = "\x93NUMPY\x02";
+  bytes += '\0';
+  bytes += std::string("\x00\x00\x00\xf0", 4);
+  bytes += "{'descr': '<f4'";
+  ASSERT_EQ(bytes.size(), 27u);
+  const std::string path = Write(bytes);
+  for (const bool header_only : {true, false}) {
+    EXPECT_EXIT(
+        {
+          LimitAddressSpaceGrowth(uint64_t{1} << 30);
+          const std::string message = ErrorMessageOf([&] {
+            if (header_only) {
+              ReadNpyHeader(path);
+            } else {
+              ReadNpy(path);
+            }
+          });
+          std::fprintf(stderr, "message: %s\n", message.c_str());
+          std::fflush(stderr);
+          std::_Exit(message == path + ": truncated .npy header" ? 0 : 1);
+        },
+        ::testing::ExitedWithCode(0), "truncated \\.npy header")
+        << (header_only ? "ReadNpyHeader" : "ReadNpy");
+  }
 }
 
 }  // namespace

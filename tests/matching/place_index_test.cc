@@ -6,11 +6,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
 #include "test_support.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/evaluation/place_matching.h"
+#include "vprfilter/matching/cosine_distance.h"
 #include "vprfilter/matching/top_matches.h"
 
 namespace vprfilter {
@@ -131,6 +134,55 @@ TEST(PlaceIndexTest, ApproximateIndexesReachTheirRecallOnAClusteredSet) {
     std::printf("%s pca %lld: recall@1 %.3f, %lld index bytes\n", c.factory.c_str(),
                 static_cast<long long>(c.pca_dim), recall,
                 static_cast<long long>(index.MemoryBytes()));
+  }
+}
+
+// References along a smooth closed curve: each frame's nearest neighbours are the frames next to
+// it, so the quality's "nearest reference outside the window of the best" is a frame just beyond
+// the window, found only if the search keeps more than the 2 * window + 1 candidates inside it
+// even when top_n asks for fewer. Compared with the full-matrix matching (CosineDistances and
+// MatchPlaces), code separate from the CandidateQuality that the blocked and indexed searches
+// share (comparing those two with each other would not see a fault there).
+TEST(PlaceIndexTest, QualityWithFewerTopMatchesThanTheWindowEqualsFullMatrixMatching) {
+  const int64_t n = 200, d = 16;
+  Tensor references({n, d});
+  for (int64_t i = 0; i < n; ++i) {
+    const double t = 2 * M_PI * static_cast<double>(i) / n;
+    for (int64_t k = 1; k <= d / 2; ++k) {
+      references.data()[i * d + 2 * k - 2] = static_cast<float>(std::cos(k * t) / k);
+      references.data()[i * d + 2 * k - 1] = static_cast<float>(std::sin(k * t) / k);
+    }
+  }
+  const int64_t picked[] = {3, 57, 100, 198};
+  Tensor queries({4, d});
+  for (int64_t q = 0; q < 4; ++q) {
+    std::copy_n(references.data() + picked[q] * d, d, queries.data() + q * d);
+  }
+  const ReferenceNorms norms = ComputeReferenceNorms(references);
+  PlaceIndexOptions build;
+  build.factory = "IVF1,Flat";  // one list: the candidates are the exact nearest ones
+  build.train_size = n;
+  const PlaceIndex index = PlaceIndex::Build(references, build);
+  IndexSearchOptions search;
+  search.nprobe = 1;
+  const Tensor distances = CosineDistances(queries, references);
+  for (const int64_t window : {1, 2, 5}) {
+    for (const int64_t top_n : {int64_t{1}, int64_t{2}, 2 * window + 1}) {
+      const std::vector<QueryMatch> exact = MatchPlaces(distances, window, top_n);
+      TopMatchOptions options;
+      options.top_n = top_n;
+      options.window = window;
+      const TopMatchResult found =
+          IndexedTopMatches(index, queries, references, norms, options, search);
+      ASSERT_EQ(found.matches.size(), exact.size());
+      for (size_t q = 0; q < exact.size(); ++q) {
+        const std::string where = "query " + std::to_string(q) + ", window " +
+                                  std::to_string(window) + ", top_n " + std::to_string(top_n);
+        EXPECT_EQ(found.matches[q].best, picked[q]) << where;
+        ASSERT_GT(exact[q].quality, 0.01) << where;  // a nonzero quality to compare
+        EXPECT_NEAR(found.matches[q].quality, exact[q].quality, 1e-3 * exact[q].quality) << where;
+      }
+    }
   }
 }
 
