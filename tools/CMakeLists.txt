@@ -11,6 +11,8 @@ target_link_libraries(vprfilter_cli PRIVATE vprfilter CLI11::CLI11)
 target_compile_options(vprfilter_cli PRIVATE ${VPRFILTER_WARNINGS})
 # Library fields named in messages -> flags; progress lines (the library only reports).
 target_sources(vprfilter_cli PRIVATE vprfilter/option_binding.cc vprfilter/progress_output.cc)
+# Malformed command lines: one "error:" line naming the flag, exit status 2.
+target_sources(vprfilter_cli PRIVATE vprfilter/usage_error.cc)
 # SIGINT as a clean stop of calibrate and experiment.
 target_sources(vprfilter_cli PRIVATE vprfilter/interrupt.cc)
 # VPRFILTER_TEST_HOLD_AFTER_CHECKPOINT: runs held at a checkpoint, for tests that signal or kill.

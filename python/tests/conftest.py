@@ -53,12 +53,13 @@ def run_cli(cli, *args, check=True):
 
 
 def cli_error(cli, *args):
-    """The message of a failing CLI run (its stderr line without the 'error: ' prefix)."""
+    """The message of a failing CLI run: its last stderr line starting with 'error: ', without
+    the prefix (a malformed command line is followed by a "run 'vprfilter CMD --help'" line)."""
     result = run_cli(cli, *args, check=False)
     assert result.returncode != 0, result.stdout
-    line = result.stderr.strip().splitlines()[-1]
-    assert line.startswith("error: "), result.stderr
-    return line[len("error: "):]
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert errors, result.stderr
+    return errors[-1][len("error: "):]
 
 
 @pytest.fixture(scope="session")

@@ -190,7 +190,14 @@ TEST_F(MpiCli, CommandsThatAreNotSpreadRefuseMoreRanks) {
   EXPECT_EQ(Run("info " + model_).exit_code, 0);
 }
 
-
+TEST_F(MpiCli, AMalformedCommandLineIsReportedOnce) {
+  REQUIRE_MPIRUN();
+  const auto r = Run("describe --modle x", 2);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(Count(r.output, "error: unknown option --modle (did you mean --model?)\n"), 1)
+      << r.output;
+  EXPECT_EQ(Count(r.output, "run 'vprfilter describe --help'"), 1) << r.output;
+}
 
 TEST_F(MpiCli, DescribeAndBuildDatabaseOverRanksAreByteIdentical) {
   REQUIRE_MPIRUN();

@@ -1,6 +1,10 @@
 vprfilter_add_test(tools/cli_test)
 target_compile_definitions(cli_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
 add_dependencies(cli_test vprfilter_cli)
+# Malformed command lines: one "error:" line naming the flag, exit status 2.
+vprfilter_add_test(tools/usage_error_test)
+target_compile_definitions(usage_error_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>")
+add_dependencies(usage_error_test vprfilter_cli)
 vprfilter_add_test(tools/match_evaluate_test)
 target_compile_definitions(match_evaluate_test PRIVATE VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>"
                                                    VPRFILTER_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")

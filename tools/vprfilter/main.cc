@@ -19,6 +19,7 @@
 #include "interrupt.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
+#include "usage_error.h"
 #ifdef VPRFILTER_WITH_MPI
 #include "mpi_communicator.h"
 #endif
@@ -172,11 +173,16 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
     // A rank that fails after its last collective call is still heard by the others here.
     if (vprfilter::cli::communicator() != nullptr) vprfilter::cli::communicator()->Barrier();
-  } catch (const CLI::ParseError& e) {
-    // Every rank parses the same arguments: only the root prints.
+  } catch (const CLI::Success& e) {
+    // --help, --help-all, --version. Every rank parses the same arguments: only the root prints.
     if (vprfilter::cli::IsRootRank()) return app.exit(e);
     std::ostringstream quiet;
     return app.exit(e, quiet, quiet);
+  } catch (const CLI::ParseError& e) {
+    if (vprfilter::cli::IsRootRank()) {
+      std::fputs(vprfilter::cli::UsageErrorMessage(app, e).c_str(), stderr);
+    }
+    return vprfilter::cli::kUsageExitStatus;
   } catch (const vprfilter::cli::Interrupted& e) {
     // Not an error: the run stopped cleanly when asked (one process only).
     std::fprintf(stderr, "%s\n", e.what());
