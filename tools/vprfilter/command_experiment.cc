@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "commands.h"
@@ -10,6 +11,7 @@
 #include "option_binding.h"
 #include "parallel_cli.h"
 #include "progress_output.h"
+#include "test_hold.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/experiment/experiment.h"
 
@@ -81,6 +83,7 @@ void RunExperimentCommand(const ExperimentFlags& f) {
                  ToString(r.kind), r.filter_layer, twin, r.maps_removed, value);
     };
   }
+  options.calibration_progress = WithTestHold(std::move(options.calibration_progress));
   const ScopedInterruptHandler interrupt;
   options.should_stop = interrupt.should_stop();
   ExperimentResult result;
