@@ -49,3 +49,14 @@ def test_usage_block_lists_every_flag(cli, command):
                            flags=re.M)) - {"--help"}
     assert shown - listed == set(), "docs/cli.md's usage of {} lacks {}".format(
         command, sorted(shown - listed))
+
+
+def test_help_cites_docs_one_way(cli):
+    """Every page a --help names is cited as docs/NAME.md (sections as §N), and exists."""
+    texts = [run_cli(cli, "--help").stdout] + [run_cli(cli, c, "--help").stdout for c in COMMANDS]
+    cited = [m for t in texts for m in re.findall(r"[\w./-]*\.md\b", t)]
+    assert cited, "no --help cites the docs"
+    for page in cited:
+        assert re.fullmatch(r"docs/[a-z_]+\.md", page), "cited as {!r}, not docs/NAME.md".format(page)
+        assert (ROOT / page).is_file(), page
+    assert not any(re.search(r"\bsee docs/", t) for t in texts)

@@ -78,7 +78,7 @@ void RunCalibrate(const CalibrateFlags& f) {
 void RegisterCalibrate(CLI::App& app) {
   auto* c = app.add_subcommand("calibrate",
                                "Learn which feature maps of an early layer to remove (greedy "
-                               "triplet-loss search, method.md §4-5)");
+                               "triplet-loss search, docs/method.md §4-5)");
   auto f = std::make_shared<CalibrateFlags>();
   AddModelFlags(*c, f->model);
   AddBoundOption(*c, "--filter-layer", f->options.search.filter_layer,
@@ -176,7 +176,7 @@ void RegisterCalibrate(CLI::App& app) {
                  "SearchOptions::candidates_per_pass",
                  "Candidates stacked in one forward pass (memory vs speed)");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");
-  c->add_option("--out", f->options.out, "Output filter JSON (see docs/filter_format.md)")
+  c->add_option("--out", f->options.out, "Output filter JSON (docs/filter_format.md)")
       ->required();
   c->add_flag("--resume", f->options.resume,
               "Continue an interrupted run from the checkpoint beside --out");

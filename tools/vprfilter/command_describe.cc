@@ -135,7 +135,7 @@ void RunDescribe(const DescribeFlags& f) {
 
 void RegisterDescribe(CLI::App& app) {
   auto* command = app.add_subcommand(
-      "describe", "Describe the images of a folder at one layer (method.md §2) into a .npy");
+      "describe", "Describe the images of a folder at one layer (docs/method.md §2) into a .npy");
   auto f = std::make_shared<DescribeFlags>();
   // Neither --model nor --layer for --descriptor seqslam-pixels; the library names what is missing.
   AddDescriberFlags(*command, f->describer, false, false);

@@ -149,7 +149,7 @@ void RunEvaluate(const EvaluateFlags& f) {
 void RegisterEvaluate(CLI::App& app) {
   auto* command = app.add_subcommand("evaluate",
                                      "Paper PR (quality), Recall@1/5/10/20 and standard PR "
-                                     "(method.md §7) from a distance matrix or "
+                                     "(docs/method.md §7) from a distance matrix or "
                                      "two descriptor files");
   auto f = std::make_shared<EvaluateFlags>();
   command->add_option("--distances", f->distances,

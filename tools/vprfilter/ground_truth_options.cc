@@ -92,7 +92,7 @@ nlohmann::json GroundTruthFlags::ProtocolJson(const std::vector<int64_t>& query_
 }
 
 void AddGroundTruthFlags(CLI::App& command, GroundTruthFlags& f) {
-  const std::string group = "Ground truth (method.md §8; one source)";
+  const std::string group = "Ground truth (docs/method.md §8; one source)";
   f.tolerance_option =
       command
           .add_option("--gt-tolerance", f.tolerance,

@@ -37,7 +37,7 @@ std::vector<float> ParseFloats(const std::string& text, const std::string& flag,
 
 void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
   auto* model = command.add_option("--model", flags.model,
-                                   "Model card (.json, see models/), ONNX model (.onnx) or Caffe "
+                                   "Model card (.json, e.g. models/*.json; docs/model_card.md), ONNX model (.onnx) or Caffe "
                                    "deploy.prototxt");
   if (model_required) {
     model->required();
@@ -91,7 +91,7 @@ void AddPixelFlags(CLI::App& command, PixelFlags& flags) {
   command
       .add_option("--descriptor", flags.descriptor,
                   "cnn: the --layer descriptor of --model (cosine distance); seqslam-pixels: "
-                  "SeqSLAM's patch-normalised pixels (SAD; no model, see docs/seqslam_pixels.md)")
+                  "SeqSLAM's patch-normalised pixels (SAD; no model; docs/seqslam_pixels.md)")
       ->check(
           CLI::IsMember({ToString(DescriptorKind::kCnn), ToString(DescriptorKind::kSeqSlamPixels)}))
       ->capture_default_str();
