@@ -13,6 +13,7 @@
 #include "vprfilter/calibration/calibration_run.h"
 #include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/index_range.h"
 #include "vprfilter/evaluation/evaluation_outputs.h"
 #include "vprfilter/evaluation/ground_truth.h"
 #include "vprfilter/evaluation/ground_truth_source.h"

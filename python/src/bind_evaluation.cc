@@ -8,8 +8,8 @@
 #include "evaluation_summary.h"
 #include "ground_truth_binding.h"
 #include "numpy_convert.h"
-#include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/index_range.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/place_matching.h"
@@ -121,18 +121,8 @@ py::object Evaluate(const py::object& distances, const py::object& ground_truth,
     if (*window_arg < 0) throw py::value_error("window: must be >= 0");
     window = *window_arg;
   }
-  std::vector<int64_t> indices;
-  if (queries) {
-    indices = Expand(ParseIndexRange(*queries, "queries"));
-    if (indices.back() >= num_queries) {
-      throw Error("queries " + *queries + ": index " + std::to_string(indices.back()) +
-                  " is outside the " + std::to_string(num_queries) + " queries (0.." +
-                  std::to_string(num_queries - 1) + ")");
-    }
-  } else {
-    indices.resize(static_cast<size_t>(num_queries));
-    for (int64_t i = 0; i < num_queries; ++i) indices[i] = i;
-  }
+  const std::vector<int64_t> indices =
+      SelectQueryIndices(queries.value_or(""), num_queries, "queries");
   gt.truth.CheckShape(num_references, num_queries, gt.what);
   const float* data = all.data();
 

@@ -1,31 +1,18 @@
 #include "vprfilter/calibration/calibration_set.h"
 
-#include <charconv>
 #include <fstream>
 #include <limits>
 #include <set>
 #include <utility>
 
+#include "core/text_fields.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
 namespace {
 
-std::string Trim(const std::string& text) {
-  const char* space = " \t\r\n";
-  const size_t first = text.find_first_not_of(space);
-  if (first == std::string::npos) return "";
-  return text.substr(first, text.find_last_not_of(space) - first + 1);
-}
-
-// A whole-string decimal integer (no sign, spaces or trailing junk): std::stoll accepts "3x".
-std::optional<int64_t> ParseInt(const std::string& text) {
-  int64_t value = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end || text.empty()) return std::nullopt;
-  return value;
-}
+using internal::ParseInt;
+using internal::Trim;
 
 std::vector<std::string> SplitCommas(const std::string& line) {
   std::vector<std::string> fields;
@@ -134,50 +121,6 @@ void CheckOptions(const CalibrationSetOptions& options, int64_t num_queries,
 }
 
 }  // namespace
-
-IndexRange ParseIndexRange(const std::string& text, const std::string& flag) {
-  const std::string usage = flag + " \"" + text +
-                            "\": expected START:STEP:END, START:END or one index (non-negative "
-                            "integers, END included, e.g. 1470:5:1715)";
-  const std::vector<std::string> parts = [&] {
-    std::vector<std::string> fields;
-    size_t begin = 0;
-    for (;;) {
-      const size_t colon = text.find(':', begin);
-      fields.push_back(Trim(text.substr(begin, colon - begin)));
-      if (colon == std::string::npos) return fields;
-      begin = colon + 1;
-    }
-  }();
-  if (parts.size() > 3) throw Error(usage);
-  std::vector<int64_t> values;
-  for (const std::string& part : parts) {
-    const auto value = ParseInt(part);
-    if (!value) throw Error(usage);
-    values.push_back(*value);
-  }
-  IndexRange range;
-  range.start = values.front();
-  range.end = values.back();
-  range.step = values.size() == 3 ? values[1] : 1;
-  if (range.start < 0) throw Error(usage);
-  if (range.step < 1) throw Error(flag + " \"" + text + "\": the step must be positive");
-  if (range.end < range.start) {
-    throw Error(flag + " \"" + text + "\": END is smaller than START (the range is empty)");
-  }
-  return range;
-}
-
-std::vector<int64_t> Expand(const IndexRange& range) {
-  if (range.step < 1) throw Error("index range with a non-positive step");
-  std::vector<int64_t> values;
-  // Step by subtraction so a range ending near INT64_MAX cannot overflow.
-  for (int64_t v = range.start; v <= range.end; v += range.step) {
-    values.push_back(v);
-    if (range.end - v < range.step) break;
-  }
-  return values;
-}
 
 uint64_t UniformIndex(std::mt19937_64& rng, uint64_t n) {
   if (n == 0) throw Error("internal: UniformIndex over an empty range");

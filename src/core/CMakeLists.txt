@@ -1,4 +1,4 @@
-target_sources(vprfilter PRIVATE atomic_file.cc json_file.cc npy.cc paths.cc tensor.cc)
+target_sources(vprfilter PRIVATE atomic_file.cc index_range.cc json_file.cc npy.cc paths.cc tensor.cc)
 # Read-only file mappings (descriptor store shards, place database files).
 target_sources(vprfilter PRIVATE mapped_file.cc)
 # Internal drawing helpers of the PNG plots (calibration plots, evaluation reports).

@@ -37,21 +37,6 @@ EvaluatedMatches EvaluateMatches(TopMatchResult matches, const GroundTruth* trut
 
 }  // namespace
 
-std::vector<int64_t> SelectQueryIndices(const std::string& range, int64_t num_queries,
-                                        const std::string& what) {
-  if (range.empty()) {
-    std::vector<int64_t> all(num_queries);
-    for (int64_t i = 0; i < num_queries; ++i) all[i] = i;
-    return all;
-  }
-  std::vector<int64_t> indices = Expand(ParseIndexRange(range, what));
-  if (indices.back() >= num_queries) {
-    throw Error(fmt::format("{} {}: index {} is outside the {} queries (0..{})", what, range,
-                            indices.back(), num_queries, num_queries - 1));
-  }
-  return indices;
-}
-
 void MatchPipelineOptions::Check() const {
   if (reference_dir.empty()) throw Error("MatchPipelineOptions::reference_dir is required");
   if (query_dir.empty()) throw Error("MatchPipelineOptions::query_dir is required");

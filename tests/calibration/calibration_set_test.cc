@@ -34,27 +34,6 @@ CalibrationSetOptions Nordland() {
   return options;
 }
 
-TEST(IndexRangeTest, ParsesMatlabStyleRangesWithEndIncluded) {
-  const IndexRange r = ParseIndexRange("1470:5:1715", "--calib");
-  EXPECT_EQ(r.start, 1470);
-  EXPECT_EQ(r.step, 5);
-  EXPECT_EQ(r.end, 1715);
-  const auto values = Expand(r);
-  ASSERT_EQ(values.size(), 50u);
-  EXPECT_EQ(values.front(), 1470);
-  EXPECT_EQ(values.back(), 1715);
-  EXPECT_THAT(Expand(ParseIndexRange("0:3:7", "--calib")), ElementsAre(0, 3, 6));
-  EXPECT_THAT(Expand(ParseIndexRange("4:6", "--calib")), ElementsAre(4, 5, 6));
-  EXPECT_THAT(Expand(ParseIndexRange(" 9 ", "--calib")), ElementsAre(9));
-}
-
-TEST(IndexRangeTest, RejectsMalformedRangesNamingTheFlag) {
-  for (const char* text : {"", "a:b", "1:2:3:4", "-1:5", "1:0:5", "5:1", "1.5:3", "3x", "1::4"}) {
-    EXPECT_THAT(ErrorOf([&] { ParseIndexRange(text, "--neg-range"); }), HasSubstr("--neg-range"))
-        << text;
-  }
-}
-
 TEST(UniformIndexTest, PowerOfTwoNeedsNoRejection) {
   std::mt19937_64 a(7), b(7);
   for (int i = 0; i < 100; ++i) EXPECT_EQ(UniformIndex(a, 8), b() % 8);

@@ -4,8 +4,8 @@
 
 #include <tuple>
 
-#include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/index_range.h"
 #include "vprfilter/facade/match_pipeline.h"
 
 namespace vprfilter::cli {

@@ -12,23 +12,9 @@
 #include <vector>
 
 #include "vprfilter/calibration/calibration_types.h"
+#include "vprfilter/core/index_range.h"
 
 namespace vprfilter {
-
-// A MATLAB-style index range START:STEP:END with END included when it is reached:
-// 1470:5:1715 is 1470, 1475, ..., 1715 (50 values); 0:3:7 is 0, 3, 6.
-struct IndexRange {
-  int64_t start = 0;
-  int64_t step = 1;
-  int64_t end = 0;
-};
-
-// Parses "S:T:E", "S:E" (step 1) or "S" (one index). Indices are non-negative, the step positive
-// and S <= E. Errors name `flag` (e.g. "--calib") and the text.
-IndexRange ParseIndexRange(const std::string& text, const std::string& flag);
-
-// The values of the range in increasing order.
-std::vector<int64_t> Expand(const IndexRange& range);
 
 // How the sets are built. Defaults are the paper's (Nordland protocol).
 struct CalibrationSetOptions {

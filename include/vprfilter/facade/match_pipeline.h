@@ -82,11 +82,6 @@ struct MatchPipelineResult {
 
 MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& options);
 
-// The query indices a subset "S:T:E" selects (ParseIndexRange; empty: all of 0..num_queries-1).
-// Error naming `what` (the field or flag) when an index is >= num_queries.
-std::vector<int64_t> SelectQueryIndices(const std::string& range, int64_t num_queries,
-                                        const std::string& what);
-
 // The matching and evaluation step shared by the pipeline and the experiment grid: matches the
 // queries against the database (keeping the full matrix when `keep_distances`) and, with a
 // ground truth over exactly these queries, evaluates. Warns (through `warning`) about zero-norm
