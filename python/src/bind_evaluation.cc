@@ -8,8 +8,8 @@
 #include "evaluation_summary.h"
 #include "ground_truth_binding.h"
 #include "numpy_convert.h"
-#include "vprfilter/calibration/calibration_set.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/index_range.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
 #include "vprfilter/evaluation/metrics.h"
 #include "vprfilter/evaluation/paired_comparison.h"
@@ -126,17 +126,7 @@ QuerySelection SelectQueries(int64_t num_queries, const PyGroundTruth& gt,
     if (*window_arg < 0) throw py::value_error("window: must be >= 0");
     s.window = *window_arg;
   }
-  if (queries) {
-    s.indices = Expand(ParseIndexRange(*queries, "queries"));
-    if (s.indices.back() >= num_queries) {
-      throw Error("queries " + *queries + ": index " + std::to_string(s.indices.back()) +
-                  " is outside the " + std::to_string(num_queries) + " queries (0.." +
-                  std::to_string(num_queries - 1) + ")");
-    }
-  } else {
-    s.indices.resize(static_cast<size_t>(num_queries));
-    for (int64_t i = 0; i < num_queries; ++i) s.indices[i] = i;
-  }
+  s.indices = SelectQueryIndices(queries.value_or(""), num_queries, "queries");
   return s;
 }
 
