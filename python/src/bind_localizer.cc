@@ -81,7 +81,9 @@ void BindLocalizer(py::module_& m) {
           "Opens a saved PlaceDatabase with the Describer it records (as `vprfilter localize "
           "--database`). model= / weights=: where its model files are now, if they moved (the "
           "same network: checked). Options and keywords as Localizer(...).")
-      .def_property_readonly("options", &Localizer::options, "The LocalizerOptions in use")
+      .def_property_readonly(
+          "options", [](const Localizer& l) { return LocalizerOptions(l.options()); },
+          "A copy of the LocalizerOptions in use (changing it changes nothing)")
       .def("reset_sequence", &Localizer::ResetSequence,
            "Sequence mode: forget the frames so far (the next one starts a new stream).")
       .def(

@@ -224,6 +224,8 @@ def test_localizer(tiny_data, describer):
     db = vprfilter.PlaceDatabase(R, names=names, describer=describer)
     loc = vprfilter.Localizer(describer, db, k=3)
     assert loc.options.k == 3 and loc.options.window == vprfilter.LocalizerOptions().window
+    loc.options.k = 9  # a copy: the localizer keeps its options
+    assert loc.options.k == 3
     path = image_paths(tiny_data)[4]
     result = loc.localize(path)
     assert result["best"] == 4 and result["best_name"] == "ref4"
