@@ -35,15 +35,9 @@ ModelSource MakeModelSource(const std::string& model, const py::object& weights,
   if (!size.is_none()) {
     int width = 0, height = 0;
     if (py::isinstance<py::str>(size)) {
-      const std::string text = size.cast<std::string>();
-      const size_t x = text.find('x');
-      try {
-        if (x == std::string::npos) throw std::invalid_argument(text);
-        width = std::stoi(text.substr(0, x));
-        height = std::stoi(text.substr(x + 1));
-      } catch (const std::exception&) {
-        throw py::value_error("size: expected 'WxH' or (width, height), got '" + text + "'");
-      }
+      const ImageSize wh = ParseImageSize(size.cast<std::string>(), "size");
+      width = wh.width;
+      height = wh.height;
     } else {
       std::vector<int> wh;
       try {

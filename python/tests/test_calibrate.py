@@ -142,7 +142,7 @@ def test_errors(cli, tiny_data, tmp_path):
                             hard_offset=3, negatives=2)
     with pytest.raises(ValueError, match="channel_order"):
         py_calibrate(tiny_data, channel_order="gbr")
-    with pytest.raises(ValueError, match="size"):
+    with pytest.raises(vprfilter.Error, match='size "24by24": expected WxH'):
         py_calibrate(tiny_data, size="24by24")
     with pytest.raises(ValueError, match="mean: expected 3 numbers"):
         py_calibrate(tiny_data, mean=(1, 2))

@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/text_fields.h"
 #include "fast_decode.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/core/npy.h"
@@ -118,6 +119,20 @@ Crop ParseCrop(const std::string& text) {
   std::string rest;
   if (std::getline(in, rest) || text.empty() || text.back() == ',') throw fail();
   return Crop{values[0], values[1], values[2], values[3]};
+}
+
+ImageSize ParseImageSize(const std::string& text, const std::string& what) {
+  const size_t x = text.find('x');
+  const auto side = [&](const std::string& digits) {
+    // At most 9 digits, so the value fits an int.
+    const auto value = digits.size() <= 9 ? internal::ParseInt(digits) : std::nullopt;
+    if (!value || *value < 1) {
+      throw Error(what + " \"" + text + "\": expected WxH, two positive integers (e.g. 227x227)");
+    }
+    return static_cast<int>(*value);
+  };
+  if (x == std::string::npos) side("");
+  return ImageSize{side(text.substr(0, x)), side(text.substr(x + 1))};
 }
 
 std::string PreprocessOptions::Describe() const {

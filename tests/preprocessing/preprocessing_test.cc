@@ -249,6 +249,22 @@ TEST(ParseCrop, RejectsBadText) {
   }
 }
 
+TEST(ParseImageSize, ReadsWidthThenHeight) {
+  const ImageSize size = ParseImageSize("227x113", "--size");
+  EXPECT_EQ(size.width, 227);
+  EXPECT_EQ(size.height, 113);
+  EXPECT_EQ(ParseImageSize("1x1", "size").width, 1);
+}
+
+TEST(ParseImageSize, RejectsBadTextNamingTheFieldAndTheForm) {
+  for (const char* bad : {"", "227", "x227", "227x", "0x5", "5x0", "-4x4", "4x4x3", "4 x4", "4X4",
+                          "1.5x2", "9999999999x1"}) {
+    const std::string message = ErrorOf([&] { ParseImageSize(bad, "ModelSource::size"); });
+    EXPECT_THAT(message, HasSubstr("ModelSource::size \"" + std::string(bad) + "\"")) << bad;
+    EXPECT_THAT(message, HasSubstr("expected WxH")) << bad;
+  }
+}
+
 TEST(ParseResizeMethod, NamesAndErrors) {
   EXPECT_EQ(ParseResizeMethod("lanczos"), ResizeMethod::kLanczos);
   EXPECT_EQ(ParseResizeMethod("linear"), ResizeMethod::kLinear);

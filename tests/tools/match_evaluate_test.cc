@@ -323,7 +323,7 @@ TEST_F(MatchEvaluateTest, SeqSlamPixelsBadFlags) {
            {"match --descriptor seqslam-pixels --patch-size 1" + folders,
             "--patch-size must be >= 2, got 1"},
            {"match --descriptor seqslam-pixels --pixel-size 64" + folders,
-            "--pixel-size 64: expected WxH"},
+            "--pixel-size \"64\": expected WxH"},
            {"match --descriptor sift" + folders, "--descriptor"},
            {"evaluate --distances " + (tmp_ / "d.npy").string() +
                 " --distance sad --gt-tolerance 0 --out " + out_.string(),

@@ -111,16 +111,9 @@ DescriptorKind PixelFlags::Kind() const { return DescriptorKindFromString(descri
 PixelDescriptorOptions PixelFlags::ToOptions() const {
   PixelDescriptorOptions o = options;
   if (!size.empty()) {
-    const size_t x = size.find('x');
-    try {
-      if (x == std::string::npos) throw std::invalid_argument(size);
-      size_t used_w = 0, used_h = 0;
-      o.width = std::stoi(size.substr(0, x), &used_w);
-      o.height = std::stoi(size.substr(x + 1), &used_h);
-      if (used_w != x || used_h != size.size() - x - 1) throw std::invalid_argument(size);
-    } catch (const std::exception&) {
-      throw Error("--pixel-size " + size + ": expected WxH, e.g. 64x32");
-    }
+    const ImageSize wh = ParseImageSize(size, "--pixel-size");
+    o.width = wh.width;
+    o.height = wh.height;
   }
   const bool patch_given = patch_size_option != nullptr && patch_size_option->count() > 0;
   if (Kind() == DescriptorKind::kCnn && (!size.empty() || patch_given)) {
@@ -146,15 +139,9 @@ ModelSource ModelFlags::ToSource() const {
   source.model = model;
   source.weights = weights;
   if (!size.empty()) {
-    const size_t x = size.find('x');
-    try {
-      if (x == std::string::npos) throw std::invalid_argument(size);
-      source.width = std::stoi(size.substr(0, x));
-      source.height = std::stoi(size.substr(x + 1));
-    } catch (const std::exception&) {
-      throw Error("--size " + size + ": expected WxH, e.g. 227x227");
-    }
-    if (*source.width < 1 || *source.height < 1) throw Error("--size must be positive");
+    const ImageSize wh = ParseImageSize(size, "--size");
+    source.width = wh.width;
+    source.height = wh.height;
   }
   if (bgr && rgb) throw Error("--bgr and --rgb exclude each other");
   if (bgr) source.channel_order = ChannelOrder::kBGR;

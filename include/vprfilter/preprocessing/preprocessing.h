@@ -25,6 +25,14 @@ struct Crop {
 };
 Crop ParseCrop(const std::string& text);  // "T,B,L,R"
 
+// An image size written "WxH" (the network input size, seqslam-pixels' downsampled size).
+struct ImageSize {
+  int width = 0, height = 0;
+};
+// Two positive integers joined by 'x' ("227x227"); Error naming `what` (the field, flag or
+// argument) and the expected form otherwise.
+ImageSize ParseImageSize(const std::string& text, const std::string& what);
+
 // How an image becomes network input:
 //   crop -> resize to width x height -> channel order -> value = (pixel - mean) * scale / std
 // with pixels in 0..255 (OpenCV blobFromImage's convention). mean and std are per channel in the
