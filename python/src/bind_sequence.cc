@@ -12,38 +12,14 @@
 #include "numpy_convert.h"
 #include "sequence_binding.h"
 #include "vprfilter/sequence/seqslam.h"
+#include "vprfilter/sequence/sequence_json.h"
 
 namespace vprfilter::python {
 
 SequenceOptions SequenceOptionsFromPython(const py::dict& options, SequencePlacement placement) {
-  SequenceOptions o;
-  o.placement = placement;
-  for (const auto& [key, value] : options) {
-    const std::string name = py::str(key);
-    if (name == "ds") {
-      o.ds = value.cast<int64_t>();
-    } else if (name == "vmin") {
-      o.vmin = value.cast<double>();
-    } else if (name == "vmax") {
-      o.vmax = value.cast<double>();
-    } else if (name == "contrast_enhancement") {
-      o.contrast_enhancement = value.cast<bool>();
-    } else if (name == "contrast_window") {
-      o.contrast_window = value.cast<int64_t>();
-    } else if (name == "uniqueness_window") {
-      o.uniqueness_window = value.cast<int64_t>();
-    } else if (name == "placement") {
-      o.placement = SequencePlacementFromString(value.cast<std::string>());
-    } else if (name == "num_threads") {
-      o.num_threads = value.cast<int>();
-    } else {
-      throw py::type_error("unknown sequence option '" + name +
-                           "' (ds, vmin, vmax, contrast_enhancement, contrast_window, "
-                           "uniqueness_window, placement, num_threads)");
-    }
-  }
-  o.Check();
-  return o;
+  SequenceOptions base;
+  base.placement = placement;
+  return SequenceOptionsFromJson(PythonToJson(options, "sequence"), "sequence", base);
 }
 
 py::dict SequenceMatchToDict(const SequenceMatch& s) {

@@ -64,7 +64,9 @@ py::object JsonToPython(const nlohmann::json& value) {
 nlohmann::json PythonToJson(const py::handle& value, const std::string& argument) {
   std::string text;
   try {
-    text = py::str(py::module_::import("json").attr("dumps")(value));
+    // numpy scalars (np.int64(5), np.bool_(True)) become their Python values through .item().
+    const py::object item = py::module_::import("operator").attr("methodcaller")("item");
+    text = py::str(py::module_::import("json").attr("dumps")(value, py::arg("default") = item));
   } catch (py::error_already_set& e) {
     throw py::type_error(argument + ": expected a JSON-serialisable value (" + e.what() + ")");
   }

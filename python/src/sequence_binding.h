@@ -15,7 +15,7 @@ namespace py = pybind11;
 
 // A dict of SequenceOptions fields (ds, vmin, vmax, contrast_enhancement, contrast_window,
 // uniqueness_window, placement as a string, num_threads) over the defaults, with `placement` as
-// the default placement; Check()ed. TypeError for an unknown key.
+// the default placement: the library's SequenceOptionsFromJson, whose Error names the key.
 SequenceOptions SequenceOptionsFromPython(const py::dict& options, SequencePlacement placement);
 
 // {status, matched, reference, score, uniqueness, velocity, top, top_scores}.

@@ -87,7 +87,7 @@ def test_sequence_equals_the_cli_and_match_sequences(cli, tiny_data, tmp_path):
                            weights=tiny_data["weights"], cache=False)["sequence"] is None
     with pytest.raises(vprfilter.Error, match="consecutive query frames"):
         py_match(tiny_data, tmp_path / "x", sequence={})
-    with pytest.raises(TypeError, match="unknown sequence option 'length'"):
+    with pytest.raises(vprfilter.Error, match="sequence: unknown key 'length'"):
         py_match(tiny_data, tmp_path / "x", sequence={"length": 3})
     assert not (tmp_path / "x").exists()
 

@@ -38,11 +38,22 @@ def test_match_sequences_equals_the_cli(cli, tmp_path):
     assert result["top"].shape == (30, 20) and result["top_scores"].dtype == np.float32
 
 
+def test_match_sequences_keywords_are_read_by_the_library():
+    d = diagonal()
+    numpy_scalars = vprfilter.match_sequences(d, ds=np.int64(6), contrast_enhancement=np.bool_(True),
+                                              num_threads=1)
+    plain = vprfilter.match_sequences(d, ds=6)
+    assert numpy_scalars["options"] == plain["options"]
+    assert (numpy_scalars["reference"] == plain["reference"]).all()
+    with pytest.raises(vprfilter.Error, match="key 'ds' has the wrong type"):
+        vprfilter.match_sequences(d, ds="six")
+
+
 def test_match_sequences_bad_input():
     d = diagonal(8)
     with pytest.raises(vprfilter.Error, match="SequenceOptions::ds = 10 is longer than the traverse"):
         vprfilter.match_sequences(d)
-    with pytest.raises(TypeError, match="unknown sequence option 'dz'"):
+    with pytest.raises(vprfilter.Error, match="unknown key 'dz'"):
         vprfilter.match_sequences(d, dz=4)
     d[2, 3] = np.nan
     with pytest.raises(vprfilter.Error, match="query 2 to reference 3 is not finite"):

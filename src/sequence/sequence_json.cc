@@ -1,14 +1,17 @@
 #include "vprfilter/sequence/sequence_json.h"
 
+#include <utility>
+
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
 
 using nlohmann::json;
 
-SequenceOptions SequenceOptionsFromJson(const json& object, const std::string& where) {
+SequenceOptions SequenceOptionsFromJson(const json& object, const std::string& where,
+                                        SequenceOptions base) {
   if (!object.is_object()) throw Error(where + ": expected an object of sequence options");
-  SequenceOptions o;
+  SequenceOptions o = std::move(base);
   for (const auto& [key, value] : object.items()) {
     try {
       if (key == "ds") {
@@ -25,8 +28,12 @@ SequenceOptions SequenceOptionsFromJson(const json& object, const std::string& w
         o.uniqueness_window = value.get<int64_t>();
       } else if (key == "placement") {
         o.placement = SequencePlacementFromString(value.get<std::string>());
+      } else if (key == "num_threads") {
+        o.num_threads = value.get<int>();
       } else {
-        throw Error(where + ": unknown key '" + key + "' (see docs/sequence.md)");
+        throw Error(where + ": unknown key '" + key +
+                    "' (ds, vmin, vmax, contrast_enhancement, contrast_window, uniqueness_window, "
+                    "placement or num_threads; docs/sequence.md)");
       }
     } catch (const json::exception&) {
       throw Error(where + ": key '" + key + "' has the wrong type");

@@ -12,6 +12,7 @@
 #include "seqslam_naive.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/sequence/seqslam.h"
+#include "vprfilter/sequence/sequence_json.h"
 
 namespace vprfilter {
 namespace {
@@ -97,6 +98,37 @@ TEST(SequencePlacement, StringsRoundTrip) {
   EXPECT_THAT(ErrorOf([] { SequencePlacementFromString("centred"); }),
               HasSubstr("SequenceOptions::placement must be original or causal, got 'centred'"));
   EXPECT_STREQ(ToString(SequenceStatus::kNoSequence), "no_sequence");
+}
+
+TEST(SequenceOptionsFromJson, KeysOverTheBaseAndErrorsNamingThem) {
+  SequenceOptions base;
+  base.placement = SequencePlacement::kCausal;
+  base.ds = 4;
+  const SequenceOptions o = SequenceOptionsFromJson(
+      {{"vmax", 1.5}, {"num_threads", 2}, {"contrast_enhancement", false}}, "sequence", base);
+  EXPECT_EQ(o.placement, SequencePlacement::kCausal);  // the base's, not the default
+  EXPECT_EQ(o.ds, 4);
+  EXPECT_EQ(o.vmax, 1.5);
+  EXPECT_EQ(o.num_threads, 2);
+  EXPECT_FALSE(o.contrast_enhancement);
+  EXPECT_EQ(SequenceOptionsFromJson(nlohmann::json::object(), "x").placement,
+            SequencePlacement::kOriginal);
+  EXPECT_THAT(ErrorOf([] {
+                SequenceOptionsFromJson({{"length", 3}}, "sequence");
+              }),
+              HasSubstr("sequence: unknown key 'length' (ds, vmin, vmax"));
+  EXPECT_THAT(ErrorOf([] {
+                SequenceOptionsFromJson({{"ds", "six"}}, "sequence");
+              }),
+              HasSubstr("sequence: key 'ds' has the wrong type"));
+  EXPECT_THAT(ErrorOf([] {
+                SequenceOptionsFromJson({{"placement", "centred"}}, "sequence");
+              }),
+              HasSubstr("sequence: key 'placement': SequenceOptions::placement"));
+  EXPECT_THAT(ErrorOf([] {
+                SequenceOptionsFromJson({{"ds", 1}}, "sequence");
+              }),
+              HasSubstr("sequence: SequenceOptions::ds"));
 }
 
 // One row of 4 references, R = 2 (rows r - 1 .. r + 1, clipped), worked by hand:

@@ -1,7 +1,7 @@
 #pragma once
 
-// SequenceOptions read from JSON keyed by field name (docs/sequence.md), the experiment config's
-// form; SequenceOptionsToJson (seqslam.h) writes the same keys.
+// SequenceOptions read from JSON keyed by field name (docs/sequence.md): the experiment config's
+// form and Python's sequence dicts; SequenceOptionsToJson (seqslam.h) writes the same keys.
 
 #include <string>
 
@@ -11,8 +11,10 @@
 
 namespace vprfilter {
 
-// The fields present in `object` (the others keep their defaults), then Check(). Error naming
-// `where` and the key for an unknown key, a wrong type or a bad value.
-SequenceOptions SequenceOptionsFromJson(const nlohmann::json& object, const std::string& where);
+// `base` with the fields present in `object` (keyed by field name, num_threads included), then
+// Check(). The one reader of sequence options as keys: the experiment config and Python's dicts.
+// Error naming `where` and the key for an unknown key, a wrong type or a bad value.
+SequenceOptions SequenceOptionsFromJson(const nlohmann::json& object, const std::string& where,
+                                        SequenceOptions base = {});
 
 }  // namespace vprfilter
