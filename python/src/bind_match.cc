@@ -17,47 +17,6 @@
 namespace vprfilter::python {
 namespace {
 
-// Exactly one ground-truth keyword, as the CLI's --gt-* flags.
-GroundTruthSource MakeGroundTruth(const std::optional<int64_t>& gt_tolerance,
-                                  const std::optional<std::string>& gt_matrix,
-                                  const std::optional<std::string>& gt_npy,
-                                  const std::optional<std::string>& gt_csv,
-                                  const std::optional<std::pair<std::string, std::string>>& gt_gps,
-                                  const std::optional<double>& radius) {
-  const int given = gt_tolerance.has_value() + gt_matrix.has_value() + gt_npy.has_value() +
-                    gt_csv.has_value() + gt_gps.has_value();
-  if (given > 1) {
-    throw py::value_error(
-        "give one ground truth: gt_tolerance, gt_matrix, gt_npy, gt_csv or gt_gps");
-  }
-  if (gt_gps.has_value() != radius.has_value()) {
-    throw py::value_error("gt_gps and radius go together");
-  }
-  GroundTruthSource source;
-  if (gt_tolerance) {
-    source.kind = GroundTruthKind::kFrameTolerance;
-    source.tolerance = *gt_tolerance;
-  } else if (gt_matrix) {
-    source.kind = GroundTruthKind::kMat;
-    // FILE.mat[:VAR], as the CLI: only a suffix after ".mat:" names the variable.
-    const size_t pos = gt_matrix->rfind(".mat:");
-    source.file = pos == std::string::npos ? *gt_matrix : gt_matrix->substr(0, pos + 4);
-    if (pos != std::string::npos) source.mat_variable = gt_matrix->substr(pos + 5);
-  } else if (gt_npy) {
-    source.kind = GroundTruthKind::kNpy;
-    source.file = *gt_npy;
-  } else if (gt_csv) {
-    source.kind = GroundTruthKind::kCsv;
-    source.file = *gt_csv;
-  } else if (gt_gps) {
-    source.kind = GroundTruthKind::kGps;
-    source.reference_csv = gt_gps->first;
-    source.query_csv = gt_gps->second;
-    source.radius_m = *radius;
-  }
-  return source;
-}
-
 // seqslam-pixels takes no model arguments; pixel_size / patch_size only go with it.
 void SetDescriptor(MatchPipelineOptions& o, const std::string& descriptor,
                    const std::optional<std::pair<int, int>>& pixel_size,
@@ -139,7 +98,13 @@ void BindMatch(py::module_& m) {
         o.reference_dir = reference;
         o.query_dir = query;
         o.out_dir = out;
-        o.ground_truth = MakeGroundTruth(gt_tolerance, gt_matrix, gt_npy, gt_csv, gt_gps, radius);
+        o.ground_truth = GroundTruthSpec{.tolerance = gt_tolerance,
+                                         .matrix = gt_matrix,
+                                         .npy = gt_npy,
+                                         .csv = gt_csv,
+                                         .gps = gt_gps,
+                                         .radius_m = radius}
+                             .ToSource();
         o.window = window;
         o.queries = queries.value_or("");
         o.top = top;

@@ -45,9 +45,9 @@ def test_top_only_and_errors(tiny_data, tmp_path):
     result = py_match(tiny_data, tmp_path / "top", top_only=True, top=3)
     assert result["distances"] is None
     assert not (tmp_path / "top" / "distances.npy").exists()
-    with pytest.raises(ValueError, match="one ground truth"):
+    with pytest.raises(vprfilter.Error, match="give one ground truth source: GroundTruthSpec::"):
         py_match(tiny_data, tmp_path / "x", gt_npy="gt.npy")
-    with pytest.raises(ValueError, match="radius"):
+    with pytest.raises(vprfilter.Error, match="GroundTruthSpec::gps needs GroundTruthSpec::radius_m"):
         py_match(tiny_data, tmp_path / "x", gt_tolerance=None, gt_gps=("a.csv", "b.csv"))
     with pytest.raises(vprfilter.Error, match="MatchPipelineOptions::top must be >= 1"):
         py_match(tiny_data, tmp_path / "x", top=0)

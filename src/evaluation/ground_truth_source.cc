@@ -110,6 +110,54 @@ nlohmann::json GroundTruthSource::ToJson() const {
   return nullptr;
 }
 
+GroundTruthSource MatGroundTruthSource(const std::string& spec, const std::string& what) {
+  GroundTruthSource source;
+  source.kind = GroundTruthKind::kMat;
+  source.file = spec;
+  const size_t pos = spec.rfind(".mat:");
+  if (pos != std::string::npos) {
+    source.file = spec.substr(0, pos + 4);
+    source.mat_variable = spec.substr(pos + 5);
+    if (source.mat_variable.empty()) {
+      throw Error(what + " " + spec + ": empty variable name after ':' (expected FILE.mat:VAR)");
+    }
+  }
+  return source;
+}
+
+bool GroundTruthSpec::given() const { return tolerance || matrix || npy || csv || gps; }
+
+GroundTruthSource GroundTruthSpec::ToSource() const {
+  if (tolerance.has_value() + matrix.has_value() + npy.has_value() + csv.has_value() +
+          gps.has_value() >
+      1) {
+    throw Error(
+        "give one ground truth source: GroundTruthSpec::tolerance, GroundTruthSpec::matrix, "
+        "GroundTruthSpec::npy, GroundTruthSpec::csv or GroundTruthSpec::gps");
+  }
+  if (gps && !radius_m) {
+    throw Error("GroundTruthSpec::gps needs GroundTruthSpec::radius_m (metres)");
+  }
+  if (radius_m && !gps) throw Error("GroundTruthSpec::radius_m needs GroundTruthSpec::gps");
+  GroundTruthSource source;
+  if (tolerance) {
+    source.kind = GroundTruthKind::kFrameTolerance;
+    source.tolerance = *tolerance;
+  } else if (matrix) {
+    source = MatGroundTruthSource(*matrix, "GroundTruthSpec::matrix");
+  } else if (npy || csv) {
+    source.kind = npy ? GroundTruthKind::kNpy : GroundTruthKind::kCsv;
+    source.file = npy ? *npy : *csv;
+  } else if (gps) {
+    source.kind = GroundTruthKind::kGps;
+    source.reference_csv = gps->first;
+    source.query_csv = gps->second;
+    source.radius_m = *radius_m;
+  }
+  source.Check();
+  return source;
+}
+
 GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
                                      int64_t num_queries, const std::vector<int64_t>& query_indices,
                                      const WarningCallback& warning) {

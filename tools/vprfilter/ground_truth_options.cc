@@ -1,45 +1,28 @@
 #include "ground_truth_options.h"
 
+#include <initializer_list>
+#include <utility>
+
 #include "option_binding.h"
-
-#include <tuple>
-
-#include "vprfilter/core/error.h"
 #include "vprfilter/core/index_range.h"
-#include "vprfilter/facade/match_pipeline.h"
 
 namespace vprfilter::cli {
-namespace {
 
-// FILE.mat[:VAR]: the variable defaults to the authors' name. A ':' before the extension belongs
-// to the path, so only a suffix after ".mat:" is taken as the variable.
-std::pair<std::string, std::string> SplitMatSpec(const std::string& spec) {
-  const size_t pos = spec.rfind(".mat:");
-  if (pos == std::string::npos) return {spec, "GPSMatrix"};
-  const std::string variable = spec.substr(pos + 5);
-  if (variable.empty()) throw Error("--gt-matrix " + spec + ": empty variable name after ':'");
-  return {spec.substr(0, pos + 4), variable};
+GroundTruthSpec GroundTruthFlags::ToSpec() const {
+  GroundTruthSpec spec;
+  if (tolerance_option->count() > 0) spec.tolerance = tolerance;
+  if (!matrix.empty()) spec.matrix = matrix;
+  if (!npy.empty()) spec.npy = npy;
+  if (!csv.empty()) spec.csv = csv;
+  if (!gps.empty()) spec.gps = {gps.at(0), gps.at(1)};
+  if (radius_option->count() > 0) spec.radius_m = radius;
+  return spec;
 }
 
-int SourceCount(const GroundTruthFlags& f) {
-  return (f.tolerance_option->count() > 0) + !f.matrix.empty() + !f.npy.empty() + !f.csv.empty() +
-         !f.gps.empty();
-}
-
-}  // namespace
-
-bool GroundTruthFlags::HasGroundTruth() const { return SourceCount(*this) > 0; }
+bool GroundTruthFlags::HasGroundTruth() const { return ToSpec().given(); }
 
 void GroundTruthFlags::Validate() const {
-  if (SourceCount(*this) > 1) {
-    throw Error(
-        "give one ground truth source: --gt-tolerance, --gt-matrix, --gt-npy, --gt-csv or "
-        "--gt-gps");
-  }
-  if (!gps.empty() && radius_option->count() == 0) {
-    throw Error("--gt-gps needs --radius M (metres)");
-  }
-  if (gps.empty() && radius_option->count() > 0) throw Error("--radius needs --gt-gps");
+  ToSource();
   if (!queries.empty()) ParseIndexRange(queries, "--queries");
 }
 
@@ -53,29 +36,7 @@ std::vector<int64_t> GroundTruthFlags::QueryIndices(int64_t num_queries) const {
   return SelectQueryIndices(queries, num_queries, "--queries");
 }
 
-GroundTruthSource GroundTruthFlags::ToSource() const {
-  Validate();
-  GroundTruthSource source;
-  if (tolerance_option->count() > 0) {
-    source.kind = GroundTruthKind::kFrameTolerance;
-    source.tolerance = tolerance;
-  } else if (!matrix.empty()) {
-    source.kind = GroundTruthKind::kMat;
-    std::tie(source.file, source.mat_variable) = SplitMatSpec(matrix);
-  } else if (!npy.empty()) {
-    source.kind = GroundTruthKind::kNpy;
-    source.file = npy;
-  } else if (!csv.empty()) {
-    source.kind = GroundTruthKind::kCsv;
-    source.file = csv;
-  } else if (!gps.empty()) {
-    source.kind = GroundTruthKind::kGps;
-    source.reference_csv = gps.at(0);
-    source.query_csv = gps.at(1);
-    source.radius_m = radius;
-  }
-  return source;
-}
+GroundTruthSource GroundTruthFlags::ToSource() const { return ToSpec().ToSource(); }
 
 std::optional<GroundTruth> GroundTruthFlags::Load(int64_t num_references, int64_t num_queries,
                                                   const std::vector<int64_t>& query_indices) const {
@@ -127,6 +88,15 @@ void AddGroundTruthFlags(CLI::App& command, GroundTruthFlags& f) {
   command.add_option("--queries", f.queries,
                      "Evaluate only queries S:T:E (0-based, END included; outputs keep this order "
                      "and name the original index)");
+  for (const auto& [flag, field] : std::initializer_list<std::pair<const char*, const char*>>{
+           {"--gt-tolerance", "GroundTruthSpec::tolerance"},
+           {"--gt-matrix", "GroundTruthSpec::matrix"},
+           {"--gt-npy", "GroundTruthSpec::npy"},
+           {"--gt-csv", "GroundTruthSpec::csv"},
+           {"--gt-gps", "GroundTruthSpec::gps"},
+           {"--radius", "GroundTruthSpec::radius_m"}}) {
+    BindFlag(command, flag, field);
+  }
 }
 
 }  // namespace vprfilter::cli

@@ -26,8 +26,10 @@ struct GroundTruthFlags {
   std::string queries;  // S:T:E
   CLI::Option *tolerance_option = nullptr, *radius_option = nullptr, *window_option = nullptr;
 
+  // The flags given, as the library's GroundTruthSpec, which chooses and checks the source.
+  GroundTruthSpec ToSpec() const;
   bool HasGroundTruth() const;
-  // The library's form of the chosen source (kind kNone when none was given); Validate()s first.
+  // ToSpec().ToSource(): kind kNone when none was given; Error for conflicting flags.
   GroundTruthSource ToSource() const;
   // --window, else the frame tolerance, else 10 (the authors' value; method.md §8).
   int64_t Window() const;

@@ -4,7 +4,9 @@
 // kind, with the protocol record that summary.json keeps of it.
 
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -38,6 +40,28 @@ struct GroundTruthSource {
   GroundTruth Load(int64_t num_references, int64_t num_queries) const;
   // {"source": ..., plus the kind's fields}, or null for kNone.
   nlohmann::json ToJson() const;
+};
+
+// "FILE.mat[:VAR]" as a kMat source; without ":VAR" the variable is mat_variable's default (the
+// authors' name). A ':' before the extension belongs to the path, so only a suffix after ".mat:"
+// names the variable. Error naming `what` for an empty variable name.
+GroundTruthSource MatGroundTruthSource(const std::string& spec, const std::string& what);
+
+// The ground truth as a user names it (the CLI's --gt-* flags, vprfilter.match's gt_* keywords):
+// at most one source; an unset field is not given.
+struct GroundTruthSpec {
+  std::optional<int64_t> tolerance;   // frame-aligned traverses: |k - q| <= tolerance frames
+  std::optional<std::string> matrix;  // MATLAB FILE.mat[:VAR] (MatGroundTruthSource)
+  std::optional<std::string> npy;     // plain 2-D .npy, references x queries
+  std::optional<std::string> csv;     // query,reference pairs or query,first,last ranges
+  std::optional<std::pair<std::string, std::string>> gps;  // reference CSV, query CSV
+  std::optional<double> radius_m;  // the GPS match radius: given exactly when gps is
+
+  // Whether a source is given.
+  bool given() const;
+  // The source given (kind kNone when none), Check()ed. Error naming the fields for more than
+  // one source, gps without radius_m or radius_m without gps, or a bad value.
+  GroundTruthSource ToSource() const;
 };
 
 // source.Load(num_references, num_queries) restricted to `query_indices` (GroundTruth::Select),
