@@ -5,14 +5,11 @@
 #include <optional>
 
 #include "bindings.h"
-#include "evaluation_summary.h"
 #include "ground_truth_binding.h"
 #include "numpy_convert.h"
 #include "vprfilter/core/error.h"
-#include "vprfilter/core/index_range.h"
 #include "vprfilter/evaluation/ground_truth_source.h"
-#include "vprfilter/evaluation/metrics.h"
-#include "vprfilter/evaluation/place_matching.h"
+#include "vprfilter/facade/evaluate_distances.h"
 
 namespace vprfilter::python {
 namespace {
@@ -62,21 +59,22 @@ GroundTruth DenseToGroundTruth(const py::array& array, const std::string& argume
   return GroundTruth(static_cast<int64_t>(info.shape[0]), matches);
 }
 
-// A relation built in memory (array, lists): no file to record; the default window is 10.
-PyGroundTruth Wrap(GroundTruth truth, nlohmann::json source, std::string what) {
-  PyGroundTruth g;
+// A relation built in memory (array, lists): no file to record; the default window is the
+// library's.
+RecordedGroundTruth Wrap(GroundTruth truth, nlohmann::json source, std::string what) {
+  RecordedGroundTruth g;
   g.truth = std::move(truth);
-  g.source = std::move(source);
+  g.record = std::move(source);
   g.what = std::move(what);
   return g;
 }
 
 // A relation read from one of the library's sources; the protocol record and the default window
 // come from GroundTruthSource, the shape-error prefix is the one GroundTruthSource::Load uses.
-PyGroundTruth Wrap(GroundTruth truth, const GroundTruthSource& source, std::string what) {
-  PyGroundTruth g;
+RecordedGroundTruth Wrap(GroundTruth truth, const GroundTruthSource& source, std::string what) {
+  RecordedGroundTruth g;
   g.truth = std::move(truth);
-  g.source = source.ToJson();
+  g.record = source.ToJson();
   g.default_window = DefaultQualityWindow(source);
   g.what = std::move(what);
   return g;
@@ -89,7 +87,7 @@ GroundTruthSource Source(GroundTruthKind kind, const std::string& file = "") {
   return source;
 }
 
-PyGroundTruth FromTolerance(int64_t num_references, int64_t num_queries, int64_t tolerance) {
+RecordedGroundTruth FromTolerance(int64_t num_references, int64_t num_queries, int64_t tolerance) {
   GroundTruthSource source = Source(GroundTruthKind::kFrameTolerance);
   source.tolerance = tolerance;
   source.Check();
@@ -97,8 +95,8 @@ PyGroundTruth FromTolerance(int64_t num_references, int64_t num_queries, int64_t
               "frame-tolerance ground truth");
 }
 
-PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query_csv,
-                      double radius_m) {
+RecordedGroundTruth FromGps(const std::string& reference_csv, const std::string& query_csv,
+                            double radius_m) {
   GroundTruthSource source = Source(GroundTruthKind::kGps);
   source.reference_csv = reference_csv;
   source.query_csv = query_csv;
@@ -110,51 +108,34 @@ PyGroundTruth FromGps(const std::string& reference_csv, const std::string& query
 }
 
 py::object Evaluate(const py::object& distances, const py::object& ground_truth,
-                    const std::optional<int64_t>& window_arg,
+                    const std::optional<int64_t>& window,
                     const std::optional<std::string>& queries) {
-  // Read in place; only the evaluated rows are copied, once, into the Tensor MatchPlaces takes.
+  // Read in place; only the evaluated rows are copied, once.
   const auto all = RequireFloat32(distances, "distances", 2, "queries x references");
   const int64_t num_queries = all.shape(0), num_references = all.shape(1);
-  const PyGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
-  int64_t window = gt.default_window;
-  if (window_arg) {
-    if (*window_arg < 0) throw py::value_error("window: must be >= 0");
-    window = *window_arg;
-  }
-  const std::vector<int64_t> indices =
-      SelectQueryIndices(queries.value_or(""), num_queries, "queries");
-  gt.truth.CheckShape(num_references, num_queries, gt.what);
-  const float* data = all.data();
-
+  const RecordedGroundTruth gt = GroundTruthFromPython(ground_truth, "ground_truth");
+  EvaluationOptions options;
+  options.window = window;
+  options.queries = queries.value_or("");
+  options.warning = [](const std::string& message) {
+    py::gil_scoped_acquire gil;
+    py::module_::import("warnings").attr("warn")(message);
+  };
+  const nlohmann::json sources = {
+      {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
   nlohmann::json summary;
   {
     py::gil_scoped_release release;
-    const GroundTruth selected = gt.truth.Select(indices);
-    Tensor rows({static_cast<int64_t>(indices.size()), num_references});
-    for (size_t i = 0; i < indices.size(); ++i) {
-      std::copy_n(data + indices[i] * num_references, num_references,
-                  rows.data() + i * num_references);
-    }
-    // Recall@20 needs the 20 nearest references of each query (as in `vprfilter evaluate`).
-    const std::vector<QueryMatch> matches = MatchPlaces(rows, window, 20);
-    const EvaluationReport report = vprfilter::Evaluate(matches, selected);
-    nlohmann::json protocol = {{"ground_truth", gt.source},
-                               {"window", window},
-                               {"queries", queries ? *queries : "all"},
-                               {"query_indices", indices}};
-    protocol["sources"] = {
-        {"distances", "numpy array " + ShapeToString({num_queries, num_references})}};
-    protocol["distance"] = "given";  // as `vprfilter evaluate --distances` records it
-    protocol["filter"] = nullptr;    // distances are evaluated as given
-    summary = EvaluationSummary(report, protocol, indices);
+    summary = EvaluateDistanceMatrix(all.data(), num_queries, num_references, gt, sources, options)
+                  .summary;
   }
   return JsonToPython(summary);
 }
 
 }  // namespace
 
-PyGroundTruth GroundTruthFromPython(const py::handle& obj, const std::string& argument) {
-  if (py::isinstance<PyGroundTruth>(obj)) return obj.cast<PyGroundTruth>();
+RecordedGroundTruth GroundTruthFromPython(const py::handle& obj, const std::string& argument) {
+  if (py::isinstance<RecordedGroundTruth>(obj)) return obj.cast<RecordedGroundTruth>();
   if (py::isinstance<py::array>(obj)) {
     return Wrap(DenseToGroundTruth(py::reinterpret_borrow<py::array>(obj), argument),
                 {{"source", "array"}}, argument + " (array)");
@@ -166,9 +147,10 @@ PyGroundTruth GroundTruthFromPython(const py::handle& obj, const std::string& ar
 }
 
 void BindEvaluation(py::module_& m) {
-  py::class_<PyGroundTruth>(m, "GroundTruth",
-                            "The references x queries 'same place' relation (method.md section "
-                            "8), stored sparsely.")
+  py::class_<RecordedGroundTruth>(
+      m, "GroundTruth",
+      "The references x queries 'same place' relation (method.md section "
+      "8), stored sparsely.")
       .def(py::init([](const py::array& dense) {
              return Wrap(DenseToGroundTruth(dense, "dense"), {{"source", "array"}},
                          "ground_truth (array)");
@@ -190,27 +172,28 @@ void BindEvaluation(py::module_& m) {
                   "Positions in CSV files (lat,lon or easting,northing): match within radius_m "
                   "metres")
       .def_property_readonly("num_references",
-                             [](const PyGroundTruth& g) { return g.truth.num_references(); })
+                             [](const RecordedGroundTruth& g) { return g.truth.num_references(); })
       .def_property_readonly("num_queries",
-                             [](const PyGroundTruth& g) { return g.truth.num_queries(); })
-      .def_property_readonly("num_true", [](const PyGroundTruth& g) { return g.truth.num_true(); })
+                             [](const RecordedGroundTruth& g) { return g.truth.num_queries(); })
+      .def_property_readonly("num_true",
+                             [](const RecordedGroundTruth& g) { return g.truth.num_true(); })
       .def_property_readonly("shape",
-                             [](const PyGroundTruth& g) {
+                             [](const RecordedGroundTruth& g) {
                                return py::make_tuple(g.truth.num_references(),
                                                      g.truth.num_queries());
                              })
       .def_property_readonly(
-          "source", [](const PyGroundTruth& g) { return JsonToPython(g.source); },
+          "source", [](const RecordedGroundTruth& g) { return JsonToPython(g.record); },
           "Where it came from, as recorded in summary.json's protocol.ground_truth")
       .def(
           "is_match",
-          [](const PyGroundTruth& g, int64_t reference, int64_t query) {
+          [](const RecordedGroundTruth& g, int64_t reference, int64_t query) {
             return g.truth.IsMatch(reference, query);
           },
           py::arg("reference"), py::arg("query"))
       .def(
           "matches",
-          [](const PyGroundTruth& g, int64_t query) {
+          [](const RecordedGroundTruth& g, int64_t query) {
             if (query < 0 || query >= g.truth.num_queries()) {
               throw py::index_error("query " + std::to_string(query) + " outside 0.." +
                                     std::to_string(g.truth.num_queries() - 1));
@@ -220,18 +203,18 @@ void BindEvaluation(py::module_& m) {
           },
           py::arg("query"), "Sorted true references of `query`")
       .def("queries_without_match",
-           [](const PyGroundTruth& g) { return g.truth.QueriesWithoutMatch(); })
+           [](const RecordedGroundTruth& g) { return g.truth.QueriesWithoutMatch(); })
       .def(
           "select",
-          [](const PyGroundTruth& g, const std::vector<int64_t>& query_indices) {
-            PyGroundTruth selected = g;
+          [](const RecordedGroundTruth& g, const std::vector<int64_t>& query_indices) {
+            RecordedGroundTruth selected = g;
             selected.truth = g.truth.Select(query_indices);
             return selected;
           },
           py::arg("query_indices"), "The relation restricted to these queries, in that order")
       .def(
           "to_dense",
-          [](const PyGroundTruth& g) {
+          [](const RecordedGroundTruth& g) {
             const int64_t refs = g.truth.num_references(), qs = g.truth.num_queries();
             py::array_t<bool> dense({refs, qs});
             bool* data = dense.mutable_data();
@@ -243,7 +226,7 @@ void BindEvaluation(py::module_& m) {
           },
           "Dense bool array, references x queries")
       .def("__array__", [](const py::object& self) { return self.attr("to_dense")(); })
-      .def("__repr__", [](const PyGroundTruth& g) {
+      .def("__repr__", [](const RecordedGroundTruth& g) {
         return "GroundTruth(" + g.truth.ShapeString() + ", " + std::to_string(g.truth.num_true()) +
                " true pairs)";
       });

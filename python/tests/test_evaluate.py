@@ -97,9 +97,10 @@ def test_distance_argument_errors():
         vprfilter.evaluate(good, "gt.npy")
     with pytest.raises(TypeError, match=r"ground_truth: .*float32"):
         vprfilter.evaluate(good, np.zeros((4, 3), dtype=np.float32))
-    with pytest.raises(ValueError, match="window"):
+    with pytest.raises(vprfilter.Error, match="EvaluationOptions::window must be >= 0, got -1"):
         vprfilter.evaluate(good, gt, window=-1)
-    with pytest.raises(vprfilter.Error, match="queries 0:5: index 5 is outside the 3 queries"):
+    with pytest.raises(vprfilter.Error,
+                       match="EvaluationOptions::queries 0:5: index 5 is outside the 3 queries"):
         vprfilter.evaluate(good, gt, queries="0:5")
     with pytest.raises(vprfilter.Error, match="4 references x 3 queries"):
         vprfilter.evaluate(np.zeros((3, 5), dtype=np.float32), gt)

@@ -32,6 +32,15 @@ void PrepareOutputDir(const std::string& dir, const std::string& what) {
   if (ec) throw Error(what + " " + dir + ": cannot create the directory: " + ec.message());
 }
 
+nlohmann::json EvaluationProtocol(const nlohmann::json& ground_truth, int64_t window,
+                                  const std::string& queries,
+                                  const std::vector<int64_t>& query_indices) {
+  return {{"ground_truth", ground_truth},
+          {"window", window},
+          {"queries", queries.empty() ? "all" : queries},
+          {"query_indices", query_indices}};
+}
+
 nlohmann::json SummaryJson(const EvaluationReport& report, const nlohmann::json& protocol,
                            const std::vector<int64_t>& query_indices) {
   nlohmann::json summary = MetricsToJson(report);

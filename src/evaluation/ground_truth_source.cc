@@ -158,10 +158,10 @@ GroundTruthSource GroundTruthSpec::ToSource() const {
   return source;
 }
 
-GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
-                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
-                                     const WarningCallback& warning) {
-  GroundTruth selected = source.Load(num_references, num_queries).Select(query_indices);
+GroundTruth SelectEvaluatedQueries(const GroundTruth& truth,
+                                   const std::vector<int64_t>& query_indices,
+                                   const WarningCallback& warning) {
+  GroundTruth selected = truth.Select(query_indices);
   const std::vector<int64_t> without = selected.QueriesWithoutMatch();
   if (!without.empty()) {
     std::vector<int64_t> original;
@@ -174,8 +174,24 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
   return selected;
 }
 
+GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
+                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
+                                     const WarningCallback& warning) {
+  return SelectEvaluatedQueries(source.Load(num_references, num_queries), query_indices, warning);
+}
+
 int64_t DefaultQualityWindow(const GroundTruthSource& source) {
   return source.kind == GroundTruthKind::kFrameTolerance ? source.tolerance : 10;
+}
+
+RecordedGroundTruth RecordedGroundTruth::FromSource(const GroundTruthSource& source,
+                                                    int64_t num_references, int64_t num_queries) {
+  RecordedGroundTruth g;
+  g.truth = source.Load(num_references, num_queries);
+  g.record = source.ToJson();
+  g.default_window = DefaultQualityWindow(source);
+  g.what = std::string(GroundTruthKindName(source.kind)) + " ground truth";
+  return g;
 }
 
 }  // namespace vprfilter

@@ -171,7 +171,7 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
 
   TopMatchOptions match;
   // Recall@20 needs 20 nearest references whatever `top` asks to list.
-  match.top_n = std::max<int64_t>(o.top, 20);
+  match.top_n = std::max(o.top, kMaxRecallN);
   match.window = o.window ? *o.window : DefaultQualityWindow(o.ground_truth);
   match.keep_distances = !o.top_only;
   match.distance = DistanceFor(o.descriptor);
@@ -196,14 +196,11 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   if (!o.top_only) WriteNpy((dir / "distances.npy").string(), result.matches.distances);
   WriteMatchesCsv((dir / "matches.csv").string(), result.matches.matches, result.query_indices,
                   truth ? &*truth : nullptr, o.top);
-  nlohmann::json protocol = {
-      {"ground_truth", o.ground_truth.ToJson()},
-      {"descriptor", ToString(o.descriptor)},
-      {"distance", ToString(match.distance)},
-      {"window", match.window},
-      {"index", database.index() ? database.index()->info() : nlohmann::json(nullptr)},
-      {"queries", o.queries.empty() ? "all" : o.queries},
-      {"query_indices", result.query_indices}};
+  nlohmann::json protocol =
+      EvaluationProtocol(o.ground_truth.ToJson(), match.window, o.queries, result.query_indices);
+  protocol["descriptor"] = ToString(o.descriptor);
+  protocol["distance"] = ToString(match.distance);
+  protocol["index"] = database.index() ? database.index()->info() : nlohmann::json(nullptr);
   protocol["sources"] = {{"reference", o.reference_dir}, {"query", o.query_dir}};
   if (pixels) {
     protocol["pixels"] = {{"width", o.pixels.width},

@@ -13,6 +13,7 @@
 namespace vprfilter {
 namespace {
 
+using ::testing::ElementsAre;
 using testing::ErrorMessageOf;
 
 // A spec with the fields `set` gives (designated initializers would warn about the others).
@@ -84,6 +85,28 @@ TEST(GroundTruthSpec, ConflictsAndBadValuesNameTheFields) {
               HasSubstr("GroundTruthSource::tolerance must be >= 0, got -1"));
   EXPECT_THAT(ErrorMessageOf([] { Spec([](auto& s) { s.npy = ""; }).ToSource(); }),
               HasSubstr("GroundTruthSource::file is required"));
+}
+
+TEST(SelectEvaluatedQueries, WarnsNamingTheOriginalQueriesWithoutAMatch) {
+  const GroundTruth truth(4, {{0}, {}, {2}, {}});
+  std::vector<std::string> warnings;
+  const GroundTruth selected = SelectEvaluatedQueries(
+      truth, {3, 2, 1}, [&](const std::string& w) { warnings.push_back(w); });
+  EXPECT_EQ(selected.num_queries(), 3);
+  EXPECT_THAT(selected.QueriesWithoutMatch(), ElementsAre(0, 2));
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_THAT(warnings[0], HasSubstr("2 of 3 queries have no true match (query 3 1)"));
+}
+
+TEST(RecordedGroundTruth, FromSourceKeepsTheRecordAndTheDefaultWindow) {
+  GroundTruthSource source;
+  source.kind = GroundTruthKind::kFrameTolerance;
+  source.tolerance = 2;
+  const RecordedGroundTruth g = RecordedGroundTruth::FromSource(source, 6, 5);
+  EXPECT_EQ(g.truth.num_references(), 6);
+  EXPECT_EQ(g.truth.num_queries(), 5);
+  EXPECT_EQ(g.record, source.ToJson());
+  EXPECT_EQ(g.default_window, 2);
 }
 
 }  // namespace

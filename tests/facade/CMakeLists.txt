@@ -13,6 +13,7 @@ target_compile_definitions(gardens_point_parity_test PRIVATE
   VPRFILTER_CLI="$<TARGET_FILE:vprfilter_cli>" VPRFILTER_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 add_dependencies(gardens_point_parity_test vprfilter_cli)
 vprfilter_add_test(facade/match_pipeline_test)
+vprfilter_add_test(facade/evaluate_distances_test)
 # Thread-safety claims under load; also built alone under ThreadSanitizer by
 # scripts/check_sanitizers.sh (ctest -L concurrency).
 vprfilter_add_test(facade/concurrency_test LABELS concurrency)

@@ -337,6 +337,33 @@ TEST_F(MatchEvaluateTest, SeqSlamPixelsBadFlags) {
   }
 }
 
+// The library reads the ground-truth and evaluation arguments; its errors name the fields, which
+// the CLI shows as its flags.
+TEST_F(MatchEvaluateTest, EvaluateErrorsNameTheFlags) {
+  const std::string d = (tmp_ / "d.npy").string();
+  WriteNpy(d, Tensor({3, 4}, 0.5f));
+  const std::string gt_flags = "--gt-tolerance, --gt-matrix, --gt-npy, --gt-csv or --gt-gps";
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--distances " + d, "evaluating needs a ground truth: give " + gt_flags},
+           {"--distances " + d + " --gt-tolerance 0 --gt-npy x.npy",
+            "give one ground truth source: " + gt_flags},
+           {"--distances " + d + " --gt-gps a.csv b.csv", "--gt-gps needs --radius (metres)"},
+           {"--distances " + d + " --gt-tolerance 0 --radius 3", "--radius needs --gt-gps"},
+           {"--distances " + d + " --gt-matrix gt.mat:",
+            "--gt-matrix gt.mat:: empty variable name"},
+           {"--query-desc q.npy --gt-tolerance 0", "--query-desc and --reference-desc go together"},
+           {"--distances " + d + " --gt-tolerance 0 --queries 0:5",
+            "--queries 0:5: index 5 is outside the 3 queries (0..2)"},
+           {"--distances " + d + " --gt-tolerance 0 --queries 5:1",
+            "--queries \"5:1\": END is smaller than START"},
+       }) {
+    const Result r = RunCli("evaluate " + args + " --out " + out_.string());
+    EXPECT_NE(r.exit_code, 0) << args;
+    EXPECT_NE(r.output.find("error: " + message), std::string::npos) << args << "\n" << r.output;
+    ExpectNoOutput();
+  }
+}
+
 // Gardens Point Walking, first 20 frames of day_left (references) and night_right (queries),
 // SqueezeNet fire9/concat: a real model end to end.
 TEST(MatchEvaluateIntegration, GardensPointSubset) {

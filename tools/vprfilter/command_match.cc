@@ -33,7 +33,6 @@ struct MatchFlags {
 };
 
 void RunMatch(const MatchFlags& f, const CLI::App& command) {
-  f.truth.Validate();
   RequireSequenceFlag(command, f.sequence, "--sequence");
   MatchPipelineOptions o = f.options;
   o.descriptor = f.pixels.Kind();

@@ -8,6 +8,7 @@
 #include "option_binding.h"
 #include "sequence_options.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/core/index_range.h"
 #include "vprfilter/core/npy.h"
 #include "vprfilter/evaluation/evaluation_outputs.h"
 #include "vprfilter/facade/sequence_evaluation.h"
@@ -42,7 +43,7 @@ void RunSequence(const SequenceCommandFlags& f) {
         "--window is the single-frame quality window; sequence matching uses "
         "--uniqueness-window");
   }
-  const GroundTruthSource source = f.truth.ToSource();  // Validate()s
+  const GroundTruthSource source = f.truth.ToSource();
   SequenceOptions options = f.sequence.ToOptions();
   options.num_threads = f.threads;
   const Tensor all = ReadNpy(f.distances);
@@ -55,8 +56,10 @@ void RunSequence(const SequenceCommandFlags& f) {
   const int64_t num_queries = all.dim(0);
   std::vector<int64_t> rows(num_queries);
   for (int64_t i = 0; i < num_queries; ++i) rows[i] = i;
-  const std::vector<int64_t> asked = f.truth.QueryIndices(num_queries);
-  nlohmann::json protocol = f.truth.ProtocolJson(asked);
+  const std::vector<int64_t> asked =
+      SelectQueryIndices(f.truth.queries, num_queries, "EvaluationOptions::queries");
+  nlohmann::json protocol =
+      EvaluationProtocol(source.ToJson(), DefaultQualityWindow(source), f.truth.queries, asked);
   protocol["sources"] = {{"distances", f.distances}};
   protocol["distance"] = "given";  // as `evaluate --distances`: whatever produced the matrix
   protocol["filter"] = nullptr;

@@ -4,7 +4,6 @@
 #include <utility>
 
 #include "option_binding.h"
-#include "vprfilter/core/index_range.h"
 
 namespace vprfilter::cli {
 
@@ -19,37 +18,11 @@ GroundTruthSpec GroundTruthFlags::ToSpec() const {
   return spec;
 }
 
-bool GroundTruthFlags::HasGroundTruth() const { return ToSpec().given(); }
-
-void GroundTruthFlags::Validate() const {
-  ToSource();
-  if (!queries.empty()) ParseIndexRange(queries, "--queries");
-}
-
-int64_t GroundTruthFlags::Window() const {
-  if (window_option->count() > 0) return window;
-  if (tolerance_option->count() > 0) return tolerance;
-  return 10;
-}
-
-std::vector<int64_t> GroundTruthFlags::QueryIndices(int64_t num_queries) const {
-  return SelectQueryIndices(queries, num_queries, "--queries");
-}
-
 GroundTruthSource GroundTruthFlags::ToSource() const { return ToSpec().ToSource(); }
 
-std::optional<GroundTruth> GroundTruthFlags::Load(int64_t num_references, int64_t num_queries,
-                                                  const std::vector<int64_t>& query_indices) const {
-  const GroundTruthSource source = ToSource();
-  if (source.kind == GroundTruthKind::kNone) return std::nullopt;
-  return LoadEvaluatedGroundTruth(source, num_references, num_queries, query_indices, PrintWarning);
-}
-
-nlohmann::json GroundTruthFlags::ProtocolJson(const std::vector<int64_t>& query_indices) const {
-  return {{"ground_truth", ToSource().ToJson()},
-          {"window", Window()},
-          {"queries", queries.empty() ? "all" : queries},
-          {"query_indices", query_indices}};
+std::optional<int64_t> GroundTruthFlags::Window() const {
+  if (window_option->count() == 0) return std::nullopt;
+  return window;
 }
 
 void AddGroundTruthFlags(CLI::App& command, GroundTruthFlags& f) {
@@ -94,7 +67,9 @@ void AddGroundTruthFlags(CLI::App& command, GroundTruthFlags& f) {
            {"--gt-npy", "GroundTruthSpec::npy"},
            {"--gt-csv", "GroundTruthSpec::csv"},
            {"--gt-gps", "GroundTruthSpec::gps"},
-           {"--radius", "GroundTruthSpec::radius_m"}}) {
+           {"--radius", "GroundTruthSpec::radius_m"},
+           {"--window", "EvaluationOptions::window"},
+           {"--queries", "EvaluationOptions::queries"}}) {
     BindFlag(command, flag, field);
   }
 }

@@ -19,6 +19,12 @@ namespace vprfilter {
 // cannot be made.
 void PrepareOutputDir(const std::string& dir, const std::string& what = "output folder");
 
+// The protocol record every summary.json keeps: {"ground_truth": ..., "window": w, "queries":
+// "S:T:E" or "all", "query_indices": [...]}; each caller adds its sources, distance and filter.
+nlohmann::json EvaluationProtocol(const nlohmann::json& ground_truth, int64_t window,
+                                  const std::string& queries,
+                                  const std::vector<int64_t>& query_indices);
+
 // summary.json: MetricsToJson plus "queries_without_match" as original query indices
 // (`query_indices[i]` is the original index of evaluated query i) and "protocol".
 nlohmann::json SummaryJson(const EvaluationReport& report, const nlohmann::json& protocol,

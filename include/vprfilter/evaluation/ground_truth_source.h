@@ -64,9 +64,13 @@ struct GroundTruthSpec {
   GroundTruthSource ToSource() const;
 };
 
-// source.Load(num_references, num_queries) restricted to `query_indices` (GroundTruth::Select),
-// warning (naming their original indices) about evaluated queries without any true match: they
-// change what the metrics mean (method.md §7).
+// truth.Select(query_indices), warning (naming their original indices) about evaluated queries
+// without any true match: they change what the metrics mean (method.md §7).
+GroundTruth SelectEvaluatedQueries(const GroundTruth& truth,
+                                   const std::vector<int64_t>& query_indices,
+                                   const WarningCallback& warning);
+
+// source.Load(num_references, num_queries), then SelectEvaluatedQueries.
 GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
                                      int64_t num_queries, const std::vector<int64_t>& query_indices,
                                      const WarningCallback& warning);
@@ -74,5 +78,20 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
 // The quality window in reference frames when none is given: the frame tolerance, else 10 (the
 // authors' value).
 int64_t DefaultQualityWindow(const GroundTruthSource& source);
+
+// A relation over all queries with what an evaluation records of it: where it came from (summary
+// .json's protocol.ground_truth) and the quality window used when none is given. FromSource reads
+// one of the library's sources; a relation built in memory (Python's arrays and lists) brings its
+// own record.
+struct RecordedGroundTruth {
+  GroundTruth truth;
+  nlohmann::json record = nullptr;    // GroundTruthSource::ToJson(), or e.g. {"source": "array"}
+  int64_t default_window = 10;        // DefaultQualityWindow of the source
+  std::string what = "ground_truth";  // names it in shape errors
+
+  // source.Load(num_references, num_queries) with its record and default window.
+  static RecordedGroundTruth FromSource(const GroundTruthSource& source, int64_t num_references,
+                                        int64_t num_queries);
+};
 
 }  // namespace vprfilter
