@@ -14,6 +14,7 @@ target_compile_definitions(gardens_point_parity_test PRIVATE
 add_dependencies(gardens_point_parity_test vprfilter_cli)
 vprfilter_add_test(facade/match_pipeline_test)
 vprfilter_add_test(facade/evaluate_distances_test)
+vprfilter_add_test(facade/localize_images_test)
 # Thread-safety claims under load; also built alone under ThreadSanitizer by
 # scripts/check_sanitizers.sh (ctest -L concurrency).
 vprfilter_add_test(facade/concurrency_test LABELS concurrency)

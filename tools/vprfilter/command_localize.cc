@@ -2,7 +2,6 @@
 // database. One JSON line per frame (docs/cli.md, "localize"), flushed as soon as the frame is
 // done so that the output can be followed or piped (--out -).
 
-#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -21,8 +20,8 @@
 #include "sequence_options.h"
 #include "vprfilter/core/atomic_file.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/facade/localize_images.h"
 #include "vprfilter/facade/localizer.h"
-#include "vprfilter/parallel/distribute.h"
 #include "vprfilter/preprocessing/image_folder.h"
 #include "vprfilter/preprocessing/preprocessing.h"
 
@@ -110,15 +109,24 @@ std::unique_ptr<Localizer> OpenLocalizer(const LocalizeFlags& f,
   return std::make_unique<Localizer>(describer, database, localizer);
 }
 
+// The frame's line: `line` (where the frame came from) with its localization or its error.
+nlohmann::ordered_json FrameLine(nlohmann::ordered_json line, const FrameLocalization& frame,
+                                 const PlaceDatabase& database) {
+  if (frame.localization) {
+    line.update(LocalizationJson(*frame.localization, database));
+  } else {
+    line["error"] = frame.error;
+  }
+  return line;
+}
+
 void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
   RequireSequenceFlag(command, f.sequence, "--sequence");
   if (f.images.empty() == f.video.empty()) throw Error("give one of --images DIR or --video FILE");
-  // Frames over the ranks needs frames that do not depend on each other (docs/scaling.md).
-  const bool parallel = NumRanks() > 1;
-  if (parallel && (f.sequence || !f.video.empty())) {
-    throw Error(std::string(f.sequence ? "--sequence" : "--video") +
-                " localizes frame after frame and runs in one process only for now; start it "
-                "without mpirun");
+  if (NumRanks() > 1 && !f.video.empty()) {
+    throw Error(
+        "--video localizes frame after frame and runs in one process only for now; start it "
+        "without mpirun");
   }
   if (f.out != "-" && std::filesystem::is_directory(f.out)) {
     throw Error("--out " + f.out + ": is a folder, expected a file (or - for stdout)");
@@ -141,84 +149,49 @@ void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
   const std::unique_ptr<Localizer> localizer = OpenLocalizer(f, options);
   const PlaceDatabase& database = localizer->database();
 
-  // Only the root writes; in a parallel run the other ranks keep their lines for it.
+  // Only the root writes; the library hands it every rank's frames in order.
   std::optional<LineSink> sink;
   if (IsRootRank()) sink.emplace(f.out);
-  std::string kept;
-  int64_t frames = 0, failed = 0, accepted = 0, sequence_accepted = 0;
-  // `read_error`: why the frame could not be read, if it could not.
-  const auto emit = [&](nlohmann::ordered_json line, const cv::Mat& frame,
-                        const std::string& read_error) {
-    try {
-      if (!read_error.empty()) throw Error(read_error);
-      if (frame.empty()) throw Error("the frame could not be decoded");
-      line.update(LocalizationJson(localizer->Localize(frame), database));
-      accepted += line["accepted"].get<bool>();
-      if (line.contains("sequence")) sequence_accepted += line["sequence"].value("accepted", false);
-    } catch (const std::exception& e) {
-      line["error"] = e.what();
-      ++failed;
-    }
-    if (sink) {
-      sink->Write(line);
-    } else {
-      kept += line.dump() + '\n';
-    }
-    ++frames;
-  };
+  LocalizationCounts counts;
   if (!images.empty()) {
-    // Rank r localizes the r-th contiguous block of frames; rank 0's is the first, so it streams
-    // its lines and appends the others' in order.
-    const ItemBlock block = parallel
-                                ? BlockOfRank(images.size(), 1, communicator()->rank(), NumRanks())
-                                : ItemBlock{0, images.size()};
-    ProgressReporter progress("localize", block.size(), f.quiet, "frame");
-    for (size_t i = block.begin; i < block.end; ++i) {
-      nlohmann::ordered_json line = {
-          {"frame", i}, {"file", std::filesystem::path(images[i]).filename().string()}};
-      cv::Mat frame;
-      std::string read_error;
-      try {
-        frame = ReadImage(images[i]);
-      } catch (const std::exception& e) {
-        read_error = e.what();
-      }
-      emit(line, frame, read_error);
-      progress.Update(i + 1 - block.begin);
-    }
-    if (parallel) {
-      const std::vector<std::string> parts =
-          communicator()->Gather(fmt::format("{} {} {}\n", frames, failed, accepted) + kept);
-      for (size_t r = 1; r < parts.size(); ++r) {
-        const size_t newline = parts[r].find('\n');
-        int64_t n = 0, bad = 0, good = 0;
-        std::sscanf(parts[r].c_str(), "%ld %ld %ld", &n, &bad, &good);
-        frames += n;
-        failed += bad;
-        accepted += good;
-        sink->WriteText(parts[r].substr(newline + 1));
-      }
-      if (!IsRootRank()) return;
-    }
+    std::unique_ptr<ProgressReporter> progress;
+    LocalizeImagesOptions run;
+    run.communicator = communicator();
+    run.on_frame = [&](const FrameLocalization& frame) {
+      const std::string file = std::filesystem::path(images[frame.frame]).filename().string();
+      sink->Write(FrameLine({{"frame", frame.frame}, {"file", file}}, frame, database));
+    };
+    run.progress = [&](size_t done, size_t total) {
+      if (!progress)
+        progress = std::make_unique<ProgressReporter>("localize", total, f.quiet, "frame");
+      progress->Update(done);
+    };
+    counts = LocalizeImages(*localizer, images, run);
+    if (!IsRootRank()) return;
   } else {
     const double count = video->get(cv::CAP_PROP_FRAME_COUNT);
     ProgressReporter progress("localize", count > 0 ? static_cast<size_t>(count) : 0, f.quiet,
                               "frame");
+    cv::Mat frame;
     while (video->grab()) {
       const double time_s = video->get(cv::CAP_PROP_POS_MSEC) / 1000.0;
-      cv::Mat frame;
       video->retrieve(frame);
-      emit(nlohmann::ordered_json{{"frame", frames}, {"time_s", time_s}}, frame, "");
-      if (count > 0) progress.Update(std::min<size_t>(frames, static_cast<size_t>(count)));
+      const FrameLocalization result =
+          LocalizeFrame(*localizer, static_cast<size_t>(counts.frames), [&] { return frame; });
+      counts.Add(result);
+      sink->Write(FrameLine({{"frame", result.frame}, {"time_s", time_s}}, result, database));
+      if (count > 0) {
+        progress.Update(std::min<size_t>(counts.frames, static_cast<size_t>(count)));
+      }
     }
   }
   sink->Commit();
   if (!f.quiet) {
     fmt::print(stderr, "localized {} frames ({} accepted, {} not decoded) against {} references\n",
-               frames, accepted, failed, database.size());
+               counts.frames, counts.accepted, counts.failed, database.size());
     if (options.sequence) {
       fmt::print(stderr, "sequence matching (causal, ds {}): {} frames accepted\n",
-                 options.sequence->EffectiveDs(), sequence_accepted);
+                 options.sequence->EffectiveDs(), counts.sequence_accepted);
     }
   }
 }
