@@ -39,6 +39,14 @@ def test_shape_error_message_equals_the_cli_one(cli, tmp_path):
         vprfilter.evaluate(np.zeros((3, 4), dtype=np.float32),
                            vprfilter.read_npy_ground_truth(str(gt)))
     assert str(caught.value) == cli_message
+    assert "the distance matrix is 4 references x 3 queries" in cli_message
+
+
+def test_a_transposed_distance_matrix_is_named_as_such():
+    gt = vprfilter.GroundTruth.from_frame_tolerance(5, 3, 1)  # 5 references x 3 queries
+    with pytest.raises(vprfilter.Error, match=r"but the distance matrix is 3 references x 5 "
+                                              r"queries \(transposed\?"):
+        vprfilter.evaluate(np.zeros((5, 3), dtype=np.float32), gt)  # references x queries
 
 
 def test_list_images_natural_order(tmp_path):

@@ -62,7 +62,8 @@ void GroundTruthSource::Check() const {
   }
 }
 
-GroundTruth GroundTruthSource::Load(int64_t num_references, int64_t num_queries) const {
+GroundTruth GroundTruthSource::Load(int64_t num_references, int64_t num_queries,
+                                    const std::string& compared) const {
   Check();
   GroundTruth truth;
   switch (kind) {
@@ -72,11 +73,11 @@ GroundTruth GroundTruthSource::Load(int64_t num_references, int64_t num_queries)
       return GroundTruth::FromFrameTolerance(num_references, num_queries, tolerance);
     case GroundTruthKind::kMat:
       truth = ReadMatGroundTruth(file, mat_variable);
-      truth.CheckShape(num_references, num_queries, "ground-truth matrix " + file);
+      truth.CheckShape(num_references, num_queries, "ground-truth matrix " + file, compared);
       return truth;
     case GroundTruthKind::kNpy:
       truth = ReadNpyGroundTruth(file);
-      truth.CheckShape(num_references, num_queries, "ground-truth array " + file);
+      truth.CheckShape(num_references, num_queries, "ground-truth array " + file, compared);
       return truth;
     case GroundTruthKind::kCsv:
       return ReadCsvGroundTruth(file, num_references, num_queries);
@@ -84,7 +85,8 @@ GroundTruth GroundTruthSource::Load(int64_t num_references, int64_t num_queries)
       truth = GroundTruth::FromGps(reference_csv, query_csv, radius_m);
       truth.CheckShape(
           num_references, num_queries,
-          "GPS ground truth " + reference_csv + " " + query_csv + " (rows of the CSV files)");
+          "GPS ground truth " + reference_csv + " " + query_csv + " (rows of the CSV files)",
+          compared);
       return truth;
   }
   return truth;
@@ -110,10 +112,58 @@ nlohmann::json GroundTruthSource::ToJson() const {
   return nullptr;
 }
 
-GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
-                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
-                                     const WarningCallback& warning) {
-  GroundTruth selected = source.Load(num_references, num_queries).Select(query_indices);
+GroundTruthSource MatGroundTruthSource(const std::string& spec, const std::string& what) {
+  GroundTruthSource source;
+  source.kind = GroundTruthKind::kMat;
+  source.file = spec;
+  const size_t pos = spec.rfind(".mat:");
+  if (pos != std::string::npos) {
+    source.file = spec.substr(0, pos + 4);
+    source.mat_variable = spec.substr(pos + 5);
+    if (source.mat_variable.empty()) {
+      throw Error(what + " " + spec + ": empty variable name after ':' (expected FILE.mat:VAR)");
+    }
+  }
+  return source;
+}
+
+bool GroundTruthSpec::given() const { return tolerance || matrix || npy || csv || gps; }
+
+GroundTruthSource GroundTruthSpec::ToSource() const {
+  if (tolerance.has_value() + matrix.has_value() + npy.has_value() + csv.has_value() +
+          gps.has_value() >
+      1) {
+    throw Error(
+        "give one ground truth source: GroundTruthSpec::tolerance, GroundTruthSpec::matrix, "
+        "GroundTruthSpec::npy, GroundTruthSpec::csv or GroundTruthSpec::gps");
+  }
+  if (gps && !radius_m) {
+    throw Error("GroundTruthSpec::gps needs GroundTruthSpec::radius_m (metres)");
+  }
+  if (radius_m && !gps) throw Error("GroundTruthSpec::radius_m needs GroundTruthSpec::gps");
+  GroundTruthSource source;
+  if (tolerance) {
+    source.kind = GroundTruthKind::kFrameTolerance;
+    source.tolerance = *tolerance;
+  } else if (matrix) {
+    source = MatGroundTruthSource(*matrix, "GroundTruthSpec::matrix");
+  } else if (npy || csv) {
+    source.kind = npy ? GroundTruthKind::kNpy : GroundTruthKind::kCsv;
+    source.file = npy ? *npy : *csv;
+  } else if (gps) {
+    source.kind = GroundTruthKind::kGps;
+    source.reference_csv = gps->first;
+    source.query_csv = gps->second;
+    source.radius_m = *radius_m;
+  }
+  source.Check();
+  return source;
+}
+
+GroundTruth SelectEvaluatedQueries(const GroundTruth& truth,
+                                   const std::vector<int64_t>& query_indices,
+                                   const WarningCallback& warning) {
+  GroundTruth selected = truth.Select(query_indices);
   const std::vector<int64_t> without = selected.QueriesWithoutMatch();
   if (!without.empty()) {
     std::vector<int64_t> original;
@@ -126,8 +176,25 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
   return selected;
 }
 
+GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
+                                     int64_t num_queries, const std::vector<int64_t>& query_indices,
+                                     const WarningCallback& warning) {
+  return SelectEvaluatedQueries(source.Load(num_references, num_queries), query_indices, warning);
+}
+
 int64_t DefaultQualityWindow(const GroundTruthSource& source) {
   return source.kind == GroundTruthKind::kFrameTolerance ? source.tolerance : 10;
+}
+
+RecordedGroundTruth RecordedGroundTruth::FromSource(const GroundTruthSource& source,
+                                                    int64_t num_references, int64_t num_queries,
+                                                    const std::string& compared) {
+  RecordedGroundTruth g;
+  g.truth = source.Load(num_references, num_queries, compared);
+  g.record = source.ToJson();
+  g.default_window = DefaultQualityWindow(source);
+  g.what = std::string(GroundTruthKindName(source.kind)) + " ground truth";
+  return g;
 }
 
 }  // namespace vprfilter

@@ -4,7 +4,9 @@
 // kind, with the protocol record that summary.json keeps of it.
 
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -33,16 +35,43 @@ struct GroundTruthSource {
 
   // Error naming the field for a negative tolerance or radius, or a missing file name.
   void Check() const;
-  // The relation over all num_references x num_queries, its shape checked (Error naming the file).
-  // kNone: Error.
-  GroundTruth Load(int64_t num_references, int64_t num_queries) const;
+  // The relation over all num_references x num_queries, its shape checked (Error naming the file
+  // and `compared`, what the shape is of: GroundTruth::CheckShape). kNone: Error.
+  GroundTruth Load(int64_t num_references, int64_t num_queries,
+                   const std::string& compared = "the descriptors") const;
   // {"source": ..., plus the kind's fields}, or null for kNone.
   nlohmann::json ToJson() const;
 };
 
-// source.Load(num_references, num_queries) restricted to `query_indices` (GroundTruth::Select),
-// warning (naming their original indices) about evaluated queries without any true match: they
-// change what the metrics mean (method.md §7).
+// "FILE.mat[:VAR]" as a kMat source; without ":VAR" the variable is mat_variable's default (the
+// authors' name). A ':' before the extension belongs to the path, so only a suffix after ".mat:"
+// names the variable. Error naming `what` for an empty variable name.
+GroundTruthSource MatGroundTruthSource(const std::string& spec, const std::string& what);
+
+// The ground truth as a user names it (the CLI's --gt-* flags, vprfilter.match's gt_* keywords):
+// at most one source; an unset field is not given.
+struct GroundTruthSpec {
+  std::optional<int64_t> tolerance;   // frame-aligned traverses: |k - q| <= tolerance frames
+  std::optional<std::string> matrix;  // MATLAB FILE.mat[:VAR] (MatGroundTruthSource)
+  std::optional<std::string> npy;     // plain 2-D .npy, references x queries
+  std::optional<std::string> csv;     // query,reference pairs or query,first,last ranges
+  std::optional<std::pair<std::string, std::string>> gps;  // reference CSV, query CSV
+  std::optional<double> radius_m;  // the GPS match radius: given exactly when gps is
+
+  // Whether a source is given.
+  bool given() const;
+  // The source given (kind kNone when none), Check()ed. Error naming the fields for more than
+  // one source, gps without radius_m or radius_m without gps, or a bad value.
+  GroundTruthSource ToSource() const;
+};
+
+// truth.Select(query_indices), warning (naming their original indices) about evaluated queries
+// without any true match: they change what the metrics mean (method.md §7).
+GroundTruth SelectEvaluatedQueries(const GroundTruth& truth,
+                                   const std::vector<int64_t>& query_indices,
+                                   const WarningCallback& warning);
+
+// source.Load(num_references, num_queries), then SelectEvaluatedQueries.
 GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t num_references,
                                      int64_t num_queries, const std::vector<int64_t>& query_indices,
                                      const WarningCallback& warning);
@@ -50,5 +79,21 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
 // The quality window in reference frames when none is given: the frame tolerance, else 10 (the
 // authors' value).
 int64_t DefaultQualityWindow(const GroundTruthSource& source);
+
+// A relation over all queries with what an evaluation records of it: where it came from (summary
+// .json's protocol.ground_truth) and the quality window used when none is given. FromSource reads
+// one of the library's sources; a relation built in memory (Python's arrays and lists) brings its
+// own record.
+struct RecordedGroundTruth {
+  GroundTruth truth;
+  nlohmann::json record = nullptr;    // GroundTruthSource::ToJson(), or e.g. {"source": "array"}
+  int64_t default_window = 10;        // DefaultQualityWindow of the source
+  std::string what = "ground_truth";  // names it in shape errors
+
+  // source.Load(num_references, num_queries, compared) with its record and default window.
+  static RecordedGroundTruth FromSource(const GroundTruthSource& source, int64_t num_references,
+                                        int64_t num_queries,
+                                        const std::string& compared = "the descriptors");
+};
 
 }  // namespace vprfilter
