@@ -70,7 +70,7 @@ int main(int argc, char** argv) {
       correct += std::llabs(l.best - static_cast<long long>(i)) <= tolerance;
     }
     std::printf("localized %zu frames against %lld references: %zu within %lld frames (%.1f %%)\n",
-                queries.size(), static_cast<long long>(loaded->size()), correct, tolerance,
+                queries.size(), static_cast<long long>(localizer.database().size()), correct, tolerance,
                 100.0 * correct / queries.size());
   } catch (const vprfilter::Error& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
