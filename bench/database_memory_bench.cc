@@ -73,7 +73,7 @@ int Search(const std::string& db_path, const std::string& queries_path, int64_t 
   const auto loaded = Status();
   const double file_loaded = MappedFileRss(db_path);
   vprfilter::TopMatchOptions options;
-  options.top_n = 10;
+  options.k = 10;
   options.window = 10;
   vprfilter::IndexSearchOptions search;
   search.nprobe = nprobe;

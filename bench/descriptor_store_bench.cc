@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
   ReferenceRows mapped(store.dim());
   for (const DescriptorShard& s : store.shards()) mapped.Append(s.data, s.rows);
   TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 10;
   start = Clock::now();
   const TopMatchResult from_store = BlockedTopMatches(queries, mapped, options);

@@ -97,10 +97,10 @@ int main(int argc, char** argv) {
       query_counts.push_back(std::atoll(item.c_str()));
   }
   const int64_t netlib_max = argc > 4 ? std::atoll(argv[4]) : 200;
-  const int64_t top_n = 20, window = 10, keep = std::max(top_n, 2 * window + 2);
+  const int64_t k = 20, window = 10, keep = std::max(k, 2 * window + 2);
   std::printf(
       "references %lld x D %lld, uniform [0,1); top %lld + quality -> k' = %lld; load %.2f\n",
-      static_cast<long long>(r), static_cast<long long>(d), static_cast<long long>(top_n),
+      static_cast<long long>(r), static_cast<long long>(d), static_cast<long long>(k),
       static_cast<long long>(keep), vprfilter::bench::LoadAverage());
   const vprfilter::Tensor references = vprfilter::bench::RandomUniform(r, d, 1);
   const vprfilter::ReferenceNorms norms = vprfilter::ComputeReferenceNorms(references);
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
   for (const int64_t nq : query_counts) {
     const vprfilter::Tensor queries = vprfilter::bench::RandomUniform(nq, d, 2);
     vprfilter::TopMatchOptions options;
-    options.top_n = top_n;
+    options.k = k;
     options.window = window;
     auto start = Clock::now();
     const vprfilter::TopMatchResult ours =

@@ -87,9 +87,9 @@ int main(int argc, char** argv) {
   const vprfilter::Tensor queries = vprfilter::bench::NearQueries(references, nq, 2);
   const vprfilter::ReferenceNorms norms = vprfilter::ComputeReferenceNorms(references);
   vprfilter::TopMatchOptions options;
-  options.top_n = 10;
+  options.k = 10;
   options.window = 10;
-  const int64_t keep = std::max(options.top_n, 2 * options.window + 2);
+  const int64_t keep = std::max(options.k, 2 * options.window + 2);
   auto start = Clock::now();
   const vprfilter::TopMatchResult exact =
       vprfilter::BlockedTopMatches(queries, references, norms, options);

@@ -32,7 +32,7 @@ int main(int argc, char** argv) {
               static_cast<long long>(r), static_cast<long long>(q), static_cast<long long>(d),
               static_cast<long long>(block), vprfilter::ToString(distance), inputs_mib);
   vprfilter::TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 10;
   options.block_size = block;
   options.distance = distance;

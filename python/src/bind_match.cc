@@ -11,6 +11,7 @@
 #include "bindings.h"
 #include "model_source.h"
 #include "numpy_convert.h"
+#include "renamed_keyword.h"
 #include "sequence_binding.h"
 #include "vprfilter/facade/match_pipeline.h"
 
@@ -40,10 +41,10 @@ void SetDescriptor(MatchPipelineOptions& o, const std::string& descriptor,
   if (patch_size) o.pixels.patch_size = *patch_size;
 }
 
-// `top` columns as match_sequences gives them: at most one per reference.
-py::dict SequenceResultToDict(const SequenceEvaluation& evaluation, int64_t top,
+// `k` columns as match_sequences gives them: at most one per reference.
+py::dict SequenceResultToDict(const SequenceEvaluation& evaluation, int64_t k,
                               int64_t num_references) {
-  py::dict d = SequenceMatchColumns(evaluation.matches, std::min(top, num_references));
+  py::dict d = SequenceMatchColumns(evaluation.matches, std::min(k, num_references));
   d["summary"] = JsonToPython(evaluation.summary);
   d["evaluated"] = evaluation.evaluated;
   d["unmatched"] = evaluation.unmatched;
@@ -60,13 +61,14 @@ py::dict MatchPython(
     const std::optional<std::string>& gt_csv,
     const std::optional<std::pair<std::string, std::string>>& gt_gps,
     const std::optional<double>& radius, const std::optional<int64_t>& window,
-    const std::optional<std::string>& queries, int64_t top, bool top_only, bool report,
+    const std::optional<std::string>& queries, int64_t k, bool top_only, bool report,
     int batch_size, int threads, bool cache, const std::optional<std::string>& cache_dir,
     const py::object& weights, const py::object& size, const py::object& mean,
     const py::object& channel_order, const py::object& scale, const py::object& std,
     const py::object& resize, const py::object& crop, bool fast_decode,
     const std::string& descriptor, const std::optional<std::pair<int, int>>& pixel_size,
-    const std::optional<int>& patch_size, const std::optional<py::dict>& sequence) {
+    const std::optional<int>& patch_size, const std::optional<py::dict>& sequence,
+    const std::optional<int64_t>& top) {
   MatchPipelineOptions o;
   bool model_arguments_given = model || layer || !filter.is_none();
   for (const py::object* a :
@@ -104,7 +106,7 @@ py::dict MatchPython(
                        .ToSource();
   o.window = window;
   o.queries = queries.value_or("");
-  o.top = top;
+  o.k = RenamedKeyword("match", "k", k, MatchPipelineOptions{}.k, "top", top);
   o.top_only = top_only;
   o.report = report;
   if (sequence) o.sequence = SequenceOptionsFromPython(*sequence, SequencePlacement::kOriginal);
@@ -122,15 +124,15 @@ py::dict MatchPython(
   }
   const auto& matches = result.matches.matches;
   const int64_t n = static_cast<int64_t>(matches.size());
-  const int64_t k = n > 0 ? static_cast<int64_t>(matches[0].top.size()) : 0;
-  py::array_t<int64_t> best(n), top_indices({n, k});
+  const int64_t listed = n > 0 ? static_cast<int64_t>(matches[0].top.size()) : 0;
+  py::array_t<int64_t> best(n), top_indices({n, listed});
   py::array_t<float> distance(n);
   py::array_t<double> quality(n);
   for (int64_t i = 0; i < n; ++i) {
     best.mutable_at(i) = matches[i].best;
     distance.mutable_at(i) = matches[i].distance;
     quality.mutable_at(i) = matches[i].quality;
-    for (int64_t j = 0; j < k; ++j) top_indices.mutable_at(i, j) = matches[i].top[j];
+    for (int64_t j = 0; j < listed; ++j) top_indices.mutable_at(i, j) = matches[i].top[j];
   }
   py::dict out_dict;
   out_dict["summary"] = JsonToPython(result.summary);
@@ -143,7 +145,7 @@ py::dict MatchPython(
                                    : py::object(TensorToNumpy(std::move(result.matches.distances)));
   out_dict["sequence"] =
       result.sequence
-          ? py::object(SequenceResultToDict(*result.sequence, top,
+          ? py::object(SequenceResultToDict(*result.sequence, o.k,
                                             static_cast<int64_t>(result.reference_images.size())))
           : py::object(py::none());
   return out_dict;
@@ -160,7 +162,7 @@ void BindMatch(py::module_& m) {
       py::arg("gt_matrix") = py::none(), py::arg("gt_npy") = py::none(),
       py::arg("gt_csv") = py::none(), py::arg("gt_gps") = py::none(),
       py::arg("radius") = py::none(), py::arg("window") = py::none(),
-      py::arg("queries") = py::none(), py::arg("top") = kDefaults.top,
+      py::arg("queries") = py::none(), py::arg("k") = kDefaults.k,
       py::arg("top_only") = kDefaults.top_only, py::arg("report") = kDefaults.report,
       py::arg("batch_size") = kDefaults.describer.batch_size,
       py::arg("threads") = kDefaults.describer.num_threads,
@@ -170,14 +172,14 @@ void BindMatch(py::module_& m) {
       py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
       py::arg("fast_decode") = false, py::arg("descriptor") = ToString(kDefaults.descriptor),
       py::arg("pixel_size") = py::none(), py::arg("patch_size") = py::none(),
-      py::arg("sequence") = py::none(),
+      py::arg("sequence") = py::none(), py::arg("top") = py::none(),
       R"doc(Describes a reference and a query folder, matches every query and, with a ground truth,
 evaluates: `vprfilter match` as a function (the same arguments without the leading dashes, '_'
 for '-'; gt_gps is a (reference_csv, query_csv) pair; pixel_size a (width, height) pair).
 descriptor='seqslam-pixels' takes model=None, layer=None. sequence: a dict of sequence options
 (match_sequences' keywords; {} for OpenSeqSLAM's defaults) also matches sequences, as
 --sequence. Writes the same files into `out` and returns a dict: summary (what summary.json
-holds), query_indices, best, distance, quality (one per evaluated query), top (queries x top
+holds), query_indices, best, distance, quality (one per evaluated query), top (queries x k
 nearest references), distances (the queries x references matrix; None with top_only) and
 sequence (None without; else match_sequences' columns, one per query of query_indices, with
 summary, evaluated and unmatched: the original query indices evaluated and those without a

@@ -10,6 +10,7 @@
 
 #include "bindings.h"
 #include "numpy_convert.h"
+#include "renamed_keyword.h"
 #include "sequence_binding.h"
 #include "vprfilter/sequence/seqslam.h"
 #include "vprfilter/sequence/sequence_json.h"
@@ -35,10 +36,9 @@ py::dict SequenceMatchToDict(const SequenceMatch& s) {
   return d;
 }
 
-py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t top_n) {
-  // Columns, one entry per query; top is Q x top_n with -1 (score inf) where a query has none.
+py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t k) {
+  // Columns, one entry per query; top is Q x k with -1 (score inf) where a query has none.
   const auto queries = static_cast<int64_t>(matches.size());
-  const int64_t k = top_n;
   std::vector<int64_t> reference(queries), top(queries * k, -1);
   std::vector<double> score(queries, NAN), uniqueness(queries, NAN), velocity(queries, NAN);
   std::vector<float> top_scores(queries * k, INFINITY);
@@ -71,8 +71,12 @@ py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t
 
 namespace {
 
-py::dict MatchSequencesPython(const py::object& distances, int64_t top_n,
-                              const py::kwargs& kwargs) {
+// The default of k: MatchSequences'.
+constexpr int64_t kDefaultK = 20;
+
+py::dict MatchSequencesPython(const py::object& distances, int64_t k,
+                              const std::optional<int64_t>& top_n, const py::kwargs& kwargs) {
+  k = RenamedKeyword("match_sequences", "k", k, kDefaultK, "top_n", top_n);
   const auto d = RequireFloat32(distances, "distances", 2, "queries x references");
   const SequenceOptions options = SequenceOptionsFromPython(kwargs, SequencePlacement::kOriginal);
   const int64_t queries = d.shape(0), refs = d.shape(1);
@@ -80,9 +84,9 @@ py::dict MatchSequencesPython(const py::object& distances, int64_t top_n,
   {
     py::gil_scoped_release release;
     Tensor matrix({queries, refs}, std::vector<float>(d.data(), d.data() + queries * refs));
-    matches = MatchSequences(matrix, options, top_n);
+    matches = MatchSequences(matrix, options, k);
   }
-  py::dict out = SequenceMatchColumns(matches, std::min(top_n, refs));
+  py::dict out = SequenceMatchColumns(matches, std::min(k, refs));
   out["options"] = JsonToPython(SequenceOptionsToJson(options));
   return out;
 }
@@ -91,14 +95,14 @@ py::dict MatchSequencesPython(const py::object& distances, int64_t top_n,
 
 void BindSequence(py::module_& m) {
   m.def("match_sequences", &MatchSequencesPython, py::arg("distances"), py::kw_only(),
-        py::arg("top_n") = 20,
+        py::arg("k") = kDefaultK, py::arg("top_n") = py::none(),
         "SeqSLAM sequence matching with OpenSeqSLAM's semantics (docs/sequence.md) on a float32 "
         "queries x references distance matrix whose queries are consecutive frames. Keyword "
         "options (defaults OpenSeqSLAM's): ds=10, vmin=0.8, vmax=1.2, contrast_enhancement=True, "
         "contrast_window=10, uniqueness_window=10, placement='original' or 'causal', "
         "num_threads=0. Returns a dict of per-query columns: status, matched, reference (-1 "
         "without a match), score, uniqueness (lower = more distinctive), velocity, top and "
-        "top_scores (queries x top_n), and options.");
+        "top_scores (queries x k), and options. top_n: the deprecated name of k.");
 }
 
 }  // namespace vprfilter::python

@@ -22,8 +22,8 @@ SequenceOptions SequenceOptionsFromPython(const py::dict& options, SequencePlace
 py::dict SequenceMatchToDict(const SequenceMatch& match);
 
 // The matches as columns, one entry per query: status (list of str), matched, reference (-1
-// without a match), score, uniqueness, velocity, and top / top_scores (queries x top_n, -1 / inf
+// without a match), score, uniqueness, velocity, and top / top_scores (queries x k, -1 / inf
 // where a query has fewer).
-py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t top_n);
+py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t k);
 
 }  // namespace vprfilter::python

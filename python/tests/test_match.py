@@ -42,15 +42,21 @@ def test_files_equal_the_cli(cli, tiny_data, tmp_path):
 
 
 def test_top_only_and_errors(tiny_data, tmp_path):
-    result = py_match(tiny_data, tmp_path / "top", top_only=True, top=3)
+    result = py_match(tiny_data, tmp_path / "top", top_only=True, k=3)
     assert result["distances"] is None
     assert not (tmp_path / "top" / "distances.npy").exists()
+    # `top` is the deprecated name of k, kept for one release.
+    with pytest.warns(DeprecationWarning, match="top= is deprecated, use k="):
+        old = py_match(tiny_data, tmp_path / "old", top_only=True, top=3)
+    assert np.array_equal(old["top"], result["top"])
+    with pytest.raises(TypeError, match="give k"):
+        py_match(tiny_data, tmp_path / "x", k=4, top=3)
     with pytest.raises(vprfilter.Error, match="give one ground truth source: GroundTruthSpec::"):
         py_match(tiny_data, tmp_path / "x", gt_npy="gt.npy")
     with pytest.raises(vprfilter.Error, match="GroundTruthSpec::gps needs GroundTruthSpec::radius_m"):
         py_match(tiny_data, tmp_path / "x", gt_tolerance=None, gt_gps=("a.csv", "b.csv"))
-    with pytest.raises(vprfilter.Error, match="MatchPipelineOptions::top must be >= 1"):
-        py_match(tiny_data, tmp_path / "x", top=0)
+    with pytest.raises(vprfilter.Error, match="MatchPipelineOptions::k must be >= 1"):
+        py_match(tiny_data, tmp_path / "x", k=0)
     with pytest.raises(vprfilter.Error, match="nolayer"):
         vprfilter.match(tiny_data["prototxt"], "nolayer", tiny_data["reference"],
                         tiny_data["query"], str(tmp_path / "x"), weights=tiny_data["weights"])
@@ -75,7 +81,7 @@ def test_sequence_equals_the_cli_and_match_sequences(cli, tiny_data, tmp_path):
     assert sequence["summary"] == json.loads(json.dumps(cli_summary))
     # The same matches as match_sequences on the returned matrix; the causal placement matches
     # every query from index ds on: the first ds have no ds + 1 frames of past (docs/sequence.md).
-    direct = vprfilter.match_sequences(result["distances"], top_n=14, **options)
+    direct = vprfilter.match_sequences(result["distances"], k=14, **options)
     assert np.array_equal(sequence["reference"], direct["reference"])
     assert np.array_equal(sequence["matched"], direct["matched"])
     assert sequence["unmatched"] == [0, 1, 2, 3]

@@ -47,6 +47,11 @@ def test_match_sequences_keywords_are_read_by_the_library():
     assert (numpy_scalars["reference"] == plain["reference"]).all()
     with pytest.raises(vprfilter.Error, match="key 'ds' has the wrong type"):
         vprfilter.match_sequences(d, ds="six")
+    # top_n is the deprecated name of k, kept for one release.
+    with pytest.warns(DeprecationWarning, match="top_n= is deprecated, use k="):
+        old = vprfilter.match_sequences(d, ds=6, top_n=5)
+    assert old["top"].shape == (30, 5)
+    assert np.array_equal(old["top"], vprfilter.match_sequences(d, ds=6, k=5)["top"])
 
 
 def test_match_sequences_bad_input():

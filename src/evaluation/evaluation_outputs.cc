@@ -62,7 +62,7 @@ void WritePrCsv(const std::string& path, const PrCurve& curve) {
 
 void WriteMatchesCsv(const std::string& path, const std::vector<QueryMatch>& matches,
                      const std::vector<int64_t>& query_indices, const GroundTruth* truth,
-                     int64_t top_n) {
+                     int64_t k) {
   AtomicFileWriter writer(path, false);
   std::ofstream& out = writer.stream();
   out << "query,best_reference,distance,quality" << (truth != nullptr ? ",correct" : "")
@@ -72,7 +72,7 @@ void WriteMatchesCsv(const std::string& path, const std::vector<QueryMatch>& mat
         << Number(m.quality);
     if (truth != nullptr) out << ',' << (truth->IsMatch(m.best, m.query) ? 1 : 0);
     out << ',';
-    const size_t n = std::min(m.top.size(), static_cast<size_t>(top_n));
+    const size_t n = std::min(m.top.size(), static_cast<size_t>(k));
     for (size_t i = 0; i < n; ++i) out << (i > 0 ? " " : "") << m.top[i];
     out << '\n';
   }

@@ -23,7 +23,7 @@ std::vector<RecallAtN> RecallAtNs(const std::vector<QueryMatch>& matches, const 
       if (m.top.size() < needed) {
         throw Error("Recall@" + std::to_string(n) + ": query " + std::to_string(m.query) +
                     " has only " + std::to_string(m.top.size()) +
-                    " nearest references; match with top_n >= " + std::to_string(n));
+                    " nearest references; match with k >= " + std::to_string(n));
       }
       for (size_t i = 0; i < needed; ++i) {
         if (truth.IsMatch(m.top[i], m.query)) {

@@ -32,16 +32,16 @@ double Quality(const float* row, int64_t refs, int64_t best, int64_t window) {
 
 }  // namespace
 
-std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t top_n) {
+std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t k) {
   if (distances.rank() != 2) {
     throw Error("place matching: distances must be a queries x references matrix, have shape " +
                 ShapeToString(distances.shape()));
   }
   if (window < 0) throw Error("MatchPlaces(window) must be >= 0, got " + std::to_string(window));
-  if (top_n < 0) throw Error("MatchPlaces(top_n) must be >= 0, got " + std::to_string(top_n));
+  if (k < 0) throw Error("MatchPlaces(k) must be >= 0, got " + std::to_string(k));
   const int64_t queries = distances.dim(0), refs = distances.dim(1);
   if (refs == 0 && queries > 0) throw Error("place matching: there are no references");
-  const int64_t top = std::min(top_n, refs);
+  const int64_t top = std::min(k, refs);
 
   // Validated first so the parallel loop below cannot throw.
   for (int64_t i = 0; i < distances.size(); ++i) {

@@ -256,7 +256,7 @@ class ExperimentRunner {
     PlaceDatabase database(references.dim(1));
     database.Add(references);
     TopMatchOptions match;
-    match.top_n = 20;  // Recall@20
+    match.k = kMaxRecallN;  // Recall@20
     match.window = c_.window;
     match.keep_distances = true;  // the row's report draws the distance matrix
     match.distance = distance;
@@ -315,7 +315,7 @@ class ExperimentRunner {
     PlaceDatabase database(references.dim(1));
     database.Add(references);
     TopMatchOptions match;
-    match.top_n = 1;
+    match.k = 1;
     match.window = c_.window;
     match.keep_distances = true;
     match.distance = distance;

@@ -162,7 +162,7 @@ DistanceEvaluation EvaluateFiles(const EvaluateFilesOptions& options) {
   const GroundTruth selected = LoadEvaluatedGroundTruth(options.ground_truth, references.shape[0],
                                                         queries.shape[0], indices, o.warning);
   TopMatchOptions match;
-  match.top_n = kMaxRecallN;
+  match.k = kMaxRecallN;
   match.window = o.window.value_or(DefaultQualityWindow(options.ground_truth));
   match.distance = options.distance.value_or(match.distance);
   // Blocked, so evaluating against 100,000 references never holds the full matrix; a store is

@@ -81,7 +81,7 @@ std::vector<Localization> Localizer::LocalizeDescriptors(const float* descriptor
     Tensor frames({num_frames, database_->dim()});
     std::copy_n(descriptors, frames.size(), frames.data());
     TopMatchOptions all;
-    all.top_n = 1;
+    all.k = 1;
     all.window = 0;
     all.keep_distances = true;
     const TopMatchResult rows = database_->Match(frames, all);

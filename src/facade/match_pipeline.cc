@@ -41,7 +41,7 @@ void MatchPipelineOptions::Check() const {
   if (reference_dir.empty()) throw Error("MatchPipelineOptions::reference_dir is required");
   if (query_dir.empty()) throw Error("MatchPipelineOptions::query_dir is required");
   if (out_dir.empty()) throw Error("MatchPipelineOptions::out_dir is required");
-  if (top < 1) throw Error("MatchPipelineOptions::top must be >= 1, got " + std::to_string(top));
+  if (k < 1) throw Error("MatchPipelineOptions::k must be >= 1, got " + std::to_string(k));
   if (window && *window < 0) {
     throw Error("MatchPipelineOptions::window must be >= 0, got " + std::to_string(*window));
   }
@@ -170,8 +170,8 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   const int64_t num_queries = static_cast<int64_t>(result.query_images.size());
 
   TopMatchOptions match;
-  // Recall@20 needs 20 nearest references whatever `top` asks to list.
-  match.top_n = std::max(o.top, kMaxRecallN);
+  // Recall@20 needs 20 nearest references whatever `k` asks to list.
+  match.k = std::max(o.k, kMaxRecallN);
   match.window = o.window ? *o.window : DefaultQualityWindow(o.ground_truth);
   match.keep_distances = !o.top_only;
   match.distance = DistanceFor(o.descriptor);
@@ -195,7 +195,7 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
   const std::filesystem::path dir(o.out_dir);
   if (!o.top_only) WriteNpy((dir / "distances.npy").string(), result.matches.distances);
   WriteMatchesCsv((dir / "matches.csv").string(), result.matches.matches, result.query_indices,
-                  truth ? &*truth : nullptr, o.top);
+                  truth ? &*truth : nullptr, o.k);
   nlohmann::json protocol =
       EvaluationProtocol(o.ground_truth.ToJson(), match.window, o.queries, result.query_indices);
   protocol["descriptor"] = ToString(o.descriptor);
@@ -243,8 +243,8 @@ MatchPipelineResult RunMatchPipeline(const MatchPipelineOptions& o) {
     for (size_t i = 0; i < rows.size(); ++i) rows[i] = static_cast<int64_t>(i);
     result.sequence = EvaluateSequences(
         result.matches.distances, sequence, rows, result.query_indices,
-        static_cast<int64_t>(all_queries.size()), o.ground_truth, protocol, o.top, o.warning);
-    WriteSequenceEvaluation((dir / "sequence").string(), *result.sequence, o.top);
+        static_cast<int64_t>(all_queries.size()), o.ground_truth, protocol, o.k, o.warning);
+    WriteSequenceEvaluation((dir / "sequence").string(), *result.sequence, o.k);
   }
   return result;
 }

@@ -126,7 +126,7 @@ PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_querie
   Tensor q({num_queries, dim_});
   std::copy(queries, queries + num_queries * dim_, q.data());
   TopMatchOptions match;
-  match.top_n = options.k;
+  match.k = options.k;
   match.window = options.window;
   match.block_size = options.block_size;
   match.distance = options.distance;

@@ -13,13 +13,13 @@ SequenceEvaluation EvaluateSequences(const Tensor& distances, const SequenceOpti
                                      const std::vector<int64_t>& asked,
                                      const std::vector<int64_t>& row_queries, int64_t num_queries,
                                      const GroundTruthSource& truth, nlohmann::json protocol,
-                                     int64_t top, const WarningCallback& warning) {
+                                     int64_t k, const WarningCallback& warning) {
   if (distances.rank() == 2 && static_cast<int64_t>(row_queries.size()) != distances.dim(0)) {
     throw Error("EvaluateSequences(row_queries) must name the query of every row");
   }
   SequenceEvaluation e;
-  // Recall@20 needs the 20 best references whatever `top` lists.
-  e.matches = MatchSequences(distances, options, std::max<int64_t>(top, 20));
+  // Recall@20 needs the 20 best references whatever `k` lists.
+  e.matches = MatchSequences(distances, options, std::max(k, kMaxRecallN));
   const std::vector<int64_t> rows = MatchedQueries(e.matches, asked);
   for (const int64_t r : asked) {
     if (!e.matches[r].matched()) e.unmatched.push_back(row_queries[r]);
@@ -49,11 +49,11 @@ SequenceEvaluation EvaluateSequences(const Tensor& distances, const SequenceOpti
   return e;
 }
 
-void WriteSequenceEvaluation(const std::string& dir, const SequenceEvaluation& e, int64_t top) {
+void WriteSequenceEvaluation(const std::string& dir, const SequenceEvaluation& e, int64_t k) {
   PrepareOutputDir(dir, "sequence output folder");
   const std::filesystem::path d(dir);
   WriteMatchesCsv((d / "matches.csv").string(), e.query_matches, e.evaluated,
-                  e.truth ? &*e.truth : nullptr, top);
+                  e.truth ? &*e.truth : nullptr, k);
   if (e.report) {
     WriteEvaluationFiles(dir, e.summary, *e.report);
   } else {

@@ -57,8 +57,8 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
   if (options.window < 0) {
     throw Error("TopMatchOptions::window must be >= 0, got " + std::to_string(options.window));
   }
-  if (options.top_n < 0) {
-    throw Error("TopMatchOptions::top_n must be >= 0, got " + std::to_string(options.top_n));
+  if (options.k < 0) {
+    throw Error("TopMatchOptions::k must be >= 0, got " + std::to_string(options.k));
   }
   const int64_t nq = queries.dim(0), nr = references.rows(), d = queries.dim(1);
   if (nr == 0 && nq > 0) throw Error("matching: there are no references");
@@ -69,11 +69,11 @@ TopMatchResult IndexedTopMatches(const PlaceIndex& index, const Tensor& queries,
   TopMatchResult result;
   const std::vector<float> inv_q = InverseRowNorms(queries, result.zero_norm_count);
   result.zero_norm_count += norms.zero_norm_count;
-  const int64_t keep = std::min(nr, std::max(options.top_n, 2 * options.window + 2));
+  const int64_t keep = std::min(nr, std::max(options.k, 2 * options.window + 2));
   result.matches.resize(nq);
   if (nq == 0) return result;
   const PlaceIndex::Candidates found = index.Search(queries.data(), nq, keep, search);
-  const size_t top = static_cast<size_t>(std::min(options.top_n, nr));
+  const size_t top = static_cast<size_t>(std::min(options.k, nr));
   int64_t short_query = -1, short_found = 0;  // a query with fewer than top candidates
 #pragma omp parallel for schedule(static)
   for (int64_t q = 0; q < nq; ++q) {

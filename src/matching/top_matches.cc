@@ -127,8 +127,8 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const ReferenceRows& ref
   if (options.window < 0) {
     throw Error("TopMatchOptions::window must be >= 0, got " + std::to_string(options.window));
   }
-  if (options.top_n < 0) {
-    throw Error("TopMatchOptions::top_n must be >= 0, got " + std::to_string(options.top_n));
+  if (options.k < 0) {
+    throw Error("TopMatchOptions::k must be >= 0, got " + std::to_string(options.k));
   }
   if (options.block_size < 1) {
     throw Error("TopMatchOptions::block_size must be >= 1, got " +
@@ -147,7 +147,7 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const ReferenceRows& ref
   }
   const std::vector<float>& inv_r = norms.inverse;
   if (cosine) result.zero_norm_count += norms.zero_norm_count;
-  const int64_t keep = std::min(nr, std::max(options.top_n, 2 * options.window + 2));
+  const int64_t keep = std::min(nr, std::max(options.k, 2 * options.window + 2));
   const int64_t block = std::min(options.block_size, std::max<int64_t>(nr, 1));
   if (options.keep_distances) result.distances = Tensor({nq, nr});
   Tensor scratch;
@@ -200,7 +200,7 @@ TopMatchResult BlockedTopMatches(const Tensor& queries, const ReferenceRows& ref
   }
 
   result.matches.resize(nq);
-  const size_t top = static_cast<size_t>(std::min(options.top_n, nr));
+  const size_t top = static_cast<size_t>(std::min(options.k, nr));
 #pragma omp parallel for schedule(static)
   for (int64_t q = 0; q < nq; ++q) {
     std::vector<Candidate>& sorted = states[q].heap;

@@ -113,9 +113,9 @@ Tensor EnhanceContrast(const Tensor& distances, int64_t window, int num_threads)
 }
 
 std::vector<SequenceMatch> MatchSequences(const Tensor& distances, const SequenceOptions& o,
-                                          int64_t top_n) {
+                                          int64_t k) {
   o.Check();
-  if (top_n < 0) throw Error(fmt::format("MatchSequences(top_n) must be >= 0, got {}", top_n));
+  if (k < 0) throw Error(fmt::format("MatchSequences(k) must be >= 0, got {}", k));
   CheckMatrix(distances, "MatchSequences");
   const int64_t queries = distances.dim(0), refs = distances.dim(1);
   internal::CheckShape(queries, refs, o, false);
@@ -159,7 +159,7 @@ std::vector<SequenceMatch> MatchSequences(const Tensor& distances, const Sequenc
       for (int64_t step = 0; step <= t.ds; ++step) {
         rows[step] = padded.data() + (first + step) * stride;
       }
-      matches[q] = internal::SearchSequence(rows.data(), q, refs, shift[q], t, o, top_n, workspace);
+      matches[q] = internal::SearchSequence(rows.data(), q, refs, shift[q], t, o, k, workspace);
     }
   }
   return matches;

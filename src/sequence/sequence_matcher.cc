@@ -16,16 +16,15 @@ struct SequenceMatcher::State {
   std::vector<const float*> rows;
 };
 
-SequenceMatcher::SequenceMatcher(int64_t num_references, const SequenceOptions& options,
-                                 int64_t top_n)
-    : refs_(num_references), options_(options), top_n_(top_n), running_min_(INFINITY) {
+SequenceMatcher::SequenceMatcher(int64_t num_references, const SequenceOptions& options, int64_t k)
+    : refs_(num_references), options_(options), k_(k), running_min_(INFINITY) {
   options_.Check();
   if (options_.placement != SequencePlacement::kCausal) {
     throw Error(
         "SequenceOptions::placement must be causal for streaming: the original placement centres "
         "the sequence on the frame and needs the frames after it");
   }
-  if (top_n < 0) throw Error(fmt::format("SequenceMatcher(top_n) must be >= 0, got {}", top_n));
+  if (k < 0) throw Error(fmt::format("SequenceMatcher(k) must be >= 0, got {}", k));
   internal::CheckShape(0, refs_, options_, true);
   state_ = std::make_unique<State>();
   state_->trajectories = internal::MakeTrajectories(options_);
@@ -41,7 +40,7 @@ SequenceMatcher& SequenceMatcher::operator=(SequenceMatcher&&) noexcept = defaul
 SequenceMatcher::SequenceMatcher(const SequenceMatcher& other)
     : refs_(other.refs_),
       options_(other.options_),
-      top_n_(other.top_n_),
+      k_(other.k_),
       stride_(other.stride_),
       frames_(other.frames_),
       running_min_(other.running_min_),
@@ -84,7 +83,7 @@ SequenceMatch SequenceMatcher::Push(const float* distances, int64_t count) {
   // The same shift as the batch causal search: the smallest enhanced value seen so far.
   const double shift =
       options_.contrast_enhancement && std::isfinite(running_min_) ? running_min_ : 0.0;
-  return internal::SearchSequence(state_->rows.data(), frame, refs_, shift, t, options_, top_n_,
+  return internal::SearchSequence(state_->rows.data(), frame, refs_, shift, t, options_, k_,
                                   state_->workspace);
 }
 

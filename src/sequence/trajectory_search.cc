@@ -93,7 +93,7 @@ float PrepareRow(const float* row, int64_t refs, const SequenceOptions& options,
 }
 
 SequenceMatch SearchSequence(const float* const* rows, int64_t query, int64_t refs, double shift,
-                             const Trajectories& t, const SequenceOptions& o, int64_t top_n,
+                             const Trajectories& t, const SequenceOptions& o, int64_t k,
                              SearchWorkspace& ws) {
   SequenceMatch m;
   m.query = query;
@@ -144,12 +144,12 @@ SequenceMatch SearchSequence(const float* const* rows, int64_t query, int64_t re
   // x / inf = 0 as in MATLAB; 0 / 0 (a second trajectory as good as a perfect one) is 1.
   m.uniqueness = std::isinf(second) ? 0.0 : second == 0 ? 1.0 : m.score / second;
   // The winning velocity: the same sums for index b alone, first (lowest) velocity on ties.
-  for (size_t k = 0; k < t.offsets.size(); ++k) {
-    double sum = rows[0][t.front + b + t.offsets[k][0]];
+  for (size_t v = 0; v < t.offsets.size(); ++v) {
+    double sum = rows[0][t.front + b + t.offsets[v][0]];
     for (int64_t step = 1; step <= t.ds; ++step)
-      sum += rows[step][t.front + b + t.offsets[k][step]];
+      sum += rows[step][t.front + b + t.offsets[v][step]];
     if (sum - total_shift == m.score) {
-      m.velocity = t.velocities[k];
+      m.velocity = t.velocities[v];
       break;
     }
   }
@@ -159,7 +159,7 @@ SequenceMatch SearchSequence(const float* const* rows, int64_t query, int64_t re
     const int64_t i = t.causal ? r : r - t.half;
     return i >= 0 ? ws.best[i] : INFINITY;
   };
-  const int64_t top = std::min(top_n, refs);
+  const int64_t top = std::min(k, refs);
   ws.order.resize(refs);
   for (int64_t r = 0; r < refs; ++r) ws.order[r] = r;
   std::partial_sort(ws.order.begin(), ws.order.begin() + top, ws.order.end(),

@@ -54,7 +54,7 @@ struct SearchWorkspace {
 // is subtracted from every cell (the minimum shift). Never throws for valid input.
 SequenceMatch SearchSequence(const float* const* rows, int64_t query, int64_t refs, double shift,
                              const Trajectories& trajectories, const SequenceOptions& options,
-                             int64_t top_n, SearchWorkspace& workspace);
+                             int64_t k, SearchWorkspace& workspace);
 
 // Error naming the field when the matrix is too small for the options.
 void CheckShape(int64_t queries, int64_t refs, const SequenceOptions& options, bool streaming);

@@ -151,7 +151,7 @@ TEST_F(DescriptorStoreTest, MappedMatchingEqualsInMemoryMatching) {
   for (const DescriptorShard& s : store.shards()) rows.Append(s.data, s.rows);
   const Tensor queries = testing::RandomMatrix(4, 3, 5);
   TopMatchOptions options;
-  options.top_n = 4;
+  options.k = 4;
   options.window = 1;
   options.block_size = 3;  // blocks spanning two shards
   options.keep_distances = true;

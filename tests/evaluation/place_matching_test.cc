@@ -42,9 +42,8 @@ double ExpectedQuality(float min_d, float max_d, float second) {
   return std::log(0.999) / std::log(o2);
 }
 
-QueryMatch MatchOne(const std::vector<float>& row, int64_t window, int64_t top_n = 20) {
-  const auto matches =
-      MatchPlaces(Tensor({1, static_cast<int64_t>(row.size())}, row), window, top_n);
+QueryMatch MatchOne(const std::vector<float>& row, int64_t window, int64_t k = 20) {
+  const auto matches = MatchPlaces(Tensor({1, static_cast<int64_t>(row.size())}, row), window, k);
   EXPECT_EQ(matches.size(), 1u);
   return matches.at(0);
 }

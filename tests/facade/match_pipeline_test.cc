@@ -29,7 +29,7 @@ TEST(MatchAndEvaluateTest, EqualsTheFullMatrixPath) {
   PlaceDatabase database(d);
   database.Add(references);
   TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 2;
   options.keep_distances = true;
   const EvaluatedMatches got = MatchAndEvaluate(database, queries, options, &truth);
@@ -75,9 +75,9 @@ TEST(MatchPipelineOptionsTest, ChecksNameTheFields) {
   o.describer.model.model = "m.onnx";
   o.describer.layer = "l";
   EXPECT_EQ(message(), "");
-  o.top = 0;
-  EXPECT_NE(message().find("MatchPipelineOptions::top must be >= 1"), std::string::npos);
-  o.top = 20;
+  o.k = 0;
+  EXPECT_NE(message().find("MatchPipelineOptions::k must be >= 1"), std::string::npos);
+  o.k = 20;
   o.report = true;
   EXPECT_NE(message().find("MatchPipelineOptions::report needs a ground truth"), std::string::npos);
   o.ground_truth.kind = GroundTruthKind::kFrameTolerance;

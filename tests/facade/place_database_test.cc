@@ -77,7 +77,7 @@ TEST(PlaceDatabaseTest, SearchEqualsFullMatrixAndBlockedMatching) {
   ASSERT_EQ(found.k, k);
   const std::vector<QueryMatch> full = MatchPlaces(CosineDistances(queries, references), window, k);
   TopMatchOptions blocked_options;
-  blocked_options.top_n = k;
+  blocked_options.k = k;
   blocked_options.window = window;
   const TopMatchResult blocked = BlockedTopMatches(queries, references, blocked_options);
   for (int64_t q = 0; q < nq; ++q) {

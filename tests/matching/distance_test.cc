@@ -67,7 +67,7 @@ TEST(SadDistances, BlockedTopMatchesUseSad) {
   for (const int64_t block : {1, 7, 4096}) {
     TopMatchOptions o;
     o.distance = DistanceKind::kSad;
-    o.top_n = 5;
+    o.k = 5;
     o.window = 2;
     o.block_size = block;
     o.keep_distances = true;

@@ -70,7 +70,7 @@ TEST(PlaceIndexTest, ExhaustiveIndexGivesTheExactMatchesTiesIncluded) {
   }
   const ReferenceNorms norms = ComputeReferenceNorms(references);
   TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 3;
   const TopMatchResult exact = BlockedTopMatches(queries, references, norms, options);
   // IVF with every list probed compares every reference: the candidates are the exact ones.
@@ -105,7 +105,7 @@ TEST(PlaceIndexTest, ApproximateIndexesReachTheirRecallOnAClusteredSet) {
   const Tensor queries = NearQueries(references, nq, 0.2, 6);
   const ReferenceNorms norms = ComputeReferenceNorms(references);
   TopMatchOptions options;
-  options.top_n = 10;
+  options.k = 10;
   options.window = 2;
   const TopMatchResult exact = BlockedTopMatches(queries, references, norms, options);
   struct Case {

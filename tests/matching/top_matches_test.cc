@@ -31,13 +31,13 @@ void ExpectSameMatches(const std::vector<QueryMatch>& a, const std::vector<Query
 }
 
 // Blocked matching must give exactly what the full matrix + MatchPlaces gives, for blocks that do
-// and do not divide the reference count, and windows small and large relative to top_n.
+// and do not divide the reference count, and windows small and large relative to k.
 TEST(BlockedTopMatches, EqualsFullMatrixMatching) {
   const Tensor queries = RandomRows(7, 16, 1), references = RandomRows(103, 16, 2);
   for (const int64_t block : {1, 10, 64, 103, 4096}) {
     for (const int64_t window : {0, 2, 30}) {
       TopMatchOptions options;
-      options.top_n = 5;
+      options.k = 5;
       options.window = window;
       options.block_size = block;
       options.keep_distances = true;
@@ -60,7 +60,7 @@ TEST(BlockedTopMatches, EqualsFullMatrixMatching) {
 TEST(BlockedTopMatches, WindowCoveringEverythingAndFewReferences) {
   const Tensor queries = RandomRows(3, 4, 3), references = RandomRows(4, 4, 4);
   TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 10;
   options.block_size = 3;
   const TopMatchResult r = BlockedTopMatches(queries, references, options);
@@ -74,7 +74,7 @@ TEST(BlockedTopMatches, ZeroNormAndTiesGoToLowerIndex) {
   Tensor queries({1, 2}, {1, 0});
   Tensor references({3, 2}, {0, 0, 1, 0, 2, 0});  // reference 0 is zero: distance 1
   TopMatchOptions options;
-  options.top_n = 3;
+  options.k = 3;
   options.block_size = 2;
   const TopMatchResult r = BlockedTopMatches(queries, references, options);
   EXPECT_EQ(r.zero_norm_count, 1);
@@ -117,7 +117,7 @@ TEST(BlockedTopMatches, SegmentedReferencesEqualOneMatrix) {
   for (const DistanceKind distance : {DistanceKind::kCosine, DistanceKind::kSad}) {
     for (const int64_t block : {1, 7, 30, 31, 64, 4096}) {
       TopMatchOptions options;
-      options.top_n = 6;
+      options.k = 6;
       options.window = 3;
       options.block_size = block;
       options.keep_distances = true;

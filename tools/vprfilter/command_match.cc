@@ -26,7 +26,7 @@ struct MatchFlags {
   DescriberFlags describer;
   PixelFlags pixels;
   GroundTruthFlags truth;
-  MatchPipelineOptions options;  // folders, out, top, top_only, report bound directly
+  MatchPipelineOptions options;  // folders, out, k, top_only, report bound directly
   bool sequence = false;
   SequenceFlags sequence_flags;
   bool quiet = false;
@@ -90,7 +90,7 @@ void RegisterMatch(CLI::App& app) {
                    "pr_standard.csv with a ground truth)")
       ->required();
   AddGroundTruthFlags(*command, f->truth);
-  command->add_option("--top", f->options.top, "Nearest references listed per query")
+  command->add_option("--top", f->options.k, "Nearest references listed per query")
       ->capture_default_str();
   command->add_flag("--report", f->options.report,
                     "Also write OUT/report/: PR curves, distance matrix and match examples as "

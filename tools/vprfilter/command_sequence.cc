@@ -18,7 +18,7 @@ namespace {
 
 struct SequenceCommandFlags {
   std::string distances, out;
-  int64_t top = 20;
+  int64_t k = 20;
   int threads = 0;
   GroundTruthFlags truth;
   SequenceFlags sequence;
@@ -64,14 +64,14 @@ void RunSequence(const SequenceCommandFlags& f) {
   protocol["distance"] = "given";  // as `evaluate --distances`: whatever produced the matrix
   protocol["filter"] = nullptr;
   const SequenceEvaluation e = EvaluateSequences(all, options, asked, rows, num_queries, source,
-                                                 protocol, f.top, PrintWarning);
+                                                 protocol, f.k, PrintWarning);
   fmt::print("sequence matching ({} placement, ds {}): {} of {} queries matched\n",
              ToString(options.placement), options.EffectiveDs(), e.evaluated.size(), asked.size());
   if (!e.unmatched.empty()) {
     fmt::print("not evaluated (no sequence match): {}\n", Ranges(e.unmatched));
   }
   if (e.report) fmt::print("{}", FormatMetrics(*e.report));
-  if (!f.out.empty()) WriteSequenceEvaluation(f.out, e, f.top);
+  if (!f.out.empty()) WriteSequenceEvaluation(f.out, e, f.k);
 }
 
 }  // namespace
@@ -90,7 +90,7 @@ void RegisterSequence(CLI::App& app) {
   command->add_option("--out", f->out,
                       "Output folder: matches.csv, summary.json, pr_paper.csv, pr_standard.csv "
                       "(default: print only)");
-  command->add_option("--top", f->top, "Nearest references listed per query in matches.csv")
+  command->add_option("--top", f->k, "Nearest references listed per query in matches.csv")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   command->add_option("--threads", f->threads, "OpenMP threads (0: all)")->capture_default_str();

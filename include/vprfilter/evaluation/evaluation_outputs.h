@@ -34,10 +34,10 @@ nlohmann::json SummaryJson(const EvaluationReport& report, const nlohmann::json&
 void WritePrCsv(const std::string& path, const PrCurve& curve);
 
 // query,best_reference,distance,quality[,correct],top: query is the original index, top the
-// `top_n` nearest references separated by spaces; correct (0/1) only when `truth` is given.
+// `k` nearest references separated by spaces; correct (0/1) only when `truth` is given.
 void WriteMatchesCsv(const std::string& path, const std::vector<QueryMatch>& matches,
                      const std::vector<int64_t>& query_indices, const GroundTruth* truth,
-                     int64_t top_n);
+                     int64_t k);
 
 // summary.json (pretty-printed, NaN as null), pr_paper.csv and pr_standard.csv in `dir`.
 void WriteEvaluationFiles(const std::string& dir, const nlohmann::json& summary,

@@ -9,11 +9,11 @@ namespace vprfilter {
 
 // The single-frame place recognition result of one query (method.md section 6).
 struct QueryMatch {
-  int64_t query = 0;         // row of the distance matrix
-  int64_t best = 0;          // reference with the lowest distance (ties: lowest index)
-  std::vector<int64_t> top;  // the top_n nearest references, nearest first (ties: lower index)
-  float distance = 0;        // distance to `best` (cosine, or SAD for seqslam-pixels)
-  double quality = 0;        // log(O_m) / log(O2) in [0, 1]; lower = more confident
+  int64_t query = 0;                 // row of the distance matrix
+  int64_t best = 0;                  // reference with the lowest distance (ties: lowest index)
+  std::vector<int64_t> top;          // the k nearest references, nearest first (ties: lower index)
+  float distance = 0;                // distance to `best` (cosine, or SAD for seqslam-pixels)
+  double quality = 0;                // log(O_m) / log(O2) in [0, 1]; lower = more confident
   std::vector<float> top_distances;  // the distances of `top`
 };
 
@@ -24,9 +24,9 @@ inline constexpr double kQualityBest = 0.999;
 
 // Matches every query (row) of a queries x references distance matrix (any distance, lower =
 // closer: cosine, SAD): best reference, quality with the exclusion window [best - window,
-// best + window] (reference indices) and the top_n nearest references (fewer when there are
+// best + window] (reference indices) and the k nearest references (fewer when there are
 // fewer references). Parallel over queries (OpenMP). Error for a non-2-D matrix, no references,
-// a negative window or top_n, or a non-finite distance (naming its query and reference).
-std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t top_n = 20);
+// a negative window or k, or a non-finite distance (naming its query and reference).
+std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t k = 20);
 
 }  // namespace vprfilter

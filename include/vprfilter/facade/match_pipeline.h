@@ -44,7 +44,7 @@ struct MatchPipelineOptions {
   // Evaluate only the queries "S:T:E" (0-based, END included; see ParseIndexRange); outputs
   // keep this order and name the original index. Empty: all.
   std::string queries;
-  int64_t top = 20;       // nearest references listed per query in matches.csv
+  int64_t k = 20;         // nearest references listed per query in matches.csv
   bool top_only = false;  // blocked, constant memory; no distances.npy
   // Approximate search (docs/index.md): a FAISS index over the references (needs top_only and
   // CNN descriptors; empty factory: exact), searched with `index_search`.
@@ -65,7 +65,7 @@ struct MatchPipelineOptions {
   // result holds only the image lists.
   Communicator* communicator = nullptr;
 
-  // Error naming the field for missing folders, top < 1, a negative window, report without a
+  // Error naming the field for missing folders, k < 1, a negative window, report without a
   // ground truth, a model, layer or filter given with seqslam-pixels, a sequence with
   // top_only or a query subset with a step, or an index without top_only or with seqslam-pixels.
   void Check() const;

@@ -39,11 +39,11 @@ SequenceEvaluation EvaluateSequences(const Tensor& distances, const SequenceOpti
                                      const std::vector<int64_t>& asked,
                                      const std::vector<int64_t>& row_queries, int64_t num_queries,
                                      const GroundTruthSource& truth, nlohmann::json protocol,
-                                     int64_t top, const WarningCallback& warning = {});
+                                     int64_t k, const WarningCallback& warning = {});
 
-// matches.csv (the `top` best references), summary.json and, with a ground truth, pr_paper.csv
+// matches.csv (the `k` best references), summary.json and, with a ground truth, pr_paper.csv
 // and pr_standard.csv in `dir` (created), each written atomically.
 void WriteSequenceEvaluation(const std::string& dir, const SequenceEvaluation& evaluation,
-                             int64_t top);
+                             int64_t k);
 
 }  // namespace vprfilter

@@ -103,8 +103,8 @@ class PlaceIndex {
 };
 
 // The top matches (TopMatchResult, as BlockedTopMatches) with `index` choosing the candidates:
-// each query asks the index for k' = max(top_n, 2 * window + 2) candidates, re-ranks them by
-// their exact distances to `references` (ties: lower index first) and takes the top_n; the
+// each query asks the index for k' = max(k, 2 * window + 2) candidates, re-ranks them by
+// their exact distances to `references` (ties: lower index first) and keeps the k nearest; the
 // quality uses the smallest candidate distance as the minimum, the largest exact distance of the
 // candidates and the farthest candidates (Candidates::far) as the maximum, and the first re-ranked
 // candidate outside the window. Cosine only; keep_distances is refused (use BlockedTopMatches).

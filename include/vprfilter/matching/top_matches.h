@@ -26,7 +26,7 @@ namespace vprfilter {
 inline constexpr int64_t kDefaultReferenceBlock = 4096;
 
 struct TopMatchOptions {
-  int64_t top_n = 20;  // nearest references kept per query (QueryMatch::top)
+  int64_t k = 20;      // nearest references kept per query (QueryMatch::top)
   int64_t window = 0;  // quality exclusion window, reference frames (method.md §6)
   int64_t block_size = kDefaultReferenceBlock;
   bool keep_distances = false;  // also return the full Q x R matrix (costs Q x R floats)
@@ -36,10 +36,10 @@ struct TopMatchOptions {
 };
 
 struct TopMatchResult {
-  // Exactly what MatchPlaces(Distances(distance, queries, references), window, top_n) returns: the
+  // Exactly what MatchPlaces(Distances(distance, queries, references), window, k) returns: the
   // quality needs only the minimum and maximum distance and the smallest distance outside the
   // window, and the latter is always among the 2 * window + 2 nearest references, so each query
-  // keeps max(top_n, 2 * window + 2) candidates.
+  // keeps max(k, 2 * window + 2) candidates.
   std::vector<QueryMatch> matches;
   Tensor distances;             // Q x R when keep_distances, else empty
   int64_t zero_norm_count = 0;  // zero-norm descriptors (cosine: distance 1 to everything)
@@ -79,7 +79,7 @@ class ReferenceRows {
 };
 
 // Q x D queries against R x D references. Error for mismatched shapes, no references, a negative
-// window or top_n, a block size < 1, or a non-finite distance (naming query and reference).
+// window or k, a block size < 1, or a non-finite distance (naming query and reference).
 TopMatchResult BlockedTopMatches(const Tensor& queries, const Tensor& references,
                                  const TopMatchOptions& options);
 

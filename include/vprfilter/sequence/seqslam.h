@@ -84,7 +84,7 @@ struct SequenceMatch {
   // index outside the window is unreachable, 1 for 0 / 0).
   double uniqueness = 0;
   double velocity = 0;  // the best trajectory's velocity (ties: the lowest)
-  // The top_n references by score, best first (ties: lower reference); references no trajectory
+  // The k references by score, best first (ties: lower reference); references no trajectory
   // reaches come last with score inf. Empty without a match.
   std::vector<int64_t> top;
   std::vector<float> top_scores;
@@ -98,11 +98,11 @@ struct SequenceMatch {
 // Error for non-finite input (naming query and reference) or fewer than 2 references.
 Tensor EnhanceContrast(const Tensor& distances, int64_t window, int num_threads = 0);
 
-// One SequenceMatch per query (row) of the queries x references matrix, each listing up to top_n
+// One SequenceMatch per query (row) of the queries x references matrix, each listing up to k
 // references. Parallel over queries (OpenMP). Error naming the field or position for bad options,
 // a non-finite distance, fewer than ds + 1 queries, or fewer than 2 references.
 std::vector<SequenceMatch> MatchSequences(const Tensor& distances, const SequenceOptions& options,
-                                          int64_t top_n = 20);
+                                          int64_t k = 20);
 
 // The evaluated queries: those of `query_indices` (indices into `matches`) that have a match, in
 // order. The others must be left out of an evaluation (docs/sequence.md: they get no answer).

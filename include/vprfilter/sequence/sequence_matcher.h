@@ -17,7 +17,7 @@ class SequenceMatcher {
  public:
   // options.placement must be kCausal (the original placement needs future frames); Error naming
   // the field otherwise, for bad options, or for too few references.
-  SequenceMatcher(int64_t num_references, const SequenceOptions& options, int64_t top_n = 20);
+  SequenceMatcher(int64_t num_references, const SequenceOptions& options, int64_t k = 20);
   ~SequenceMatcher();
   SequenceMatcher(const SequenceMatcher& other);  // copies the frames seen so far
   SequenceMatcher& operator=(const SequenceMatcher& other);
@@ -42,7 +42,7 @@ class SequenceMatcher {
  private:
   int64_t refs_;
   SequenceOptions options_;
-  int64_t top_n_;
+  int64_t k_;
   int64_t stride_ = 0;
   int64_t frames_ = 0;
   float running_min_;
