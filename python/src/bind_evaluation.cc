@@ -263,13 +263,16 @@ void BindEvaluation(py::module_& m) {
   m.def("ground_truth_from_gps", &FromGps, py::arg("reference_csv"), py::arg("query_csv"),
         py::arg("radius_m"));
 
+  // Static: pybind11 keeps the pointer.
+  static const std::string evaluate_doc =
+      "Evaluates a queries x references float32 cosine distance matrix against a ground truth "
+      "(vprfilter.GroundTruth or a dense references x queries bool/int array). Returns the dict "
+      "`vprfilter evaluate --out` writes as summary.json. window: the quality exclusion window "
+      "(default: the frame tolerance of a from_frame_tolerance ground truth, else " +
+      std::to_string(kAuthorsQualityWindow) +
+      ", the authors' value); queries: 'S:T:E' evaluates only those queries.";
   m.def("evaluate", &Evaluate, py::arg("distances"), py::arg("ground_truth"),
-        py::arg("window") = py::none(), py::arg("queries") = py::none(),
-        "Evaluates a queries x references float32 cosine distance matrix against a ground truth "
-        "(vprfilter.GroundTruth or a dense references x queries bool/int array). Returns the "
-        "dict `vprfilter evaluate --out` writes as summary.json. window: the quality exclusion "
-        "window (default: the frame tolerance of a from_frame_tolerance ground truth, else 10); "
-        "queries: 'S:T:E' evaluates only those queries.");
+        py::arg("window") = py::none(), py::arg("queries") = py::none(), evaluate_doc.c_str());
 }
 
 }  // namespace vprfilter::python

@@ -181,7 +181,7 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
 }
 
 int64_t DefaultQualityWindow(const GroundTruthSource& source) {
-  return source.kind == GroundTruthKind::kFrameTolerance ? source.tolerance : 10;
+  return source.kind == GroundTruthKind::kFrameTolerance ? source.tolerance : kAuthorsQualityWindow;
 }
 
 RecordedGroundTruth RecordedGroundTruth::FromSource(const GroundTruthSource& source,

@@ -3,6 +3,8 @@
 #include <initializer_list>
 #include <utility>
 
+#include <fmt/format.h>
+
 #include "option_binding.h"
 
 namespace vprfilter::cli {
@@ -55,8 +57,9 @@ void AddGroundTruthFlags(CLI::App& command, GroundTruthFlags& f) {
   f.window_option =
       command
           .add_option("--window", f.window,
-                      "Quality exclusion window in reference frames (default: the frame "
-                      "tolerance, else 10)")
+                      fmt::format("Quality exclusion window in reference frames (default: the "
+                                  "frame tolerance, else {}, the authors' value)",
+                                  kAuthorsQualityWindow))
           ->check(CLI::NonNegativeNumber);
   command.add_option("--queries", f.queries,
                      "Evaluate only queries S:T:E (0-based, END included; outputs keep this order "

@@ -13,6 +13,7 @@
 
 #include "vprfilter/core/callbacks.h"
 #include "vprfilter/evaluation/ground_truth.h"
+#include "vprfilter/evaluation/place_matching.h"
 
 namespace vprfilter {
 
@@ -75,8 +76,8 @@ GroundTruth LoadEvaluatedGroundTruth(const GroundTruthSource& source, int64_t nu
                                      int64_t num_queries, const std::vector<int64_t>& query_indices,
                                      const WarningCallback& warning);
 
-// The quality window in reference frames when none is given: the frame tolerance, else 10 (the
-// authors' value).
+// The quality window in reference frames when none is given: the frame tolerance, else
+// kAuthorsQualityWindow.
 int64_t DefaultQualityWindow(const GroundTruthSource& source);
 
 // A relation over all queries with what an evaluation records of it: where it came from (summary
@@ -85,9 +86,9 @@ int64_t DefaultQualityWindow(const GroundTruthSource& source);
 // own record.
 struct RecordedGroundTruth {
   GroundTruth truth;
-  nlohmann::json record = nullptr;    // GroundTruthSource::ToJson(), or e.g. {"source": "array"}
-  int64_t default_window = 10;        // DefaultQualityWindow of the source
-  std::string what = "ground_truth";  // names it in shape errors
+  nlohmann::json record = nullptr;  // GroundTruthSource::ToJson(), or e.g. {"source": "array"}
+  int64_t default_window = kAuthorsQualityWindow;  // DefaultQualityWindow of the source
+  std::string what = "ground_truth";               // names it in shape errors
 
   // source.Load(num_references, num_queries) with its record and default window.
   static RecordedGroundTruth FromSource(const GroundTruthSource& source, int64_t num_references,

@@ -21,6 +21,9 @@ struct QueryMatch {
 inline constexpr double kQualityEps = 0.001;
 inline constexpr double kQualityFloor = 0.1;  // normalised scores below it become eps
 inline constexpr double kQualityBest = 0.999;
+// The quality exclusion window in reference frames that the authors used (method.md section 6):
+// the default wherever no ground-truth frame tolerance gives one.
+inline constexpr int64_t kAuthorsQualityWindow = 10;
 
 // Matches every query (row) of a queries x references distance matrix (any distance, lower =
 // closer: cosine, SAD): best reference, quality with the exclusion window [best - window,

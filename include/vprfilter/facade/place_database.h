@@ -26,7 +26,7 @@ struct PlaceSearchOptions {
   // Nearest references returned per query (fewer when the database is smaller).
   int64_t k = 5;
   // Quality exclusion window in reference frames (method.md §6); the authors' value.
-  int64_t window = 10;
+  int64_t window = kAuthorsQualityWindow;
   // References per matrix-product block (memory: queries x block_size floats).
   int64_t block_size = kDefaultReferenceBlock;
   // cosine (CNN descriptors) or sad (seqslam-pixels descriptors).
