@@ -152,7 +152,7 @@ PlaceSearchResult PlaceDatabase::Search(const float* queries, int64_t num_querie
   Tensor q({num_queries, dim_});
   std::copy(queries, queries + num_queries * dim_, q.data());
   TopMatchOptions match;
-  match.top_n = options.k;
+  match.k = options.k;
   match.window = options.window;
   match.block_size = options.block_size;
   match.distance = options.distance;
@@ -177,7 +177,7 @@ Tensor PlaceDatabase::Distances(const float* queries, int64_t num_queries,
   Tensor rows({num_queries, dim_});
   if (num_queries > 0) std::copy_n(queries, rows.size(), rows.data());
   TopMatchOptions options;
-  options.top_n = 1;
+  options.k = 1;
   options.window = 0;
   options.keep_distances = true;
   options.distance = distance;

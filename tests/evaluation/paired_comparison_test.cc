@@ -188,7 +188,7 @@ TEST(OutcomeMetrics, EqualEvaluateOnTheSameMatches) {
   }
   for (auto& t : true_refs) std::sort(t.begin(), t.end());
   const GroundTruth truth(refs, true_refs);
-  // Recall@N needs top_n >= N: evaluate R@1 and the paper curve directly.
+  // Recall@N needs k >= N: evaluate R@1 and the paper curve directly.
   const PrCurve paper = PaperPrCurve(matches, truth);
   const double recall_at_1 = RecallAtNs(matches, truth, {1}).front().recall;
   const QueryOutcomes o = QueryOutcomesOf(matches, truth);

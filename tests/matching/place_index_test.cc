@@ -73,7 +73,7 @@ TEST(PlaceIndexTest, ExhaustiveIndexGivesTheExactMatchesTiesIncluded) {
   }
   const ReferenceNorms norms = ComputeReferenceNorms(references);
   TopMatchOptions options;
-  options.top_n = 20;
+  options.k = 20;
   options.window = 3;
   const TopMatchResult exact = BlockedTopMatches(queries, references, norms, options);
   // IVF with every list probed compares every reference: the candidates are the exact ones.
@@ -108,7 +108,7 @@ TEST(PlaceIndexTest, ApproximateIndexesReachTheirRecallOnAClusteredSet) {
   const Tensor queries = NearQueries(references, nq, 0.2, 6);
   const ReferenceNorms norms = ComputeReferenceNorms(references);
   TopMatchOptions options;
-  options.top_n = 10;
+  options.k = 10;
   options.window = 2;
   const TopMatchResult exact = BlockedTopMatches(queries, references, norms, options);
   struct Case {
@@ -140,7 +140,7 @@ TEST(PlaceIndexTest, ApproximateIndexesReachTheirRecallOnAClusteredSet) {
 // References along a smooth closed curve: each frame's nearest neighbours are the frames next to
 // it, so the quality's "nearest reference outside the window of the best" is a frame just beyond
 // the window, found only if the search keeps more than the 2 * window + 1 candidates inside it
-// even when top_n asks for fewer. Compared with the full-matrix matching (CosineDistances and
+// even when k asks for fewer. Compared with the full-matrix matching (CosineDistances and
 // MatchPlaces), code separate from the CandidateQuality that the blocked and indexed searches
 // share (comparing those two with each other would not see a fault there).
 TEST(PlaceIndexTest, QualityWithFewerTopMatchesThanTheWindowEqualsFullMatrixMatching) {
@@ -167,17 +167,17 @@ TEST(PlaceIndexTest, QualityWithFewerTopMatchesThanTheWindowEqualsFullMatrixMatc
   search.nprobe = 1;
   const Tensor distances = CosineDistances(queries, references);
   for (const int64_t window : {1, 2, 5}) {
-    for (const int64_t top_n : {int64_t{1}, int64_t{2}, 2 * window + 1}) {
-      const std::vector<QueryMatch> exact = MatchPlaces(distances, window, top_n);
+    for (const int64_t k : {int64_t{1}, int64_t{2}, 2 * window + 1}) {
+      const std::vector<QueryMatch> exact = MatchPlaces(distances, window, k);
       TopMatchOptions options;
-      options.top_n = top_n;
+      options.k = k;
       options.window = window;
       const TopMatchResult found =
           IndexedTopMatches(index, queries, references, norms, options, search);
       ASSERT_EQ(found.matches.size(), exact.size());
       for (size_t q = 0; q < exact.size(); ++q) {
         const std::string where = "query " + std::to_string(q) + ", window " +
-                                  std::to_string(window) + ", top_n " + std::to_string(top_n);
+                                  std::to_string(window) + ", k " + std::to_string(k);
         EXPECT_EQ(found.matches[q].best, picked[q]) << where;
         ASSERT_GT(exact[q].quality, 0.01) << where;  // a nonzero quality to compare
         EXPECT_NEAR(found.matches[q].quality, exact[q].quality, 1e-3 * exact[q].quality) << where;
