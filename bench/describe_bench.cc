@@ -59,7 +59,7 @@ void RunCase(Case& c, const std::vector<std::string>& images, int batch, int rep
   fmt::print("\n== {} to {} | {} images, batch {}, best of {} ==\n", c.name, c.layer, images.size(),
              batch, repeats);
   Network network(c.def);
-  DescribeOptions options{c.layer, batch, {}};
+  DescribeImagesOptions options{c.layer, batch, {}};
   const int64_t n = static_cast<int64_t>(images.size());
 
   // Ours, whole path.

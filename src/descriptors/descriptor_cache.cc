@@ -42,7 +42,7 @@ std::string Sha256OfString(const std::string& text) {
 
 // Everything but the image that determines a descriptor.
 std::string ExperimentKey(const std::string& model_key, const PreprocessOptions& preprocessing,
-                          const DescribeOptions& options, int64_t length) {
+                          const DescribeImagesOptions& options, int64_t length) {
   // (fmt instead of string appends: GCC 12 warns falsely (-Wrestrict) on the appends.)
   std::string filter;
   for (size_t i = 0; i < options.zeroings.size(); ++i) {
@@ -152,9 +152,9 @@ std::string DefaultDescriptorCacheDir() {
 }
 
 Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preprocessing,
-                            const std::vector<std::string>& images, const DescribeOptions& options,
-                            const std::string& model_key, const DescriptorCacheOptions& cache,
-                            const ProgressCallback& progress) {
+                            const std::vector<std::string>& images,
+                            const DescribeImagesOptions& options, const std::string& model_key,
+                            const DescriptorCacheOptions& cache, const ProgressCallback& progress) {
   if (!cache.enabled) return DescribeImages(network, preprocessing, images, options, progress);
   const fs::path dir =
       cache.dir.empty() ? fs::path(DefaultDescriptorCacheDir()) : fs::path(cache.dir);
@@ -166,7 +166,7 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
     return DescribeImages(network, preprocessing, images, options, progress);
   }
   RefuseSharedDir(dir);
-  CheckDescribeOptions(options);
+  options.Check();
   if (images.empty()) throw Error("no images to describe");
   const int64_t length = DescriptorLength(network.OutputShape(options.layer));
   const std::string key = ExperimentKey(model_key, preprocessing, options, length);

@@ -7,18 +7,18 @@
 
 namespace vprfilter {
 
-void CheckDescribeOptions(const DescribeOptions& options) {
-  if (options.layer.empty()) throw Error("DescribeOptions::layer is required");
-  if (options.batch_size < 1) {
-    throw Error("DescribeOptions::batch_size must be >= 1, got " +
-                std::to_string(options.batch_size));
+void DescribeImagesOptions::Check() const {
+  if (layer.empty()) throw Error("DescribeImagesOptions::layer is required");
+  if (batch_size < 1) {
+    throw Error("DescribeImagesOptions::batch_size must be >= 1, got " +
+                std::to_string(batch_size));
   }
 }
 
 Tensor DescribeImages(Network& network, const PreprocessOptions& preprocessing,
-                      const std::vector<std::string>& images, const DescribeOptions& options,
+                      const std::vector<std::string>& images, const DescribeImagesOptions& options,
                       const ProgressCallback& progress) {
-  CheckDescribeOptions(options);
+  options.Check();
   if (images.empty()) throw Error("no images to describe");
   const Shape input = network.input_shape();
   if (input[1] != preprocessing.height || input[2] != preprocessing.width) {

@@ -230,7 +230,7 @@ class ExperimentRunner {
     row.filter_layer = filter.filter_layer;
     row.maps_removed = static_cast<int64_t>(filter.removed_channels.size());
     row.calibration_sets = static_cast<int64_t>(sets);
-    DescribeOptions d{e, static_cast<int>(c_.describe_batch), {}};
+    DescribeImagesOptions d{e, static_cast<int>(c_.describe_batch), {}};
     if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
     const Tensor references = Describe(test_reference_images_, d, "references");
     // With sequence twins the span, which holds every test query, is described once.
@@ -381,7 +381,7 @@ class ExperimentRunner {
     for (int64_t k = 0; k < heat.size(); ++k) heat.data()[k] += counts.data()[k];
   }
 
-  Tensor Describe(const std::vector<std::string>& images, const DescribeOptions& d,
+  Tensor Describe(const std::vector<std::string>& images, const DescribeImagesOptions& d,
                   const std::string& what) {
     // Over the ranks in whole batches (one process: all here); rank 0 gets every row in order.
     const size_t batch = static_cast<size_t>(std::max<int64_t>(d.batch_size, 1));

@@ -216,7 +216,7 @@ Tensor Baselines::DescribeImages(size_t i, const std::vector<std::string>& image
     const std::vector<std::string> mine(images.begin() + block.begin, images.begin() + block.end);
     if (pixels) return DescribePixelFiles(mine, b.pixels, progress, options_.network.num_threads);
     const Model& model = *models_[i];
-    DescribeOptions d{b.layer, static_cast<int>(config_.describe_batch), {}};
+    DescribeImagesOptions d{b.layer, static_cast<int>(config_.describe_batch), {}};
     return DescribeImagesCached(*model.network, model.preprocessing, mine, d, model_keys_[i],
                                 options_.cache, progress);
   });

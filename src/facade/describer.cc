@@ -106,7 +106,7 @@ struct Describer::Impl {
   DescriberOptions options;
   Model model;
   std::optional<FeatureMapFilter> filter;
-  DescribeOptions describe;
+  DescribeImagesOptions describe;
   int64_t dim = 0;
   // Network plans are not safe for concurrent use: one forward pass at a time.
   mutable std::mutex network_mutex;

@@ -104,7 +104,7 @@ class DescriptorCacheTest : public ::testing::Test {
   NetworkDef def_;
   std::vector<std::string> images_;
   PreprocessOptions preprocessing_;
-  DescribeOptions options_;
+  DescribeImagesOptions options_;
   DescriptorCacheOptions cache_;
 };
 

@@ -146,7 +146,7 @@ TEST_F(ExperimentBaselinesTest, EveryKindUnderTheGridsProtocol) {
   other.weights = (tmp_ / "other" / "tiny.caffemodel").string();
   other.resize = ResizeMethod::kLinear;
   Model model = LoadModel(other);
-  const DescribeOptions d{"relu1", 16, {}};
+  const DescribeImagesOptions d{"relu1", 16, {}};
   ExpectSameMetrics(result.rows[1].metrics,
                     Expected(DescribeImages(*model.network, model.preprocessing, references_, d),
                              DescribeImages(*model.network, model.preprocessing, queries_, d),

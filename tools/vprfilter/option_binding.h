@@ -1,9 +1,9 @@
 #pragma once
 
 // Library errors and warnings name the option fields they are about
-// ("DescribeOptions::batch_size must be >= 1, got 0"); the CLI's messages name its flags. Each
-// command registers the flags it binds to library fields, and what the CLI shows has the fields
-// replaced by the flags of the command that runs ("--batch must be >= 1, got 0").
+// ("DescribeImagesOptions::batch_size must be >= 1, got 0"); the CLI's messages name its flags.
+// Each command registers the flags it binds to library fields, and what the CLI shows has the
+// fields replaced by the flags of the command that runs ("--batch must be >= 1, got 0").
 //
 // Binding a flag directly to a field of a default-constructed options struct also makes the
 // struct the one place where the default is written: --help shows the field's value.

@@ -26,8 +26,9 @@ std::string DefaultDescriptorCacheDir();
 // network; the others are described and stored (atomically). `model_key` identifies the weights
 // (e.g. their SHA-256). Cache files never go into the image folders.
 Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preprocessing,
-                            const std::vector<std::string>& images, const DescribeOptions& options,
-                            const std::string& model_key, const DescriptorCacheOptions& cache,
+                            const std::vector<std::string>& images,
+                            const DescribeImagesOptions& options, const std::string& model_key,
+                            const DescriptorCacheOptions& cache,
                             const ProgressCallback& progress = {});
 
 }  // namespace vprfilter

@@ -10,14 +10,15 @@
 
 namespace vprfilter {
 
-struct DescribeOptions {
+// What DescribeImages takes besides the network, the preprocessing and the images.
+struct DescribeImagesOptions {
   std::string layer;                     // extraction layer (required)
   int batch_size = 16;                   // images per forward pass (>= 1)
   std::vector<ChannelZeroing> zeroings;  // the feature-map filter applied, if any
-};
 
-// Error naming the field for options DescribeImages rejects (batch_size < 1, no layer).
-void CheckDescribeOptions(const DescribeOptions& options);
+  // Error naming the field for options DescribeImages rejects (batch_size < 1, no layer).
+  void Check() const;
+};
 
 // Called after every batch with the number of images described so far.
 using ProgressCallback = std::function<void(size_t done)>;
@@ -26,7 +27,7 @@ using ProgressCallback = std::function<void(size_t done)>;
 // N x D descriptors in the order of `images`. Decoding of a batch runs on all cores, then the
 // forward pass does; the two are not overlapped so they do not compete for the cores.
 Tensor DescribeImages(Network& network, const PreprocessOptions& preprocessing,
-                      const std::vector<std::string>& images, const DescribeOptions& options,
+                      const std::vector<std::string>& images, const DescribeImagesOptions& options,
                       const ProgressCallback& progress = {});
 
 }  // namespace vprfilter

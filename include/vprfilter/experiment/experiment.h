@@ -79,7 +79,7 @@ struct ExperimentConfig {
   std::vector<int64_t> calibration_counts;     // "calibration_counts": sweep per extraction layer
   bool random_control = true;                  // "random_control": a random filter per early one
   uint64_t random_seed = 1;                    // "random_seed"
-  int64_t describe_batch = DescribeOptions{}.batch_size;  // "describe_batch"
+  int64_t describe_batch = DescribeImagesOptions{}.batch_size;  // "describe_batch"
   // "headline": {"filter_layer", "extraction_layer"}: the pair calibrated on all sets and swept
   // by `calibration_counts` (empty: every pair uses all sets, the sweep runs per extraction layer).
   std::string headline_filter_layer, headline_extraction_layer;
