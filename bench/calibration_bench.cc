@@ -77,11 +77,12 @@ struct ScreenedFlops {
   double per_candidate = 0, tail_flops = 0, peak_gflops = 0;
 };
 
-void CompareScreened(Network& network, const SearchOptions& exact_options, const Tensor& images,
-                     const CalibrationSet& set, const SetResult& exact, double exact_seconds,
-                     const std::vector<int64_t>& screens, bool ranks, const ScreenedFlops& flops) {
+void CompareScreened(Network& network, const FilterSearchOptions& exact_options,
+                     const Tensor& images, const CalibrationSet& set, const SetResult& exact,
+                     double exact_seconds, const std::vector<int64_t>& screens, bool ranks,
+                     const ScreenedFlops& flops) {
   const int64_t channels = network.OutputShape(exact_options.filter_layer)[1];
-  SearchOptions options = exact_options;
+  FilterSearchOptions options = exact_options;
   options.search = SearchMode::kScreened;
   if (ranks) {
     // Screening every map is the exact search, recording where the estimate ranked its winners.
@@ -171,7 +172,7 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
       LoadBatch({night[100], day[100], day[150], day[10], day[40], day[170], day[199]}, p);
   const CalibrationSet set{100, 100, {150, 10, 40, 170, 199}};
 
-  SearchOptions options{filter, extract, 4, cap, ScoreMode::kTrue, per_pass};
+  FilterSearchOptions options{filter, extract, 4, cap, ScoreMode::kTrue, per_pass};
   FilterSearch search(network, options);
   const int64_t channels = search.channels(), iterations = search.iterations();
   int64_t evaluations = 1;  // J({})

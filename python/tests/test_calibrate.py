@@ -98,15 +98,15 @@ def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
 
 
 def test_variant_errors_name_the_fields(tiny_data):
-    with pytest.raises(vprfilter.Error, match="SearchOptions::objective 'cos'"):
+    with pytest.raises(vprfilter.Error, match="FilterSearchOptions::objective 'cos'"):
         py_calibrate(tiny_data, objective="cos")
     with pytest.raises(vprfilter.Error, match="CalibrationRunOptions::aggregate 'sum'"):
         py_calibrate(tiny_data, aggregate="sum")
     with pytest.raises(vprfilter.Error, match="CalibrateOptions::cut 'validated' cuts"):
         py_calibrate(tiny_data, aggregate="joint", cut="validated")
-    with pytest.raises(vprfilter.Error, match="SearchOptions::search 'taylor'"):
+    with pytest.raises(vprfilter.Error, match="FilterSearchOptions::search 'taylor'"):
         py_calibrate(tiny_data, search="taylor")
-    with pytest.raises(vprfilter.Error, match="SearchOptions::screen must be at least"):
+    with pytest.raises(vprfilter.Error, match="FilterSearchOptions::screen must be at least"):
         py_calibrate(tiny_data, search="screened", screen=1)
 
 

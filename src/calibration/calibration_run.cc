@@ -237,8 +237,8 @@ CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptio
 
 }  // namespace
 
-void RecordCalibrationModes(json& options, const SearchOptions& search, AggregationMode aggregate,
-                            CutMode cut) {
+void RecordCalibrationModes(json& options, const FilterSearchOptions& search,
+                            AggregationMode aggregate, CutMode cut) {
   if (search.objective != SearchObjective::kEuclidean) {
     options["objective"] = ToString(search.objective);
   }

@@ -16,7 +16,7 @@ namespace vprfilter {
 ScoreMode ParseScoreMode(const std::string& text) {
   if (text == "true") return ScoreMode::kTrue;
   if (text == "reference") return ScoreMode::kReference;
-  throw Error("SearchOptions::score '" + text + "': expected 'true' or 'reference'");
+  throw Error("FilterSearchOptions::score '" + text + "': expected 'true' or 'reference'");
 }
 
 const char* ScoreModeName(ScoreMode mode) {
@@ -30,7 +30,7 @@ const char* ToString(SearchObjective objective) {
 SearchObjective SearchObjectiveFromString(const std::string& text) {
   if (text == "euclidean") return SearchObjective::kEuclidean;
   if (text == "cosine") return SearchObjective::kCosine;
-  throw Error("SearchOptions::objective '" + text + "': expected 'euclidean' or 'cosine'");
+  throw Error("FilterSearchOptions::objective '" + text + "': expected 'euclidean' or 'cosine'");
 }
 
 const char* ToString(SearchMode mode) {
@@ -40,7 +40,7 @@ const char* ToString(SearchMode mode) {
 SearchMode SearchModeFromString(const std::string& text) {
   if (text == "exact") return SearchMode::kExact;
   if (text == "screened") return SearchMode::kScreened;
-  throw Error("SearchOptions::search '" + text + "': expected 'exact' or 'screened'");
+  throw Error("FilterSearchOptions::search '" + text + "': expected 'exact' or 'screened'");
 }
 
 const char* SearchStrategyName(SearchStrategy strategy) {
@@ -71,24 +71,24 @@ void CheckSetImages(const Tensor& images) {
   }
 }
 
-void ValidateLayers(const Network& network, const SearchOptions& options) {
+void ValidateLayers(const Network& network, const FilterSearchOptions& options) {
   if (!network.HasLayer(options.filter_layer)) {
-    throw Error("SearchOptions::filter_layer '" + options.filter_layer +
+    throw Error("FilterSearchOptions::filter_layer '" + options.filter_layer +
                 "' is not in the model (run `vprfilter info` to list layers)");
   }
   if (!network.HasLayer(options.extract_layer)) {
-    throw Error("SearchOptions::extract_layer '" + options.extract_layer +
+    throw Error("FilterSearchOptions::extract_layer '" + options.extract_layer +
                 "' is not in the model (run `vprfilter info` to list layers)");
   }
   if (options.filter_layer != options.extract_layer &&
       !network.ComesBefore(options.filter_layer, options.extract_layer)) {
-    throw Error("SearchOptions::extract_layer '" + options.extract_layer +
-                "' comes before SearchOptions::filter_layer '" + options.filter_layer +
+    throw Error("FilterSearchOptions::extract_layer '" + options.extract_layer +
+                "' comes before FilterSearchOptions::filter_layer '" + options.filter_layer +
                 "'; the filter layer must be the extraction layer or an "
                 "earlier one");
   }
   if (network.OutputShape(options.filter_layer).size() < 2) {
-    throw Error("SearchOptions::filter_layer '" + options.filter_layer +
+    throw Error("FilterSearchOptions::filter_layer '" + options.filter_layer +
                 "' has no channels to remove");
   }
   // One NaN or Inf weight up to the extraction layer makes every objective NaN, and the search
@@ -104,7 +104,7 @@ void ValidateLayers(const Network& network, const SearchOptions& options) {
     }
     throw Error("cannot calibrate: " + def.source_format + " model '" + def.name + "' " +
                 DescribeNonFiniteBlob(non_finite[0]) + more +
-                "; non-finite weights up to SearchOptions::extract_layer '" +
+                "; non-finite weights up to FilterSearchOptions::extract_layer '" +
                 options.extract_layer + "' would make every objective NaN");
   }
 }
@@ -129,7 +129,7 @@ void ApplyValidatedCut(SetResult& result, const std::vector<double>& validation)
 
 struct FilterSearch::Impl {
   Network* network = nullptr;
-  SearchOptions options;
+  FilterSearchOptions options;
   SearchStrategy strategy = SearchStrategy::kSameLayer;
   int64_t channels = 0, iterations = 0;
   std::unique_ptr<internal::StackedEvaluator> stacked;
@@ -148,7 +148,7 @@ struct FilterSearch::Impl {
   }
 };
 
-FilterSearch::FilterSearch(Network& network, SearchOptions options)
+FilterSearch::FilterSearch(Network& network, FilterSearchOptions options)
     : impl_(std::make_unique<Impl>()) {
   ValidateLayers(network, options);
   impl_->network = &network;
@@ -158,7 +158,7 @@ FilterSearch::FilterSearch(Network& network, SearchOptions options)
   // The evaluators' own oneDNN primitives use the network's thread count, as its Forward does.
   const internal::ScopedOmpThreads threads(network.options().num_threads);
   if (options.candidates_per_pass < 1) {
-    throw Error("SearchOptions::candidates_per_pass must be >= 1, got " +
+    throw Error("FilterSearchOptions::candidates_per_pass must be >= 1, got " +
                 std::to_string(options.candidates_per_pass));
   }
   if (options.filter_layer == options.extract_layer) {
@@ -315,13 +315,13 @@ std::vector<double> FilterSearch::ValidationCurve(const SetResult& result,
   return validation;
 }
 
-SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, const Tensor& images,
-                            const CalibrationSet& set) {
+SetResult NaiveFilterSearch(Network& network, const FilterSearchOptions& options,
+                            const Tensor& images, const CalibrationSet& set) {
   ValidateLayers(network, options);
   internal::SetContext context{&network, options.filter_layer, options.extract_layer, images,
                                options.objective};
   auto evaluator = internal::MakeNaiveEvaluator(context);
-  SearchOptions exact = options;  // the reference is the exact search
+  FilterSearchOptions exact = options;  // the reference is the exact search
   exact.search = SearchMode::kExact;
   SetResult result =
       internal::GreedySearch(*evaluator, network.OutputShape(options.filter_layer)[1], exact, {});
@@ -329,7 +329,7 @@ SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, cons
   return result;
 }
 
-JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& options,
+JointSearchResult NaiveJointSearch(Network& network, const FilterSearchOptions& options,
                                    const std::vector<Tensor>& images,
                                    const std::vector<CalibrationSet>& sets) {
   ValidateLayers(network, options);
@@ -339,14 +339,14 @@ JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& option
     evaluators.push_back(internal::MakeNaiveEvaluator(
         {&network, options.filter_layer, options.extract_layer, batch, options.objective}));
   }
-  SearchOptions exact = options;  // the reference is the exact search
+  FilterSearchOptions exact = options;  // the reference is the exact search
   exact.search = SearchMode::kExact;
   return internal::JointGreedySearch(
       [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; },
       network.OutputShape(options.filter_layer)[1], exact, sets, {});
 }
 
-std::vector<double> NaiveValidationCurve(Network& network, const SearchOptions& options,
+std::vector<double> NaiveValidationCurve(Network& network, const FilterSearchOptions& options,
                                          const SetResult& result,
                                          const std::vector<Tensor>& other_images) {
   ValidateLayers(network, options);

@@ -73,7 +73,7 @@ GradientScreen::GradientScreen(const NetworkDef& def, const std::string& filter_
                                SearchObjective objective, int num_threads)
     : extract_layer_(extract_layer), filter_shape_(filter_shape), objective_(objective) {
   if (filter_shape.size() != 4) {
-    throw Error("SearchOptions::search 'screened' needs a filter layer with 4-D output; '" +
+    throw Error("FilterSearchOptions::search 'screened' needs a filter layer with 4-D output; '" +
                 filter_layer + "' is " + ShapeToString(filter_shape));
   }
   if (filter_layer != extract_layer) {

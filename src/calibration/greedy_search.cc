@@ -52,24 +52,24 @@ ObjectiveTerms TripletObjective(SearchObjective kind, const float* d, int64_t ro
   return t;
 }
 
-int64_t GreedyIterations(int64_t channels, const SearchOptions& options) {
+int64_t GreedyIterations(int64_t channels, const FilterSearchOptions& options) {
   if (options.batch_size < 1) {
-    throw Error("SearchOptions::batch_size must be >= 1, got " +
+    throw Error("FilterSearchOptions::batch_size must be >= 1, got " +
                 std::to_string(options.batch_size));
   }
   if (!(options.cap > 0 && options.cap <= 1)) {
-    throw Error(fmt::format("SearchOptions::cap must be in (0, 1], got {}", options.cap));
+    throw Error(fmt::format("FilterSearchOptions::cap must be in (0, 1], got {}", options.cap));
   }
   if (options.search == SearchMode::kScreened && options.screen < options.batch_size) {
-    throw Error(
-        fmt::format("SearchOptions::screen must be at least SearchOptions::batch_size {}, got {}",
-                    options.batch_size, options.screen));
+    throw Error(fmt::format(
+        "FilterSearchOptions::screen must be at least FilterSearchOptions::batch_size {}, got {}",
+        options.batch_size, options.screen));
   }
   const int64_t cap = static_cast<int64_t>(std::floor(options.cap * channels));
   if (cap < options.batch_size) {
-    throw Error("SearchOptions::cap " + std::to_string(options.cap) + " allows " +
+    throw Error("FilterSearchOptions::cap " + std::to_string(options.cap) + " allows " +
                 std::to_string(cap) + " of the " + std::to_string(channels) + " maps of '" +
-                options.filter_layer + "', fewer than SearchOptions::batch_size " +
+                options.filter_layer + "', fewer than FilterSearchOptions::batch_size " +
                 std::to_string(options.batch_size));
   }
   return cap / options.batch_size;
@@ -89,7 +89,7 @@ std::vector<double> IterationScores(const std::vector<IterationRecord>& curve, S
 }
 
 SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
-                       const SearchOptions& options, const GreedyHooks& hooks) {
+                       const FilterSearchOptions& options, const GreedyHooks& hooks) {
   const auto start = std::chrono::steady_clock::now();
   const int64_t iterations = GreedyIterations(channels, options);
   GreedyState state;

@@ -49,7 +49,7 @@ class CandidateScreen {
 };
 
 // Number of greedy iterations for C channels.
-int64_t GreedyIterations(int64_t channels, const SearchOptions& options);
+int64_t GreedyIterations(int64_t channels, const FilterSearchOptions& options);
 
 // The search after some iterations: what a resumed search continues from.
 struct GreedyState {
@@ -66,8 +66,8 @@ struct GreedyHooks {
   std::function<void(const GreedyState&)> after_step;
   // Stop after this many iterations in this call (-1: never); the result is then the state's.
   int64_t stop_after = -1;
-  // SearchOptions::search kScreened: the estimates that choose the SearchOptions::screen
-  // candidates evaluated exactly (required then).
+  // FilterSearchOptions::search kScreened: the estimates that choose the
+  // FilterSearchOptions::screen candidates evaluated exactly (required then).
   CandidateScreen* screen = nullptr;
 };
 
@@ -77,6 +77,6 @@ int64_t BestIteration(const std::vector<double>& scores);
 std::vector<double> IterationScores(const std::vector<IterationRecord>& curve, ScoreMode mode);
 
 SetResult GreedySearch(CandidateEvaluator& evaluator, int64_t channels,
-                       const SearchOptions& options, const GreedyHooks& hooks = {});
+                       const FilterSearchOptions& options, const GreedyHooks& hooks = {});
 
 }  // namespace vprfilter::internal

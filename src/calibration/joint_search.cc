@@ -43,7 +43,7 @@ ObjectiveTerms SummedEvaluator::EvaluateSelection(const std::vector<int64_t>& re
 }
 
 JointSearchResult JointGreedySearch(const SummedEvaluator::Select& select, int64_t channels,
-                                    const SearchOptions& options,
+                                    const FilterSearchOptions& options,
                                     const std::vector<CalibrationSet>& sets,
                                     const JointSearchHooks& hooks, CandidateScreen* screen) {
   const size_t n = sets.size();

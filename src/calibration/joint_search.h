@@ -36,9 +36,9 @@ class SummedEvaluator : public CandidateEvaluator {
 
 // The joint search over `sets.size()` sets, `select(i)` giving set i's evaluator: the greedy
 // search on the sum of their objectives, then the per-set records along its removal order.
-// `screen`: the summed estimates of SearchOptions::search kScreened (required then).
+// `screen`: the summed estimates of FilterSearchOptions::search kScreened (required then).
 JointSearchResult JointGreedySearch(const SummedEvaluator::Select& select, int64_t channels,
-                                    const SearchOptions& options,
+                                    const FilterSearchOptions& options,
                                     const std::vector<CalibrationSet>& sets,
                                     const JointSearchHooks& hooks,
                                     CandidateScreen* screen = nullptr);

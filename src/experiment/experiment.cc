@@ -166,8 +166,8 @@ class ExperimentRunner {
   }
 
   // The config's search modes, as the calibrations use them.
-  SearchOptions SearchFields() const {
-    SearchOptions search;
+  FilterSearchOptions SearchFields() const {
+    FilterSearchOptions search;
     search.objective = c_.objective;
     search.search = c_.search;
     search.screen = c_.screen;

@@ -183,7 +183,7 @@ class AdditiveEvaluator : public internal::CandidateEvaluator {
 TEST(JointAggregation, DiffersFromTheVoteOnASumOfObjectives) {
   const std::vector<std::vector<double>> weights = {
       {5, -1, -1, -1}, {5, -1, -1, -1}, {-20, 1, 1, -1}};
-  SearchOptions options;
+  FilterSearchOptions options;
   options.filter_layer = "F";
   options.batch_size = 1;
   options.cap = 0.5;
@@ -241,7 +241,7 @@ TEST(JointAggregation, ResumesFromItsState) {
   for (const auto& w : weights) evaluators.emplace_back(w);
   auto select = [&](size_t i) -> internal::CandidateEvaluator& { return evaluators[i]; };
   const std::vector<CalibrationSet> sets = {{1, 1, {5}}, {2, 2, {6}}};
-  SearchOptions options;
+  FilterSearchOptions options;
   options.filter_layer = "F";
   options.batch_size = 1;
   options.cap = 0.5;  // 3 iterations
@@ -295,7 +295,8 @@ TEST(ValidatedCut, KeepsThePrefixWithTheBestMeanOnTheOtherSets) {
 TEST(ValidatedCut, ChoosesAnotherIterationThanTheOwnOne) {
   testing::TempDir tmp;
   Network network = HandNetwork(tmp);
-  SearchOptions options{"relu1", "relu2", 1, 0.5, ScoreMode::kTrue, 4, SearchObjective::kCosine};
+  FilterSearchOptions options{
+      "relu1", "relu2", 1, 0.5, ScoreMode::kTrue, 4, SearchObjective::kCosine};
   FilterSearch search(network, options);
   const SetResult own = search.Run(HandImages(), {0, 1, {2, 3}});
   // R_1 = {1} (J = sqrt 2), R_2 = {1, 2} (J = sqrt 2 again, 2 and 3 tie): the first is kept.
@@ -335,7 +336,7 @@ TEST(CalibrationModes, NamesRoundTripAndErrorsNameTheField) {
   for (CutMode c : {CutMode::kOwn, CutMode::kValidated})
     EXPECT_EQ(CutModeFromString(ToString(c)), c);
   EXPECT_EQ(testing::ErrorMessageOf([] { SearchObjectiveFromString("cos"); }),
-            "SearchOptions::objective 'cos': expected 'euclidean' or 'cosine'");
+            "FilterSearchOptions::objective 'cos': expected 'euclidean' or 'cosine'");
   EXPECT_EQ(testing::ErrorMessageOf([] { AggregationModeFromString("sum"); }),
             "CalibrationRunOptions::aggregate 'sum': expected 'vote' or 'joint'");
   EXPECT_EQ(testing::ErrorMessageOf([] { CutModeFromString("loo"); }),
@@ -346,17 +347,17 @@ TEST(CalibrationModes, NamesRoundTripAndErrorsNameTheField) {
 // match); the others add their key.
 TEST(CalibrationModes, RecordedOnlyWhenNotTheDefault) {
   nlohmann::json options = {{"vote", 0.66}};
-  SearchOptions search;
+  FilterSearchOptions search;
   RecordCalibrationModes(options, search, AggregationMode::kVote, CutMode::kOwn);
   EXPECT_EQ(options.dump(), R"({"vote":0.66})");
   search.objective = SearchObjective::kCosine;
   RecordCalibrationModes(options, search, AggregationMode::kJoint, CutMode::kOwn);
   EXPECT_EQ(options.dump(), R"({"aggregate":"joint","objective":"cosine","vote":0.66})");
   nlohmann::json cut = nlohmann::json::object();
-  RecordCalibrationModes(cut, SearchOptions{}, AggregationMode::kVote, CutMode::kValidated);
+  RecordCalibrationModes(cut, FilterSearchOptions{}, AggregationMode::kVote, CutMode::kValidated);
   EXPECT_EQ(cut.dump(), R"({"cut":"validated"})");
   nlohmann::json screened = nlohmann::json::object();
-  search = SearchOptions{};
+  search = FilterSearchOptions{};
   search.search = SearchMode::kScreened;
   search.screen = 12;
   RecordCalibrationModes(screened, search, AggregationMode::kVote, CutMode::kOwn);

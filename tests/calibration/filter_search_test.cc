@@ -35,8 +35,8 @@ struct Case {
 
 class FilterSearchExactness : public ::testing::TestWithParam<Case> {};
 
-SearchOptions Options(const Case& c, int64_t batch) {
-  SearchOptions options;
+FilterSearchOptions Options(const Case& c, int64_t batch) {
+  FilterSearchOptions options;
   options.filter_layer = c.filter;
   options.extract_layer = c.extract;
   options.batch_size = batch;
@@ -54,7 +54,7 @@ TEST_P(FilterSearchExactness, FastEqualsNaive) {
   for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
     for (int64_t batch : {1, 3}) {
       for (ScoreMode score : {ScoreMode::kTrue, ScoreMode::kReference}) {
-        SearchOptions options = Options(c, batch);
+        FilterSearchOptions options = Options(c, batch);
         options.score = score;
         options.objective = objective;
         FilterSearch search(network, options);
@@ -82,7 +82,7 @@ TEST_P(FilterSearchExactness, JointFastEqualsNaive) {
   const std::vector<CalibrationSet> sets = {
       {0, 1, {2, 3, 4, 5, 6}}, {7, 8, {9, 10, 11, 12, 13}}, {14, 15, {16, 17, 18, 19, 20}}};
   for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
-    SearchOptions options = Options(c, 2);
+    FilterSearchOptions options = Options(c, 2);
     options.objective = objective;
     FilterSearch search(network, options);
     const JointSearchResult fast = search.RunJoint(images, sets);
@@ -124,7 +124,7 @@ TEST_P(FilterSearchExactness, ValidationFastEqualsNaive) {
   const std::vector<Tensor> others = {RandomImages(7, 35, 6), RandomImages(7, 35, 7),
                                       RandomImages(7, 35, 8)};
   for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
-    SearchOptions options = Options(c, 3);
+    FilterSearchOptions options = Options(c, 3);
     options.objective = objective;
     options.candidates_per_pass = 2;  // two passes for the three other sets
     FilterSearch search(network, options);
@@ -159,7 +159,7 @@ INSTANTIATE_TEST_SUITE_P(
 TEST(FilterSearch, GreedyRecordsAndSelection) {
   testing::TempDir tmp;
   Network network = SmallNetwork(tmp, kWithLrn, 3);
-  SearchOptions options{"relu1", "relu3", 4, 0.5, ScoreMode::kTrue, 32};
+  FilterSearchOptions options{"relu1", "relu3", 4, 0.5, ScoreMode::kTrue, 32};
   FilterSearch search(network, options);
   EXPECT_EQ(search.channels(), 24);
   EXPECT_EQ(search.iterations(), 3);  // floor(0.5 * 24) = 12 maps, 4 per iteration
@@ -190,7 +190,7 @@ TEST(FilterSearch, BadOptionsAreErrors) {
   testing::TempDir tmp;
   Network network = SmallNetwork(tmp, kWithLrn, 3);
   auto make = [&](const std::string& f, const std::string& e, int64_t b, double cap) {
-    FilterSearch search(network, SearchOptions{f, e, b, cap, ScoreMode::kTrue, 8});
+    FilterSearch search(network, FilterSearchOptions{f, e, b, cap, ScoreMode::kTrue, 8});
   };
   EXPECT_THROW(make("nope", "relu3", 4, 0.5), Error);
   EXPECT_THROW(make("relu1", "nope", 4, 0.5), Error);
@@ -221,7 +221,7 @@ TEST(FilterSearch, SqueezeNetFastEqualsNaive) {
   const Tensor images =
       LoadBatch({night[20], day[20], day[30], day[70], day[110], day[150], day[190]}, p);
   // One iteration of two maps: the naive side runs the network 129 times.
-  SearchOptions options{"fire3/concat", "fire5/concat", 2, 2.0 / 128, ScoreMode::kTrue, 16};
+  FilterSearchOptions options{"fire3/concat", "fire5/concat", 2, 2.0 / 128, ScoreMode::kTrue, 16};
   FilterSearch search(network, options);
   EXPECT_EQ(search.strategy(), SearchStrategy::kIncremental);
   const CalibrationSet set{20, 20, {30, 70, 110, 150, 190}};
@@ -237,7 +237,7 @@ TEST(FilterSearchThreads, LeaveTheCallersSettingAlone) {
   Network network = SmallNetwork(tmp, kWithLrn, 11, NetworkOptions{1});
   const Tensor images = RandomImages(7, 35, 5);
   for (const char* filter : {"relu1", "relu3"}) {  // incremental, same-layer
-    SearchOptions options;
+    FilterSearchOptions options;
     options.filter_layer = filter;
     options.extract_layer = "relu3";
     options.batch_size = 2;

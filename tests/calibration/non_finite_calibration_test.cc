@@ -25,8 +25,8 @@ NetworkDef TinyDef(const testing::TempDir& dir) {
   return ImportCaffe(files.prototxt, files.weights);
 }
 
-SearchOptions Options(const std::string& filter, const std::string& extract) {
-  SearchOptions options;
+FilterSearchOptions Options(const std::string& filter, const std::string& extract) {
+  FilterSearchOptions options;
   options.filter_layer = filter;
   options.extract_layer = extract;
   return options;
@@ -43,7 +43,7 @@ TEST(NonFiniteCalibration, FilterSearchRefusesNaNWeightsNamingLayerAndBlob) {
   EXPECT_EQ(message,
             "cannot calibrate: caffe model 'tiny' layer 'conv2' (Convolution) blob 0 (weights): "
             "1 NaN and 0 infinite of 432 values (and 1 more blob); non-finite weights up to "
-            "SearchOptions::extract_layer 'relu2' would make every objective NaN");
+            "FilterSearchOptions::extract_layer 'relu2' would make every objective NaN");
   // The naive reference search takes the same path.
   EXPECT_THAT(ErrorMessageOf([&] {
                 NaiveFilterSearch(network, Options("relu1", "relu2"), Tensor({3, 3, 32, 32}),

@@ -124,8 +124,9 @@ TEST(GradientScreen, EstimatesAreTheFirstOrderTermsOfANaiveReference) {
   }
 }
 
-SearchOptions Screened(const std::string& filter, const std::string& extract, int64_t screen) {
-  SearchOptions options;
+FilterSearchOptions Screened(const std::string& filter, const std::string& extract,
+                             int64_t screen) {
+  FilterSearchOptions options;
   options.filter_layer = filter;
   options.extract_layer = extract;
   options.batch_size = 2;
@@ -143,7 +144,7 @@ TEST(ScreenedSearch, ScreeningEveryChannelIsTheExactSearch) {
     Network network = SmallNetwork(tmp, c.body, 5);
     const Tensor images = RandomImages(7, 35, 9);
     const int64_t channels = network.OutputShape(c.filter)[1];
-    const SearchOptions options = Screened(c.filter, c.extract, channels);
+    const FilterSearchOptions options = Screened(c.filter, c.extract, channels);
     const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
     FilterSearch search(network, options);
     const SetResult screened = search.Run(images, set);
@@ -162,7 +163,7 @@ TEST(ScreenedSearch, FewCandidatesAreDeterministicAndRankedWithinTheScreen) {
   testing::TempDir tmp;
   Network network = SmallNetwork(tmp, kWithLrn, 5, NetworkOptions{2});
   const Tensor images = RandomImages(7, 35, 9);
-  const SearchOptions options = Screened("relu1", "relu3", 4);
+  const FilterSearchOptions options = Screened("relu1", "relu3", 4);
   const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
   FilterSearch search(network, options);
   const SetResult a = search.Run(images, set);
@@ -185,10 +186,11 @@ TEST(ScreenedSearch, FewCandidatesAreDeterministicAndRankedWithinTheScreen) {
 TEST(ScreenedSearch, BadOptionsAreErrorsNamingTheField) {
   testing::TempDir tmp;
   Network network = SmallNetwork(tmp, kWithLrn, 5);
-  EXPECT_EQ(testing::ErrorMessageOf([&] { FilterSearch(network, Screened("relu1", "relu3", 1)); }),
-            "SearchOptions::screen must be at least SearchOptions::batch_size 2, got 1");
+  EXPECT_EQ(
+      testing::ErrorMessageOf([&] { FilterSearch(network, Screened("relu1", "relu3", 1)); }),
+      "FilterSearchOptions::screen must be at least FilterSearchOptions::batch_size 2, got 1");
   EXPECT_EQ(testing::ErrorMessageOf([] { SearchModeFromString("taylor"); }),
-            "SearchOptions::search 'taylor': expected 'exact' or 'screened'");
+            "FilterSearchOptions::search 'taylor': expected 'exact' or 'screened'");
   EXPECT_EQ(SearchModeFromString(ToString(SearchMode::kScreened)), SearchMode::kScreened);
 }
 

@@ -14,21 +14,21 @@ TEST(OptionBinding, ReplacesTheRunningCommandsFields) {
   CLI::App app;
   CLI::App* first = app.add_subcommand("first");
   CLI::App* second = app.add_subcommand("second");
-  BindFlag(*first, "--batch-size", "SearchOptions::batch_size");
-  BindFlag(*second, "--maps", "SearchOptions::batch_size");
+  BindFlag(*first, "--batch-size", "FilterSearchOptions::batch_size");
+  BindFlag(*second, "--maps", "FilterSearchOptions::batch_size");
   BindFlagEverywhere("--model", "ModelSource::model");
 
   SetRunningCommand(first);
-  EXPECT_EQ(FieldsToFlags("SearchOptions::batch_size must be >= 1, got 0"),
+  EXPECT_EQ(FieldsToFlags("FilterSearchOptions::batch_size must be >= 1, got 0"),
             "--batch-size must be >= 1, got 0");
   SetRunningCommand(second);
-  EXPECT_EQ(FieldsToFlags("SearchOptions::batch_size must be >= 1, got 0"),
+  EXPECT_EQ(FieldsToFlags("FilterSearchOptions::batch_size must be >= 1, got 0"),
             "--maps must be >= 1, got 0");
   // Shared bindings apply to every command; unbound fields stay as they are.
-  EXPECT_EQ(FieldsToFlags("ModelSource::model x.onnx: no; SearchOptions::cap too"),
-            "--model x.onnx: no; SearchOptions::cap too");
+  EXPECT_EQ(FieldsToFlags("ModelSource::model x.onnx: no; FilterSearchOptions::cap too"),
+            "--model x.onnx: no; FilterSearchOptions::cap too");
   SetRunningCommand(nullptr);
-  EXPECT_EQ(FieldsToFlags("SearchOptions::batch_size"), "SearchOptions::batch_size");
+  EXPECT_EQ(FieldsToFlags("FilterSearchOptions::batch_size"), "FilterSearchOptions::batch_size");
 }
 
 TEST(OptionBinding, ReplacesWholeNamesOnly) {

@@ -20,9 +20,9 @@ namespace {
 struct CalibrateFlags {
   ModelFlags model;
   CalibrateOptions options;
-  std::string score = ScoreModeName(SearchOptions{}.score);
-  std::string objective = ToString(SearchOptions{}.objective);
-  std::string search = ToString(SearchOptions{}.search);
+  std::string score = ScoreModeName(FilterSearchOptions{}.score);
+  std::string objective = ToString(FilterSearchOptions{}.objective);
+  std::string search = ToString(FilterSearchOptions{}.search);
   std::string aggregate = ToString(CalibrateOptions{}.aggregate);
   std::string cut = ToString(CalibrateOptions{}.cut);
   bool quiet = false;
@@ -79,10 +79,10 @@ void RegisterCalibrate(CLI::App& app) {
   auto f = std::make_shared<CalibrateFlags>();
   AddModelFlags(*c, f->model);
   AddBoundOption(*c, "--filter-layer", f->options.search.filter_layer,
-                 "SearchOptions::filter_layer", "Layer whose maps are removed (F)")
+                 "FilterSearchOptions::filter_layer", "Layer whose maps are removed (F)")
       ->required();
   AddBoundOption(*c, "--extract-layer", f->options.search.extract_layer,
-                 "SearchOptions::extract_layer",
+                 "FilterSearchOptions::extract_layer",
                  "Layer the descriptors come from (E): F itself or a later layer")
       ->required();
   c->add_option("--query", f->options.query_dir, "Query image folder (the changed condition)")
@@ -135,27 +135,28 @@ void RegisterCalibrate(CLI::App& app) {
            {"--extract-layer", "CalibrateOptions::search.extract_layer"}}) {
     BindFlag(*c, flag, field);
   }
-  AddBoundOption(*c, "--batch-size", f->options.search.batch_size, "SearchOptions::batch_size",
+  AddBoundOption(*c, "--batch-size", f->options.search.batch_size,
+                 "FilterSearchOptions::batch_size",
                  "Maps removed per greedy iteration (1 = exact unbatched greedy)");
-  AddBoundOption(*c, "--cap", f->options.search.cap, "SearchOptions::cap",
+  AddBoundOption(*c, "--cap", f->options.search.cap, "FilterSearchOptions::cap",
                  "Most maps removed, as a fraction of F's channels");
   c->add_option("--score", f->score,
                 "Which iteration to keep: true = best J of the stored selection, "
                 "reference = best single-map value (the authors' code)")
       ->capture_default_str();
-  BindFlag(*c, "--score", "SearchOptions::score");
+  BindFlag(*c, "--score", "FilterSearchOptions::score");
   c->add_option("--objective", f->objective,
                 "Distance of the triplet objective: euclidean = of the raw descriptors (the "
                 "paper's), cosine = of the L2-normalised descriptors (as matching ranks)")
       ->capture_default_str();
-  BindFlag(*c, "--objective", "SearchOptions::objective");
+  BindFlag(*c, "--objective", "FilterSearchOptions::objective");
   c->add_option("--search", f->search,
                 "How an iteration chooses: exact = every remaining map evaluated (the paper's), "
                 "screened = a forward and a backward pass estimate every map's objective to "
                 "first order and only the --screen best are evaluated exactly")
       ->capture_default_str();
-  BindFlag(*c, "--search", "SearchOptions::search");
-  AddBoundOption(*c, "--screen", f->options.search.screen, "SearchOptions::screen",
+  BindFlag(*c, "--search", "FilterSearchOptions::search");
+  AddBoundOption(*c, "--screen", f->options.search.screen, "FilterSearchOptions::screen",
                  "--search screened: maps evaluated exactly per iteration");
   AddBoundOption(*c, "--vote", f->options.vote_threshold, "CalibrationRunOptions::vote_threshold",
                  "Remove the maps selected by more than this fraction of the sets");
@@ -170,7 +171,7 @@ void RegisterCalibrate(CLI::App& app) {
       ->capture_default_str();
   BindFlag(*c, "--cut", "CalibrationRunOptions::cut");
   AddBoundOption(*c, "--candidates-per-pass", f->options.search.candidates_per_pass,
-                 "SearchOptions::candidates_per_pass",
+                 "FilterSearchOptions::candidates_per_pass",
                  "Candidates stacked in one forward pass (memory vs speed)");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");
   c->add_option("--out", f->options.out, "Output filter JSON (see docs/filter_format.md)")

@@ -14,7 +14,7 @@
 
 namespace vprfilter::cli {
 
-// `flag` of `command` sets the library field `field` ("SearchOptions::cap").
+// `flag` of `command` sets the library field `field` ("FilterSearchOptions::cap").
 void BindFlag(const CLI::App& command, const std::string& flag, const std::string& field);
 
 // The same for a flag that every command which has it binds to `field` (the flags that shared
@@ -34,7 +34,8 @@ CLI::Option* AddBoundOption(CLI::App& command, const std::string& flag, T& value
 void SetRunningCommand(const CLI::App* command);
 
 // `message` with every field bound by the running command (or everywhere) replaced by its flag.
-// Only whole names are replaced: "SearchOptions::batch_size" is not part of "...::batch_sizes".
+// Only whole names are replaced: "FilterSearchOptions::batch_size" is not part of
+// "...::batch_sizes".
 std::string FieldsToFlags(const std::string& message);
 
 // Prints "warning: <message>" on stderr, fields replaced by flags: the commands' WarningCallback.

@@ -37,7 +37,7 @@ CutMode CutModeFromString(const std::string& text);
 // Adds "objective", "search" (with "screen"), "aggregate" and "cut" to recorded options, each
 // only when it is not the paper's default, so that the paper's runs record (and match) the
 // options they always did.
-void RecordCalibrationModes(nlohmann::json& options, const SearchOptions& search,
+void RecordCalibrationModes(nlohmann::json& options, const FilterSearchOptions& search,
                             AggregationMode aggregate, CutMode cut);
 
 // What a calibration run reports while it runs.
@@ -67,7 +67,7 @@ using CalibrationProgressCallback = std::function<void(const CalibrationProgress
 
 // A whole calibration: the search on every set, votes, the final filter (method.md sections 4-5).
 struct CalibrationRunOptions {
-  SearchOptions search;
+  FilterSearchOptions search;
   std::vector<CalibrationSet> sets;
   std::vector<std::string> query_images;          // natural-sorted query folder
   std::vector<std::string> reference_images;      // natural-sorted reference folder

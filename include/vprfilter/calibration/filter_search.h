@@ -27,23 +27,23 @@ enum class SearchObjective {
   kCosine,
 };
 const char* ToString(SearchObjective objective);  // "euclidean" | "cosine"
-// Error naming SearchOptions::objective for anything else.
+// Error naming FilterSearchOptions::objective for anything else.
 SearchObjective SearchObjectiveFromString(const std::string& text);
 
 // How each greedy iteration chooses among the remaining channels.
 enum class SearchMode {
   kExact,  // s_j = J(R_k + {j}) of every remaining channel j (method.md section 4; default)
   // A forward and a backward pass from F to E give the first-order estimate of every s_j; the
-  // SearchOptions::screen best by the estimate are evaluated exactly and the iteration removes
-  // the best batch_size of those (method.md, "Gradient-screened search").
+  // FilterSearchOptions::screen best by the estimate are evaluated exactly and the iteration
+  // removes the best batch_size of those (method.md, "Gradient-screened search").
   kScreened,
 };
 const char* ToString(SearchMode mode);  // "exact" | "screened"
-// Error naming SearchOptions::search for anything else.
+// Error naming FilterSearchOptions::search for anything else.
 SearchMode SearchModeFromString(const std::string& text);
 
 // The greedy search of method.md section 4 for one calibration set.
-struct SearchOptions {
+struct FilterSearchOptions {
   std::string filter_layer;   // F (required)
   std::string extract_layer;  // E (required): F itself or a later layer
   int64_t batch_size = 4;     // b, maps removed per iteration (1 = exact unbatched greedy)
@@ -64,7 +64,7 @@ using IterationCallback = std::function<void(int64_t done, int64_t total)>;
 struct JointSearchResult {
   // The summed search (set empty): objective_unfiltered = sum_i J_i({}); per iteration objective
   // = sum_i J_i(R_{k+1}), positive/negative_distance the sums of the sets' distances, best_single
-  // = max_j sum_i J_i(R_k + {j}); the selection by SearchOptions::score on these.
+  // = max_j sum_i J_i(R_k + {j}); the selection by FilterSearchOptions::score on these.
   SetResult joint;
   // Per set i, along the joint removal order: J_i({}), J_i(R_{k+1}) and its distances,
   // best_single = max_j J_i(R_k + {j}); selected_channels, best_iteration and removal_order are
@@ -98,7 +98,7 @@ const char* SearchStrategyName(SearchStrategy strategy);
 //  - kTail: otherwise, the layers from F to E for many candidates at once.
 class FilterSearch {
  public:
-  FilterSearch(Network& network, SearchOptions options);
+  FilterSearch(Network& network, FilterSearchOptions options);
   ~FilterSearch();
   FilterSearch(const FilterSearch&) = delete;
   FilterSearch& operator=(const FilterSearch&) = delete;
@@ -137,12 +137,12 @@ class FilterSearch {
 };
 
 // The naive reference: runs the whole network for every candidate. For tests and benchmarks.
-SetResult NaiveFilterSearch(Network& network, const SearchOptions& options, const Tensor& images,
-                            const CalibrationSet& set);
-JointSearchResult NaiveJointSearch(Network& network, const SearchOptions& options,
+SetResult NaiveFilterSearch(Network& network, const FilterSearchOptions& options,
+                            const Tensor& images, const CalibrationSet& set);
+JointSearchResult NaiveJointSearch(Network& network, const FilterSearchOptions& options,
                                    const std::vector<Tensor>& images,
                                    const std::vector<CalibrationSet>& sets);
-std::vector<double> NaiveValidationCurve(Network& network, const SearchOptions& options,
+std::vector<double> NaiveValidationCurve(Network& network, const FilterSearchOptions& options,
                                          const SetResult& result,
                                          const std::vector<Tensor>& other_images);
 

@@ -61,16 +61,16 @@ struct ExperimentConfig {
   // "calibration.*": defaults of the library's calibration options.
   int64_t hard_offset = CalibrationSetOptions{}.hard_offset;
   int64_t negatives = CalibrationSetOptions{}.random_negatives;
-  int64_t batch_size = SearchOptions{}.batch_size;
+  int64_t batch_size = FilterSearchOptions{}.batch_size;
   uint64_t seed = CalibrationSetOptions{}.seed;
-  double cap = SearchOptions{}.cap;
+  double cap = FilterSearchOptions{}.cap;
   double vote = kDefaultVoteThreshold;
   // "calibration.objective" / "aggregate" / "cut": the variants of docs/calibration.md (defaults:
   // the paper's). calibration_counts needs aggregate vote and cut own.
-  SearchObjective objective = SearchOptions{}.objective;
+  SearchObjective objective = FilterSearchOptions{}.objective;
   // "calibration.search" / "screen": the gradient-screened search and its M (default: exact).
-  SearchMode search = SearchOptions{}.search;
-  int64_t screen = SearchOptions{}.screen;
+  SearchMode search = FilterSearchOptions{}.search;
+  int64_t screen = FilterSearchOptions{}.screen;
   AggregationMode aggregate = CalibrationRunOptions{}.aggregate;
   CutMode cut = CalibrationRunOptions{}.cut;
   std::vector<std::string> extraction_layers;  // "extraction_layers"

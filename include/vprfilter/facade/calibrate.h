@@ -22,7 +22,7 @@ struct CalibrateOptions {
   std::string query_dir;      // query image folder: the changed condition (required)
   std::string reference_dir;  // reference image folder: the database (required)
   // F, E, maps removed per iteration, cap, score mode, candidates per pass (F and E required).
-  SearchOptions search;
+  FilterSearchOptions search;
   // The calibration sets: query indices "S:T:E" (END included, 0-based) with the set options
   // below, or explicit sets from `sets_csv` (rows query,reference,neg1,...). Exactly one.
   std::string calib;
