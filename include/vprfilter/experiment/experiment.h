@@ -62,16 +62,16 @@ struct ExperimentConfig {
   // "calibration.*": defaults of the library's calibration options.
   int64_t hard_offset = CalibrationSetOptions{}.hard_offset;
   int64_t negatives = CalibrationSetOptions{}.random_negatives;
-  int64_t batch_size = SearchOptions{}.batch_size;
+  int64_t batch_size = FilterSearchOptions{}.batch_size;
   uint64_t seed = CalibrationSetOptions{}.seed;
-  double cap = SearchOptions{}.cap;
+  double cap = FilterSearchOptions{}.cap;
   double vote = kDefaultVoteThreshold;
   // "calibration.objective" / "aggregate" / "cut": the variants of docs/calibration.md (defaults:
   // the paper's). calibration_counts needs aggregate vote and cut own.
-  SearchObjective objective = SearchOptions{}.objective;
+  SearchObjective objective = FilterSearchOptions{}.objective;
   // "calibration.search" / "screen": the gradient-screened search and its M (default: exact).
-  SearchMode search = SearchOptions{}.search;
-  int64_t screen = SearchOptions{}.screen;
+  SearchMode search = FilterSearchOptions{}.search;
+  int64_t screen = FilterSearchOptions{}.screen;
   AggregationMode aggregate = CalibrationRunOptions{}.aggregate;
   CutMode cut = CalibrationRunOptions{}.cut;
   std::vector<std::string> extraction_layers;  // "extraction_layers"
@@ -80,7 +80,7 @@ struct ExperimentConfig {
   std::vector<int64_t> calibration_counts;     // "calibration_counts": sweep per extraction layer
   bool random_control = true;                  // "random_control": a random filter per early one
   uint64_t random_seed = 1;                    // "random_seed"
-  int64_t describe_batch = DescribeOptions{}.batch_size;  // "describe_batch"
+  int64_t describe_batch = DescribeImagesOptions{}.batch_size;  // "describe_batch"
   // "headline": {"filter_layer", "extraction_layer"}: the pair calibrated on all sets and swept
   // by `calibration_counts` (empty: every pair uses all sets, the sweep runs per extraction layer).
   std::string headline_filter_layer, headline_extraction_layer;
