@@ -55,14 +55,8 @@ ModelSource MakeModelSource(const std::string& model, const py::object& weights,
     source.height = height;
   }
   if (!channel_order.is_none()) {
-    const std::string order = channel_order.cast<std::string>();
-    if (order == "bgr") {
-      source.channel_order = ChannelOrder::kBGR;
-    } else if (order == "rgb") {
-      source.channel_order = ChannelOrder::kRGB;
-    } else {
-      throw py::value_error("channel_order: expected 'bgr' or 'rgb', got '" + order + "'");
-    }
+    source.channel_order =
+        ChannelOrderFromString(channel_order.cast<std::string>(), "channel_order");
   }
   if (!mean.is_none()) {
     if (py::isinstance<py::str>(mean) ||

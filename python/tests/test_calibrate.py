@@ -140,7 +140,7 @@ def test_errors(cli, tiny_data, tmp_path):
         vprfilter.calibrate(tiny_data["prototxt"], "nolayer", "relu2", tiny_data["query"],
                             tiny_data["reference"], weights=tiny_data["weights"], calib="1",
                             hard_offset=3, negatives=2)
-    with pytest.raises(ValueError, match="channel_order"):
+    with pytest.raises(vprfilter.Error, match="channel_order 'gbr': expected bgr or rgb"):
         py_calibrate(tiny_data, channel_order="gbr")
     with pytest.raises(vprfilter.Error, match='size "24by24": expected WxH'):
         py_calibrate(tiny_data, size="24by24")

@@ -21,9 +21,8 @@ const char* PixelFormatName(PixelFormat format) {
 }
 
 PixelFormat PixelFormatFromString(const std::string& name) {
-  if (name == "bgr" || name == "BGR") return PixelFormat::kBGR;
-  if (name == "rgb" || name == "RGB") return PixelFormat::kRGB;
-  throw Error("pixel format '" + name + "': expected bgr or rgb");
+  return ChannelOrderFromString(name, "pixel format") == ChannelOrder::kRGB ? PixelFormat::kRGB
+                                                                            : PixelFormat::kBGR;
 }
 
 void DescriberOptions::Check() const {
@@ -95,10 +94,6 @@ namespace {
 // Applies a thread count to this library's own OpenMP loops only (a num_threads clause), never
 // to the process.
 int LoopThreads(int requested) { return requested > 0 ? requested : omp_get_max_threads(); }
-
-const char* ChannelOrderText(ChannelOrder order) {
-  return order == ChannelOrder::kRGB ? "rgb" : "bgr";
-}
 
 }  // namespace
 
@@ -301,7 +296,7 @@ nlohmann::json Describer::ToJson() const {
                           {"height", p.height},
                           {"crop", {p.crop.top, p.crop.bottom, p.crop.left, p.crop.right}},
                           {"resize", ResizeMethodName(p.resize)},
-                          {"channel_order", ChannelOrderText(p.channel_order)},
+                          {"channel_order", ToString(p.channel_order)},
                           {"mean", p.mean},
                           {"scale", p.scale},
                           {"std", p.std}}},
@@ -325,11 +320,8 @@ DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std
     if (crop.size() != 4) throw Error(where + ": preprocessing.crop must have 4 values");
     o.model.crop = Crop{crop[0], crop[1], crop[2], crop[3]};
     o.model.resize = ParseResizeMethod(p.at("resize").get<std::string>());
-    const std::string order = p.at("channel_order").get<std::string>();
-    if (order != "bgr" && order != "rgb") {
-      throw Error(where + ": preprocessing.channel_order must be bgr or rgb");
-    }
-    o.model.channel_order = order == "rgb" ? ChannelOrder::kRGB : ChannelOrder::kBGR;
+    o.model.channel_order = ChannelOrderFromString(p.at("channel_order").get<std::string>(),
+                                                   where + ": preprocessing.channel_order");
     o.model.mean = p.at("mean").get<std::vector<float>>();
     o.model.scale = p.at("scale").get<float>();
     o.model.std = p.at("std").get<std::vector<float>>();

@@ -25,8 +25,12 @@ class Fields {
   Fields(const json& object, std::string card, std::string prefix)
       : object_(object), card_(std::move(card)), prefix_(std::move(prefix)) {}
 
+  // `model card FILE: "prefix.key"`, how every error about `key` starts.
+  std::string Name(const std::string& key) const {
+    return "model card " + card_ + ": \"" + prefix_ + key + "\"";
+  }
   [[noreturn]] void Fail(const std::string& key, const std::string& what) const {
-    throw Error("model card " + card_ + ": \"" + prefix_ + key + "\" " + what);
+    throw Error(Name(key) + " " + what);
   }
   const json* Find(const std::string& key) {
     known_.insert(key);
@@ -116,13 +120,8 @@ PreprocessOptions ReadPreprocessing(const json& object, ModelFormat format,
   // Defaults as for a bare model file (method.md section 1): BGR for Caffe, RGB for ONNX.
   o.channel_order = format == ModelFormat::kCaffe ? ChannelOrder::kBGR : ChannelOrder::kRGB;
   if (const json* v = f.Find("channel_order")) {
-    const std::string s = f.String(*v, "channel_order");
-    if (s == "BGR")
-      o.channel_order = ChannelOrder::kBGR;
-    else if (s == "RGB")
-      o.channel_order = ChannelOrder::kRGB;
-    else
-      f.Fail("channel_order", "must be \"BGR\" or \"RGB\", got \"" + s + "\"");
+    o.channel_order =
+        ChannelOrderFromString(f.String(*v, "channel_order"), f.Name("channel_order"));
   }
 
   if (const json* v = f.Find("mean")) {

@@ -92,6 +92,17 @@ const char* ResizeMethodName(ResizeMethod method) {
   return "?";
 }
 
+const char* ToString(ChannelOrder order) { return order == ChannelOrder::kRGB ? "rgb" : "bgr"; }
+
+ChannelOrder ChannelOrderFromString(const std::string& text, const std::string& what) {
+  std::string lower = text;
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (lower == "bgr") return ChannelOrder::kBGR;
+  if (lower == "rgb") return ChannelOrder::kRGB;
+  throw Error(what + " '" + text + "': expected bgr or rgb (any case)");
+}
+
 Crop ParseCrop(const std::string& text) {
   const auto fail = [&]() -> Error {
     return Error(

@@ -86,6 +86,10 @@ TEST_F(ModelCardTest, EveryPreprocessingKey) {
   EXPECT_EQ(p.width, 128);
   EXPECT_EQ(p.height, 96);
   EXPECT_EQ(p.channel_order, ChannelOrder::kRGB);
+  // One casing rule for every reader of a channel order: any case.
+  EXPECT_EQ(ReadModelCard(Write(Card("", R"({"width": 2, "height": 2, "channel_order": "rgb"})")))
+                .preprocessing.channel_order,
+            ChannelOrder::kRGB);
   EXPECT_THAT(p.mean, ElementsAre(1, 2, 3));
   EXPECT_EQ(p.scale, 0.5f);
   EXPECT_THAT(p.std, ElementsAre(2, 2, 2));
@@ -196,8 +200,8 @@ TEST_F(ModelCardTest, BadCardsGiveClearErrors) {
               HasSubstr("\"preprocessing.width\" must be a positive integer"));
   EXPECT_THAT(ErrorOf(Card("", R"({"width": 2.5, "height": 2})")),
               HasSubstr("preprocessing.width"));
-  EXPECT_THAT(ErrorOf(Card("", R"({"width": 2, "height": 2, "channel_order": "rgb"})")),
-              HasSubstr("\"BGR\" or \"RGB\""));
+  EXPECT_THAT(ErrorOf(Card("", R"({"width": 2, "height": 2, "channel_order": "gbr"})")),
+              HasSubstr("\"preprocessing.channel_order\" 'gbr': expected bgr or rgb"));
   EXPECT_THAT(ErrorOf(Card("", R"({"width": 2, "height": 2, "mean": [1, 2]})")),
               HasSubstr("array of 3 numbers"));
   EXPECT_THAT(ErrorOf(Card("", R"({"width": 2, "height": 2, "mean": [1, "2", 3]})")),

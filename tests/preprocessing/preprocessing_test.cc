@@ -265,6 +265,21 @@ TEST(ParseImageSize, RejectsBadTextNamingTheFieldAndTheForm) {
   }
 }
 
+TEST(ChannelOrder, AnyCaseReadsAndLowerCaseWrites) {
+  for (const char* text : {"bgr", "BGR", "Bgr"}) {
+    EXPECT_EQ(ChannelOrderFromString(text, "x"), ChannelOrder::kBGR) << text;
+  }
+  for (const char* text : {"rgb", "RGB"}) {
+    EXPECT_EQ(ChannelOrderFromString(text, "x"), ChannelOrder::kRGB) << text;
+  }
+  for (const ChannelOrder order : {ChannelOrder::kBGR, ChannelOrder::kRGB}) {
+    EXPECT_EQ(ChannelOrderFromString(ToString(order), "x"), order);
+  }
+  EXPECT_STREQ(ToString(ChannelOrder::kRGB), "rgb");
+  EXPECT_EQ(ErrorOf([] { ChannelOrderFromString("gbr", "channel_order"); }),
+            "channel_order 'gbr': expected bgr or rgb (any case)");
+}
+
 TEST(ParseResizeMethod, NamesAndErrors) {
   EXPECT_EQ(ParseResizeMethod("lanczos"), ResizeMethod::kLanczos);
   EXPECT_EQ(ParseResizeMethod("linear"), ResizeMethod::kLinear);

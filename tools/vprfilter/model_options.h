@@ -14,7 +14,7 @@
 namespace vprfilter::cli {
 
 struct ModelFlags {
-  std::string model, weights, size, mean, channel_order, std, resize, crop;
+  std::string model, weights, size, mean, std, resize, crop;
   float scale = 1;
   CLI::Option* scale_option = nullptr;  // to tell a given --scale from the default
   bool bgr = false, rgb = false, fast_decode = false;

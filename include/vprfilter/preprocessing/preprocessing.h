@@ -18,6 +18,10 @@ ResizeMethod ParseResizeMethod(const std::string& name);  // "lanczos" | "linear
 const char* ResizeMethodName(ResizeMethod method);
 
 enum class ChannelOrder { kBGR, kRGB };
+const char* ToString(ChannelOrder order);  // "bgr" | "rgb", as the toolkit writes it
+// The one reader of a channel order (model cards, describer records, Python, pixel formats):
+// "bgr" or "rgb" in any case (model cards write "BGR"). Error naming `what` and the text else.
+ChannelOrder ChannelOrderFromString(const std::string& text, const std::string& what);
 
 struct Crop {
   int top = 0, bottom = 0, left = 0, right = 0;  // pixels removed from each side of the original
