@@ -21,9 +21,8 @@ const char* PixelFormatName(PixelFormat format) {
 }
 
 PixelFormat PixelFormatFromString(const std::string& name) {
-  if (name == "bgr" || name == "BGR") return PixelFormat::kBGR;
-  if (name == "rgb" || name == "RGB") return PixelFormat::kRGB;
-  throw Error("pixel format '" + name + "': expected bgr or rgb");
+  return ChannelOrderFromString(name, "pixel format") == ChannelOrder::kRGB ? PixelFormat::kRGB
+                                                                            : PixelFormat::kBGR;
 }
 
 void DescriberOptions::Check() const {
@@ -122,10 +121,6 @@ int LoopThreads(int requested) { return requested > 0 ? requested : omp_get_max_
 
 std::string RequiredBy(const DescriberOptions& o) {
   return o.required_by.empty() ? "DescriberOptions::required_identity" : o.required_by;
-}
-
-const char* ChannelOrderText(ChannelOrder order) {
-  return order == ChannelOrder::kRGB ? "rgb" : "bgr";
 }
 
 }  // namespace
@@ -347,7 +342,7 @@ nlohmann::json Describer::ToJson() const {
                           {"height", p.height},
                           {"crop", {p.crop.top, p.crop.bottom, p.crop.left, p.crop.right}},
                           {"resize", ResizeMethodName(p.resize)},
-                          {"channel_order", ChannelOrderText(p.channel_order)},
+                          {"channel_order", ToString(p.channel_order)},
                           {"mean", p.mean},
                           {"scale", p.scale},
                           {"std", p.std}}},
@@ -371,11 +366,8 @@ DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std
     if (crop.size() != 4) throw Error(where + ": preprocessing.crop must have 4 values");
     o.model.crop = Crop{crop[0], crop[1], crop[2], crop[3]};
     o.model.resize = ParseResizeMethod(p.at("resize").get<std::string>());
-    const std::string order = p.at("channel_order").get<std::string>();
-    if (order != "bgr" && order != "rgb") {
-      throw Error(where + ": preprocessing.channel_order must be bgr or rgb");
-    }
-    o.model.channel_order = order == "rgb" ? ChannelOrder::kRGB : ChannelOrder::kBGR;
+    o.model.channel_order = ChannelOrderFromString(p.at("channel_order").get<std::string>(),
+                                                   where + ": preprocessing.channel_order");
     o.model.mean = p.at("mean").get<std::vector<float>>();
     o.model.scale = p.at("scale").get<float>();
     o.model.std = p.at("std").get<std::vector<float>>();
