@@ -70,8 +70,8 @@ int main(int argc, char** argv) {
       correct += std::llabs(l.best - static_cast<long long>(i)) <= tolerance;
     }
     std::printf("localized %zu frames against %lld references: %zu within %lld frames (%.1f %%)\n",
-                queries.size(), static_cast<long long>(localizer.database().size()), correct, tolerance,
-                100.0 * correct / queries.size());
+                queries.size(), static_cast<long long>(localizer.database().size()), correct,
+                tolerance, 100.0 * correct / queries.size());
   } catch (const vprfilter::Error& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;

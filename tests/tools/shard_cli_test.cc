@@ -104,9 +104,9 @@ TEST_F(ShardCliTest, ShardSummaryNamesTheStore) {
   EXPECT_NE(r.output.find("wrote shard 0 of 2 of the descriptor store " + manifest + " ("),
             std::string::npos)
       << r.output;
-  EXPECT_NE(r.output.find(ShardNpyPath(manifest, {0, 2}) + " and " +
-                          ShardManifestPath(manifest, {0, 2})),
-            std::string::npos)
+  EXPECT_NE(
+      r.output.find(ShardNpyPath(manifest, {0, 2}) + " and " + ShardManifestPath(manifest, {0, 2})),
+      std::string::npos)
       << r.output;
 }
 

@@ -177,8 +177,7 @@ void RegisterCalibrate(CLI::App& app) {
                  "FilterSearchOptions::candidates_per_pass",
                  "Candidates stacked in one forward pass (memory vs speed)");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");
-  c->add_option("--out", f->options.out, "Output filter JSON (docs/filter_format.md)")
-      ->required();
+  c->add_option("--out", f->options.out, "Output filter JSON (docs/filter_format.md)")->required();
   c->add_flag("--resume", f->options.resume,
               "Continue an interrupted run from the checkpoint beside --out");
   BindFlag(*c, "--resume", "CalibrationRunOptions::resume");

@@ -36,9 +36,10 @@ std::vector<float> ParseFloats(const std::string& text, const std::string& flag,
 }  // namespace
 
 void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
-  auto* model = command.add_option("--model", flags.model,
-                                   "Model card (.json, e.g. models/*.json; docs/model_card.md), ONNX model (.onnx) or Caffe "
-                                   "deploy.prototxt");
+  auto* model = command.add_option(
+      "--model", flags.model,
+      "Model card (.json, e.g. models/*.json; docs/model_card.md), ONNX model (.onnx) or Caffe "
+      "deploy.prototxt");
   if (model_required) {
     model->required();
   } else {
