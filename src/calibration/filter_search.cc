@@ -102,8 +102,8 @@ void ValidateLayers(const Network& network, const FilterSearchOptions& options) 
       more = " (and " + std::to_string(non_finite.size() - 1) + " more blob" +
              (non_finite.size() > 2 ? "s" : "") + ")";
     }
-    throw Error("cannot calibrate: " + def.source_format + " model '" + def.name + "' " +
-                DescribeNonFiniteBlob(non_finite[0]) + more +
+    throw Error(std::string("cannot calibrate: ") + ModelFormatName(def.source_format) +
+                " model '" + def.name + "' " + DescribeNonFiniteBlob(non_finite[0]) + more +
                 "; non-finite weights up to FilterSearchOptions::extract_layer '" +
                 options.extract_layer + "' would make every objective NaN");
   }

@@ -123,7 +123,7 @@ NetworkDef Converter::Convert(const NetParameter& net) {
                 " layers, more than the limit of " + std::to_string(kMaxLayers));
   }
   def_.name = net.name();
-  def_.source_format = "caffe";
+  def_.source_format = ModelFormat::kCaffe;
   def_.source_files = {path_};
   if (net.input_size() > 1) {
     throw Error(path_ + ": declares " + std::to_string(net.input_size()) +

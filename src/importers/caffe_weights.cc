@@ -167,7 +167,7 @@ void WriteCaffeModel(const NetworkDef& def, const std::string& caffemodel_path) 
   // NetworkDef came from, so that the written model matches it exactly.
   caffe_pb::NetParameter net;
   std::map<std::string, const LayerParameter*> protos;
-  if (def.source_format == "caffe" && !def.source_files.empty() &&
+  if (def.source_format == ModelFormat::kCaffe && !def.source_files.empty() &&
       std::filesystem::is_regular_file(def.source_files[0])) {
     net = caffe_io::ReadPrototxt(def.source_files[0]);
     protos = caffe_io::InferenceLayers(net);

@@ -162,7 +162,7 @@ NetworkDef ImportOnnx(const std::string& onnx_path) {
   onnx::ModelProto model = ReadModel(onnx_path);
   onnx::GraphProto& graph = *model.mutable_graph();
   NetworkDef def;
-  def.source_format = "onnx";
+  def.source_format = ModelFormat::kOnnx;
   def.source_files = {onnx_path};
   def.name =
       !graph.name().empty() ? graph.name() : std::filesystem::path(onnx_path).stem().string();

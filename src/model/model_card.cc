@@ -176,10 +176,6 @@ PreprocessOptions ReadPreprocessing(const json& object, ModelFormat format,
 
 }  // namespace
 
-const char* ModelFormatName(ModelFormat format) {
-  return format == ModelFormat::kCaffe ? "caffe" : "onnx";
-}
-
 bool IsModelCard(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(),
@@ -196,13 +192,8 @@ ModelCard ReadModelCard(const std::string& path) {
   card.name = f.String(f.Require("name", "a short model name"), "name");
   if (card.name.empty()) f.Fail("name", "must not be empty");
 
-  const std::string format = f.String(f.Require("format", "\"caffe\" or \"onnx\""), "format");
-  if (format == "caffe")
-    card.format = ModelFormat::kCaffe;
-  else if (format == "onnx")
-    card.format = ModelFormat::kOnnx;
-  else
-    f.Fail("format", "must be \"caffe\" or \"onnx\", got \"" + format + "\"");
+  card.format = ModelFormatFromString(
+      f.String(f.Require("format", "\"caffe\" or \"onnx\""), "format"), f.Name("format"));
 
   card.model_path = RequireFile(
       "model", f.String(f.Require("model", "the .prototxt or .onnx file"), "model"), path);

@@ -143,6 +143,16 @@ const char* LayerTypeName(LayerType type) {
   return "?";
 }
 
+const char* ModelFormatName(ModelFormat format) {
+  return format == ModelFormat::kCaffe ? "caffe" : "onnx";
+}
+
+ModelFormat ModelFormatFromString(const std::string& text, const std::string& what) {
+  if (text == "caffe") return ModelFormat::kCaffe;
+  if (text == "onnx") return ModelFormat::kOnnx;
+  throw Error(what + " must be \"caffe\" or \"onnx\", got \"" + text + "\"");
+}
+
 int NetworkDef::FindLayer(const std::string& layer_name) const {
   for (size_t i = 0; i < layers.size(); ++i) {
     if (layers[i].name == layer_name) return static_cast<int>(i);

@@ -89,7 +89,7 @@ TEST(CaffeImporterTest, ImportsLayersAndParameters) {
   const std::string path = WriteTestFile(dir / "small.prototxt", kSmallNet);
   const NetworkDef def = ImportCaffePrototxt(path);
   EXPECT_EQ(def.name, "small");
-  EXPECT_EQ(def.source_format, "caffe");
+  EXPECT_EQ(def.source_format, ModelFormat::kCaffe);
   EXPECT_THAT(def.source_files, ElementsAre(path));
   EXPECT_EQ(def.input_name, "data");
   EXPECT_THAT(def.input_shape, ElementsAre(1, 3, 20, 20));

@@ -141,7 +141,7 @@ TEST(OnnxImporterTest, ConvWithAsymmetricPads) {
   SetInts(conv, "strides", {2, 1});
   testing::TempDir dir;
   const NetworkDef def = ImportOnnx(b.Save(dir));
-  EXPECT_EQ(def.source_format, "onnx");
+  EXPECT_EQ(def.source_format, ModelFormat::kOnnx);
   EXPECT_EQ(def.source_files, std::vector<std::string>{(dir / "model.onnx").string()});
   EXPECT_EQ(def.input_name, "data");
   EXPECT_EQ(def.input_shape, (Shape{1, 3, 8, 8}));

@@ -42,7 +42,7 @@ class NetBuilder {
     def_.name = "test";
     def_.input_name = "data";
     def_.input_shape = input_shape;
-    def_.source_format = "caffe";
+    def_.source_format = ModelFormat::kCaffe;
     Shape single = input_shape;
     single[0] = 1;
     shapes_[def_.input_name] = RandomTensor(single, rng_);

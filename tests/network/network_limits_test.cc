@@ -45,6 +45,14 @@ std::string OutputError(const LayerDef& layer, const std::vector<Shape>& in = {k
   return ErrorMessageOf([&] { InferOutputShape(layer, in); });
 }
 
+TEST(ModelFormat, NamesRoundTripAndOthersAreRefused) {
+  for (const ModelFormat f : {ModelFormat::kCaffe, ModelFormat::kOnnx}) {
+    EXPECT_EQ(ModelFormatFromString(ModelFormatName(f), "format"), f);
+  }
+  EXPECT_EQ(ErrorMessageOf([] { ModelFormatFromString("tflite", "\"format\""); }),
+            "\"format\" must be \"caffe\" or \"onnx\", got \"tflite\"");
+}
+
 TEST(ShapeLimits, ConvolutionWithAbsurdChannelsOrGeometry) {
   EXPECT_EQ(OutputError(Layer("c", LayerType::kConvolution, Conv(1000000000000))),
             "layer 'c' (Convolution) weights: shape 1000000000000x3x3x3 has 27000000000000 "

@@ -25,7 +25,7 @@ void RegisterInfo(CLI::App& app) {
     if (!positional->empty()) flags->model = *positional;
     const Model model = LoadModel(flags->ToSource());
     const auto layers = model.network->Layers();
-    fmt::print("model {} ({})\n", model.name, model.network->def().source_format);
+    fmt::print("model {} ({})\n", model.name, ModelFormatName(model.network->def().source_format));
     fmt::print("preprocessing: {}\n", model.preprocessing.Describe());
     size_t width = 5;
     for (const auto& l : layers) width = std::max(width, l.name.size());

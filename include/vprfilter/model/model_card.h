@@ -2,12 +2,10 @@
 
 #include <string>
 
+#include "vprfilter/network/network_def.h"
 #include "vprfilter/preprocessing/preprocessing.h"
 
 namespace vprfilter {
-
-enum class ModelFormat { kCaffe, kOnnx };
-const char* ModelFormatName(ModelFormat format);  // "caffe" | "onnx"
 
 // A model card: one small JSON file naming a network's files and its preprocessing, so that a
 // command needs one --model argument. The format is documented in docs/model_card.md; the cards

@@ -129,12 +129,18 @@ struct LayerDef {
 // The largest CNNs have a few thousand; a file declaring more is refused before it is converted.
 inline constexpr int kMaxLayers = 100000;
 
+// The file format a network was imported from.
+enum class ModelFormat { kCaffe, kOnnx };
+const char* ModelFormatName(ModelFormat format);  // "caffe" | "onnx"
+// "caffe" or "onnx"; Error naming `what` and the text otherwise.
+ModelFormat ModelFormatFromString(const std::string& text, const std::string& what);
+
 struct NetworkDef {
   std::string name;
   std::string input_name = "data";
   Shape input_shape;             // N x C x H x W as declared by the model (N is not binding)
   std::vector<LayerDef> layers;  // topological order, the input not included
-  std::string source_format;     // "caffe" or "onnx"
+  ModelFormat source_format = ModelFormat::kCaffe;  // the importer that made it
   std::vector<std::string> source_files;
 
   // Index of the layer named `name`, or -1.
