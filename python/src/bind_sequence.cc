@@ -7,6 +7,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+
+#include <fmt/format.h>
 
 #include "bindings.h"
 #include "numpy_convert.h"
@@ -71,9 +74,6 @@ py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t
 
 namespace {
 
-// The default of k: MatchSequences'.
-constexpr int64_t kDefaultK = 20;
-
 py::dict MatchSequencesPython(const py::object& distances, int64_t k,
                               const std::optional<int64_t>& top_n, const py::kwargs& kwargs) {
   k = RenamedKeyword("match_sequences", "k", k, kDefaultK, "top_n", top_n);
@@ -94,15 +94,20 @@ py::dict MatchSequencesPython(const py::object& distances, int64_t k,
 }  // namespace
 
 void BindSequence(py::module_& m) {
+  const SequenceOptions d;  // the keyword defaults, OpenSeqSLAM's
+  const auto flag = [](bool value) { return value ? "True" : "False"; };
+  static const std::string doc = fmt::format(
+      "SeqSLAM sequence matching with OpenSeqSLAM's semantics (docs/sequence.md) on a float32 "
+      "queries x references distance matrix whose queries are consecutive frames. Keyword "
+      "options (defaults OpenSeqSLAM's): ds={}, vmin={}, vmax={}, contrast_enhancement={}, "
+      "contrast_window={}, uniqueness_window={}, placement='original' or 'causal', "
+      "num_threads={}. Returns a dict of per-query columns: status, matched, reference (-1 "
+      "without a match), score, uniqueness (lower = more distinctive), velocity, top and "
+      "top_scores (queries x k), and options. top_n: the deprecated name of k.",
+      d.ds, d.vmin, d.vmax, flag(d.contrast_enhancement), d.contrast_window, d.uniqueness_window,
+      d.num_threads);
   m.def("match_sequences", &MatchSequencesPython, py::arg("distances"), py::kw_only(),
-        py::arg("k") = kDefaultK, py::arg("top_n") = py::none(),
-        "SeqSLAM sequence matching with OpenSeqSLAM's semantics (docs/sequence.md) on a float32 "
-        "queries x references distance matrix whose queries are consecutive frames. Keyword "
-        "options (defaults OpenSeqSLAM's): ds=10, vmin=0.8, vmax=1.2, contrast_enhancement=True, "
-        "contrast_window=10, uniqueness_window=10, placement='original' or 'causal', "
-        "num_threads=0. Returns a dict of per-query columns: status, matched, reference (-1 "
-        "without a match), score, uniqueness (lower = more distinctive), velocity, top and "
-        "top_scores (queries x k), and options. top_n: the deprecated name of k.");
+        py::arg("k") = kDefaultK, py::arg("top_n") = py::none(), doc.c_str());
 }
 
 }  // namespace vprfilter::python

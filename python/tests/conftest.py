@@ -104,3 +104,17 @@ def write_mat_v5(path, name, matrix):
 
 def read_json(path):
     return json.loads(Path(path).read_text())
+
+
+@pytest.fixture
+def assert_releases_the_gil(capsys):
+    """gil_check.assert_releases_the_gil with pytest's capture lifted, so that a failure (the
+    watchdog ending the process) shows the threads' stacks instead of ending silently."""
+    import gil_check
+
+    def check(call, **kwargs):
+        with capsys.disabled():
+            gil_check.assert_releases_the_gil(call, **kwargs)
+
+    return check
+

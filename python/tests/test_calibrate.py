@@ -4,7 +4,6 @@ import json
 import os
 import signal
 import threading
-import time
 
 import pytest
 
@@ -151,17 +150,8 @@ def test_errors(cli, tiny_data, tmp_path):
                             tiny_data["reference"], "1:3:10")  # options are keyword-only
 
 
-def test_calibrate_releases_the_gil(tiny_data):
-    ticks = []
-    worker = threading.Thread(target=py_calibrate, args=(tiny_data,), kwargs={"batch_size": 1})
-    start = time.perf_counter()
-    worker.start()
-    while worker.is_alive():
-        ticks.append(time.perf_counter())
-        time.sleep(0.001)
-    duration = time.perf_counter() - start
-    assert len(ticks) > 10, duration
-    assert max(b - a for a, b in zip(ticks, ticks[1:])) < max(0.5 * duration, 0.05), duration
+def test_calibrate_releases_the_gil(tiny_data, assert_releases_the_gil):
+    assert_releases_the_gil(lambda: py_calibrate(tiny_data, batch_size=1))
 
 
 def test_progress_callback(tiny_data, tmp_path):

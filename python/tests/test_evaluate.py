@@ -1,7 +1,5 @@
 """evaluate: the summary.json of `vprfilter evaluate`, argument checks."""
 
-import threading
-import time
 
 import numpy as np
 import pytest
@@ -132,19 +130,7 @@ def test_nan_metrics_become_none():
     assert got["queries_without_match"] == [0, 1, 2]
 
 
-def test_evaluate_releases_the_gil():
-    d = distances(1500, 1500)
-    gt = vprfilter.GroundTruth.from_frame_tolerance(1500, 1500, 2)
-    start = time.perf_counter()
-    vprfilter.evaluate(d, gt)
-    duration = time.perf_counter() - start
-    ticks = []
-    worker = threading.Thread(target=vprfilter.evaluate, args=(d, gt))
-    worker.start()
-    while worker.is_alive():
-        ticks.append(time.perf_counter())
-        time.sleep(0.001)
-    worker.join()
-    # With the GIL held the loop would stall for the whole call; released, it keeps ticking.
-    gaps = np.diff(ticks) if len(ticks) > 1 else [duration]
-    assert len(ticks) > 10 and max(gaps) < max(0.5 * duration, 0.05), (duration, len(ticks))
+def test_evaluate_releases_the_gil(assert_releases_the_gil):
+    d = distances(300, 300)
+    gt = vprfilter.GroundTruth.from_frame_tolerance(300, 300, 2)
+    assert_releases_the_gil(lambda: vprfilter.evaluate(d, gt))

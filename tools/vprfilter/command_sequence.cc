@@ -18,7 +18,7 @@ namespace {
 
 struct SequenceCommandFlags {
   std::string distances, out;
-  int64_t k = 20;
+  int64_t k = kDefaultK;
   int threads = 0;
   GroundTruthFlags truth;
   SequenceFlags sequence;

@@ -7,6 +7,10 @@
 
 namespace vprfilter {
 
+// Nearest references listed per query (QueryMatch::top) when the caller does not ask for
+// another k: the default of every matcher, the CLI and Python.
+inline constexpr int64_t kDefaultK = 20;
+
 // The single-frame place recognition result of one query (method.md section 6).
 struct QueryMatch {
   int64_t query = 0;                 // row of the distance matrix
@@ -30,6 +34,6 @@ inline constexpr int64_t kAuthorsQualityWindow = 10;
 // best + window] (reference indices) and the k nearest references (fewer when there are
 // fewer references). Parallel over queries (OpenMP). Error for a non-2-D matrix, no references,
 // a negative window or k, or a non-finite distance (naming its query and reference).
-std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t k = 20);
+std::vector<QueryMatch> MatchPlaces(const Tensor& distances, int64_t window, int64_t k = kDefaultK);
 
 }  // namespace vprfilter

@@ -44,7 +44,7 @@ struct MatchPipelineOptions {
   // Evaluate only the queries "S:T:E" (0-based, END included; see ParseIndexRange); outputs
   // keep this order and name the original index. Empty: all.
   std::string queries;
-  int64_t k = 20;         // nearest references listed per query in matches.csv
+  int64_t k = kDefaultK;  // nearest references listed per query in matches.csv
   bool top_only = false;  // blocked, constant memory; no distances.npy
   // Approximate search (docs/index.md): a FAISS index over the references (needs top_only and
   // CNN descriptors; empty factory: exact), searched with `index_search`.

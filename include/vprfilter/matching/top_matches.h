@@ -26,8 +26,8 @@ namespace vprfilter {
 inline constexpr int64_t kDefaultReferenceBlock = 4096;
 
 struct TopMatchOptions {
-  int64_t k = 20;      // nearest references kept per query (QueryMatch::top)
-  int64_t window = 0;  // quality exclusion window, reference frames (method.md §6)
+  int64_t k = kDefaultK;  // nearest references kept per query (QueryMatch::top)
+  int64_t window = 0;     // quality exclusion window, reference frames (method.md §6)
   int64_t block_size = kDefaultReferenceBlock;
   bool keep_distances = false;  // also return the full Q x R matrix (costs Q x R floats)
   // How queries and references are compared: cosine for CNN descriptors (the default), sad for

@@ -102,7 +102,7 @@ Tensor EnhanceContrast(const Tensor& distances, int64_t window, int num_threads 
 // references. Parallel over queries (OpenMP). Error naming the field or position for bad options,
 // a non-finite distance, fewer than ds + 1 queries, or fewer than 2 references.
 std::vector<SequenceMatch> MatchSequences(const Tensor& distances, const SequenceOptions& options,
-                                          int64_t k = 20);
+                                          int64_t k = kDefaultK);
 
 // The evaluated queries: those of `query_indices` (indices into `matches`) that have a match, in
 // order. The others must be left out of an evaluation (docs/sequence.md: they get no answer).

@@ -17,7 +17,7 @@ class SequenceMatcher {
  public:
   // options.placement must be kCausal (the original placement needs future frames); Error naming
   // the field otherwise, for bad options, or for too few references.
-  SequenceMatcher(int64_t num_references, const SequenceOptions& options, int64_t k = 20);
+  SequenceMatcher(int64_t num_references, const SequenceOptions& options, int64_t k = kDefaultK);
   ~SequenceMatcher();
   SequenceMatcher(const SequenceMatcher& other);  // copies the frames seen so far
   SequenceMatcher& operator=(const SequenceMatcher& other);
