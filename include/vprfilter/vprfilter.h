@@ -6,6 +6,8 @@
 //   PlaceDatabase  reference descriptors with names; exact search; save/load
 //   Localizer      Describer + PlaceDatabase: online localisation of single frames
 //   RunMatchPipeline, CalibrateFilter, Evaluate: the batch jobs of the CLI
+//   EvaluateFiles, EvaluateDistanceMatrix: the evaluation of a distance matrix (`evaluate`)
+//   LocalizeImages: a Localizer over a list of images (`localize --images`)
 //   MatchSequences, SequenceMatcher: sequence matching (SeqSLAM) on any distance matrix
 // The method is in docs/method.md, the file formats in docs/formats.md.
 
@@ -21,6 +23,8 @@
 #include "vprfilter/evaluation/paired_comparison.h"
 #include "vprfilter/facade/calibrate.h"
 #include "vprfilter/facade/describer.h"
+#include "vprfilter/facade/evaluate_distances.h"
+#include "vprfilter/facade/localize_images.h"
 #include "vprfilter/facade/localizer.h"
 #include "vprfilter/facade/match_pipeline.h"
 #include "vprfilter/facade/place_database.h"

@@ -286,7 +286,7 @@ void BindEvaluation(py::module_& m) {
         py::gil_scoped_release release;
         return Wrap(ReadMatGroundTruth(path, variable), source, "ground-truth matrix " + path);
       },
-      py::arg("path"), py::arg("variable") = "GPSMatrix",
+      py::arg("path"), py::arg("variable") = std::string(kAuthorsMatVariable),
       "A MATLAB .mat matrix (v5/v7.3, sparse or dense), references x queries");
   m.def(
       "read_npy_ground_truth",

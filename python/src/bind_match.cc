@@ -5,6 +5,8 @@
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <optional>
 
@@ -61,11 +63,11 @@ py::dict MatchPython(
     const std::optional<std::string>& gt_csv,
     const std::optional<std::pair<std::string, std::string>>& gt_gps,
     const std::optional<double>& radius, const std::optional<int64_t>& window,
-    const std::optional<std::string>& queries, int64_t k, bool top_only, bool report,
-    int batch_size, int threads, bool cache, const std::optional<std::string>& cache_dir,
-    const py::object& weights, const py::object& size, const py::object& mean,
-    const py::object& channel_order, const py::object& scale, const py::object& std,
-    const py::object& resize, const py::object& crop, bool fast_decode,
+    const std::optional<std::string>& queries, const std::optional<int64_t>& k, bool top_only,
+    bool report, int batch_size, int threads, bool cache,
+    const std::optional<std::string>& cache_dir, const py::object& weights, const py::object& size,
+    const py::object& mean, const py::object& channel_order, const py::object& scale,
+    const py::object& std, const py::object& resize, const py::object& crop, bool fast_decode,
     const std::string& descriptor, const std::optional<std::pair<int, int>>& pixel_size,
     const std::optional<int>& patch_size, const std::optional<py::dict>& sequence,
     const std::optional<int64_t>& top) {
@@ -155,35 +157,36 @@ py::dict MatchPython(
 
 void BindMatch(py::module_& m) {
   static const MatchPipelineOptions kDefaults;
-  m.def(
-      "match", &MatchPython, py::arg("model"), py::arg("layer"), py::arg("reference"),
-      py::arg("query"), py::arg("out"), py::kw_only(), py::arg("filter") = py::none(),
-      py::arg("force") = kDefaults.describer.force, py::arg("gt_tolerance") = py::none(),
-      py::arg("gt_matrix") = py::none(), py::arg("gt_npy") = py::none(),
-      py::arg("gt_csv") = py::none(), py::arg("gt_gps") = py::none(),
-      py::arg("radius") = py::none(), py::arg("window") = py::none(),
-      py::arg("queries") = py::none(), py::arg("k") = kDefaults.k,
-      py::arg("top_only") = kDefaults.top_only, py::arg("report") = kDefaults.report,
-      py::arg("batch_size") = kDefaults.describer.batch_size,
-      py::arg("threads") = kDefaults.describer.num_threads,
-      py::arg("cache") = kDefaults.describer.cache.enabled, py::arg("cache_dir") = py::none(),
-      py::arg("weights") = py::none(), py::arg("size") = py::none(), py::arg("mean") = py::none(),
-      py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
-      py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
-      py::arg("fast_decode") = false, py::arg("descriptor") = ToString(kDefaults.descriptor),
-      py::arg("pixel_size") = py::none(), py::arg("patch_size") = py::none(),
-      py::arg("sequence") = py::none(), py::arg("top") = py::none(),
+  static const std::string doc = fmt::format(
       R"doc(Describes a reference and a query folder, matches every query and, with a ground truth,
 evaluates: `vprfilter match` as a function (the same arguments without the leading dashes, '_'
 for '-'; gt_gps is a (reference_csv, query_csv) pair; pixel_size a (width, height) pair).
 descriptor='seqslam-pixels' takes model=None, layer=None. sequence: a dict of sequence options
-(match_sequences' keywords; {} for OpenSeqSLAM's defaults) also matches sequences, as
+(match_sequences' keywords; {{}} for OpenSeqSLAM's defaults) also matches sequences, as
 --sequence. Writes the same files into `out` and returns a dict: summary (what summary.json
 holds), query_indices, best, distance, quality (one per evaluated query), top (queries x k
-nearest references), distances (the queries x references matrix; None with top_only) and
-sequence (None without; else match_sequences' columns, one per query of query_indices, with
-summary, evaluated and unmatched: the original query indices evaluated and those without a
-sequence match).)doc");
+nearest references; k defaults to {}), distances (the queries x references matrix; None with
+top_only) and sequence (None without; else match_sequences' columns, one per query of
+query_indices, with summary, evaluated and unmatched: the original query indices evaluated and
+those without a sequence match).)doc",
+      kDefaults.k);
+  m.def("match", &MatchPython, py::arg("model"), py::arg("layer"), py::arg("reference"),
+        py::arg("query"), py::arg("out"), py::kw_only(), py::arg("filter") = py::none(),
+        py::arg("force") = kDefaults.describer.force, py::arg("gt_tolerance") = py::none(),
+        py::arg("gt_matrix") = py::none(), py::arg("gt_npy") = py::none(),
+        py::arg("gt_csv") = py::none(), py::arg("gt_gps") = py::none(),
+        py::arg("radius") = py::none(), py::arg("window") = py::none(),
+        py::arg("queries") = py::none(), py::arg("k") = py::none(),
+        py::arg("top_only") = kDefaults.top_only, py::arg("report") = kDefaults.report,
+        py::arg("batch_size") = kDefaults.describer.batch_size,
+        py::arg("threads") = kDefaults.describer.num_threads,
+        py::arg("cache") = kDefaults.describer.cache.enabled, py::arg("cache_dir") = py::none(),
+        py::arg("weights") = py::none(), py::arg("size") = py::none(), py::arg("mean") = py::none(),
+        py::arg("channel_order") = py::none(), py::arg("scale") = py::none(),
+        py::arg("std") = py::none(), py::arg("resize") = py::none(), py::arg("crop") = py::none(),
+        py::arg("fast_decode") = false, py::arg("descriptor") = ToString(kDefaults.descriptor),
+        py::arg("pixel_size") = py::none(), py::arg("patch_size") = py::none(),
+        py::arg("sequence") = py::none(), py::arg("top") = py::none(), doc.c_str());
 }
 
 }  // namespace vprfilter::python

@@ -9,6 +9,7 @@
 
 #include "numpy_convert.h"
 #include "options_binding.h"
+#include "renamed_keyword.h"
 #include "sequence_binding.h"
 #include "vprfilter/sequence/sequence_json.h"
 
@@ -37,16 +38,23 @@ void ApplyKeywords(py::object& target, const py::kwargs& keywords, const std::st
   for (const auto& [key, value] : keywords) {
     std::string name = key.cast<std::string>();
     if (const auto old = deprecated.find(name); old != deprecated.end()) {
-      PyErr_WarnEx(
-          PyExc_DeprecationWarning,
-          (what + ": keyword '" + name + "' is deprecated, use '" + old->second + "'").c_str(), 2);
+      WarnDeprecatedKeyword(what, name, old->second);
       name = old->second;
     }
     if (std::find(known.begin(), known.end(), name) == known.end()) {
       throw py::type_error(what + ": unexpected keyword '" + name + "' (options: " + Joined(known) +
                            ")");
     }
-    target.attr(name.c_str()) = value;
+    try {
+      target.attr(name.c_str()) = value;
+    } catch (const py::error_already_set& e) {
+      if (!e.matches(PyExc_TypeError)) throw;
+      // pybind11's setter says only "incompatible function arguments": name the keyword.
+      const py::object current = target.attr(name.c_str());
+      throw py::type_error(what + ": keyword '" + name + "' cannot be " +
+                           py::repr(value).cast<std::string>() + " (a value like its default, " +
+                           py::repr(current).cast<std::string>() + ", expected)");
+    }
   }
 }
 

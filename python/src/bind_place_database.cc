@@ -48,6 +48,16 @@ py::array_t<float, py::array::c_style> Queries(const PlaceDatabase& db, const py
   return q;
 }
 
+// The full matrix by `distance` ("cosine" | "sad"), or by the kind the database records.
+Tensor FullDistances(const PlaceDatabase& db, const py::object& queries,
+                     const std::optional<std::string>& distance) {
+  const auto q = Queries(db, queries);
+  const DistanceKind kind =
+      distance ? DistanceKindFromString(*distance) : DistanceFor(db.identity().descriptor);
+  py::gil_scoped_release release;
+  return db.Distances(q.data(), q.shape(0), kind);
+}
+
 }  // namespace
 
 void BindPlaceDatabase(py::module_& m) {
@@ -125,34 +135,28 @@ void BindPlaceDatabase(py::module_& m) {
           "distance, nprobe, ef_search, far_lists), over options or the defaults.")
       .def(
           "distances",
-          [](const PlaceDatabase& db, const py::object& queries) {
-            const auto q = Queries(db, queries);
-            Tensor distances;
-            {
-              py::gil_scoped_release release;
-              distances = db.Distances(q.data(), q.shape(0), DistanceFor(db.identity().descriptor));
-            }
-            return TensorToNumpy(std::move(distances));
+          [](const PlaceDatabase& db, const py::object& queries,
+             const std::optional<std::string>& distance) {
+            return TensorToNumpy(FullDistances(db, queries, distance));
           },
-          py::arg("queries"),
-          "The full queries x references float32 distance matrix (exact; cosine for CNN "
-          "descriptors): what `vprfilter match` writes as distances.npy, what evaluate takes.")
+          py::arg("queries"), py::kw_only(), py::arg("distance") = py::none(),
+          "The full queries x references float32 distance matrix (exact): what `vprfilter match` "
+          "writes as distances.npy, what evaluate takes. distance: 'cosine' or 'sad'; by default "
+          "the one for the descriptor kind the database records (cosine for a Describer's and "
+          "for bare descriptors: give 'sad' for seqslam-pixels rows).")
       .def(
           "evaluate",
           [](const PlaceDatabase& db, const py::object& queries, const py::object& ground_truth,
-             const py::kwargs& keywords) {
-            const auto q = Queries(db, queries);
-            Tensor distances;
-            {
-              py::gil_scoped_release release;
-              distances = db.Distances(q.data(), q.shape(0), DistanceFor(db.identity().descriptor));
-            }
+             const std::optional<std::string>& distance, const py::kwargs& keywords) {
             return py::module_::import("vprfilter._vprfilter")
-                .attr("evaluate")(TensorToNumpy(std::move(distances)), ground_truth, **keywords);
+                .attr("evaluate")(TensorToNumpy(FullDistances(db, queries, distance)), ground_truth,
+                                  **keywords);
           },
-          py::arg("queries"), py::arg("ground_truth"),
-          "vprfilter.evaluate(db.distances(queries), ground_truth, **keywords): the queries' "
-          "descriptors evaluated against this database (references x queries ground truth).")
+          py::arg("queries"), py::arg("ground_truth"), py::kw_only(),
+          py::arg("distance") = py::none(),
+          "vprfilter.evaluate(db.distances(queries, distance=distance), ground_truth, "
+          "**keywords): the queries' descriptors evaluated against this database (references x "
+          "queries ground truth).")
       .def(
           "save",
           [](const PlaceDatabase& db, const std::string& path) {

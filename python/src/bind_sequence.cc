@@ -74,9 +74,9 @@ py::dict SequenceMatchColumns(const std::vector<SequenceMatch>& matches, int64_t
 
 namespace {
 
-py::dict MatchSequencesPython(const py::object& distances, int64_t k,
+py::dict MatchSequencesPython(const py::object& distances, const std::optional<int64_t>& k_given,
                               const std::optional<int64_t>& top_n, const py::kwargs& kwargs) {
-  k = RenamedKeyword("match_sequences", "k", k, kDefaultK, "top_n", top_n);
+  const int64_t k = RenamedKeyword("match_sequences", "k", k_given, kDefaultK, "top_n", top_n);
   const auto d = RequireFloat32(distances, "distances", 2, "queries x references");
   const SequenceOptions options = SequenceOptionsFromPython(kwargs, SequencePlacement::kOriginal);
   const int64_t queries = d.shape(0), refs = d.shape(1);
@@ -103,11 +103,11 @@ void BindSequence(py::module_& m) {
       "contrast_window={}, uniqueness_window={}, placement='original' or 'causal', "
       "num_threads={}. Returns a dict of per-query columns: status, matched, reference (-1 "
       "without a match), score, uniqueness (lower = more distinctive), velocity, top and "
-      "top_scores (queries x k), and options. top_n: the deprecated name of k.",
+      "top_scores (queries x k, default k={}), and options. top_n: the deprecated name of k.",
       d.ds, d.vmin, d.vmax, flag(d.contrast_enhancement), d.contrast_window, d.uniqueness_window,
-      d.num_threads);
+      d.num_threads, kDefaultK);
   m.def("match_sequences", &MatchSequencesPython, py::arg("distances"), py::kw_only(),
-        py::arg("k") = kDefaultK, py::arg("top_n") = py::none(), doc.c_str());
+        py::arg("k") = py::none(), py::arg("top_n") = py::none(), doc.c_str());
 }
 
 }  // namespace vprfilter::python

@@ -13,20 +13,27 @@ namespace vprfilter::python {
 
 namespace py = pybind11;
 
-// `value` of the keyword `name` (default `default_value`), or `old_value` when the caller used
-// `old_name`, with a DeprecationWarning naming both; TypeError when both were given (`value` not
-// at its default).
-inline int64_t RenamedKeyword(const std::string& function, const std::string& name, int64_t value,
-                              int64_t default_value, const std::string& old_name,
+// The DeprecationWarning for `old_name`, the old name of `name`, given to `function`. Raises
+// (py::error_already_set) when warnings are errors (`-W error`).
+inline void WarnDeprecatedKeyword(const std::string& function, const std::string& old_name,
+                                  const std::string& name) {
+  py::module_::import("warnings")
+      .attr("warn")(function + ": keyword '" + old_name + "' is deprecated, use '" + name + "'",
+                    py::handle(PyExc_DeprecationWarning), 2);
+}
+
+// The keyword `name` (`value`, else `default_value`), or `old_value` when the caller used
+// `old_name`, with a DeprecationWarning; TypeError when both were given.
+inline int64_t RenamedKeyword(const std::string& function, const std::string& name,
+                              const std::optional<int64_t>& value, int64_t default_value,
+                              const std::string& old_name,
                               const std::optional<int64_t>& old_value) {
-  if (!old_value) return value;
-  if (value != default_value) {
+  if (!old_value) return value.value_or(default_value);
+  if (value) {
     throw py::type_error(function + ": give " + name + " (" + old_name +
                          " is its deprecated name), not both");
   }
-  py::module_::import("warnings")
-      .attr("warn")(function + ": " + old_name + "= is deprecated, use " + name + "=",
-                    py::handle(PyExc_DeprecationWarning), 2);
+  WarnDeprecatedKeyword(function, old_name, name);
   return *old_value;
 }
 

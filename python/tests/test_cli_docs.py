@@ -37,9 +37,7 @@ def test_usage_block_lists_every_flag(cli, command):
     title = "`vprfilter describe`" if command == "merge-shards" else \
         "`vprfilter info MODEL`" if command == "info" else "`vprfilter {}`".format(command)
     blocks = re.findall(r"```\n(.*?)```", section(doc, title), flags=re.S)
-    usage = "\n".join(line for block in blocks for line in block.splitlines()
-                      if line.startswith("vprfilter {} ".format(command)) or
-                      (line.startswith(" ") and block.find("vprfilter {} ".format(command)) >= 0))
+    usage = "\n".join(usage_lines(blocks, command))
     assert usage, "no usage block for {}".format(command)
     listed = flags_in(usage)
     for name, members in groups(doc).items():
@@ -49,6 +47,23 @@ def test_usage_block_lists_every_flag(cli, command):
                            flags=re.M)) - {"--help"}
     assert shown - listed == set(), "docs/cli.md's usage of {} lacks {}".format(
         command, sorted(shown - listed))
+    assert listed - shown == set(), "docs/cli.md's usage of {} names flags it lacks: {}".format(
+        command, sorted(listed - shown))
+
+
+def usage_lines(blocks, command):
+    """The lines of `vprfilter COMMAND ...` usages: each such line and the indented lines that
+    continue it (not the lines continuing another command's usage in the same block)."""
+    lines, inside = [], False
+    for block in blocks:
+        for line in block.splitlines():
+            if line.startswith("vprfilter "):
+                inside = line.startswith("vprfilter {} ".format(command))
+            elif not line.startswith(" "):
+                inside = False
+            if inside:
+                lines.append(line)
+    return lines
 
 
 def test_help_cites_docs_one_way(cli):

@@ -2,6 +2,7 @@
 
 import os
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -148,6 +149,12 @@ def test_place_database_search_equals_the_distance_matrix(tiny_data, describer, 
     Rn = R / np.linalg.norm(R, axis=1, keepdims=True)
     Qn = Q / np.linalg.norm(Q, axis=1, keepdims=True)
     np.testing.assert_allclose(full, 1 - Qn @ Rn.T, atol=1e-5)
+    # Rows of another kind (a bare database of seqslam-pixels rows) say which distance they need.
+    sad = db.distances(Q, distance="sad")
+    np.testing.assert_allclose(sad, np.abs(Q[:, None, :] - R[None, :, :]).mean(axis=2),
+                               rtol=1e-5, atol=1e-6)
+    with pytest.raises(vprfilter.Error, match="distance 'l2': expected cosine or sad"):
+        db.distances(Q, distance="l2")
     np.testing.assert_array_equal(idx[:, 0], np.argmin(full, axis=1))
     np.testing.assert_allclose(dist, np.take_along_axis(full, idx, axis=1), atol=1e-5)
     assert np.all(np.diff(dist, axis=1) >= 0)
@@ -248,6 +255,13 @@ def test_localizer(tiny_data, describer):
     with pytest.warns(DeprecationWarning, match="'top_k' is deprecated, use 'k'"):
         old = vprfilter.Localizer(describer, db, top_k=2)
     assert old.options.k == 2
+    with warnings.catch_warnings():  # warnings as errors (-W error): raised, not a SystemError
+        warnings.simplefilter("error", DeprecationWarning)
+        with pytest.raises(DeprecationWarning, match="'top_k' is deprecated"):
+            vprfilter.Localizer(describer, db, top_k=2)
+    with pytest.raises(TypeError, match=r"keyword 'block_size' cannot be None \(a value like its "
+                                        r"default, 4096, expected\)"):
+        vprfilter.Localizer(describer, db, block_size=None)
     with pytest.raises(TypeError, match="unexpected keyword 'kk'"):
         vprfilter.Localizer(describer, db, kk=2)
     with pytest.raises(ValueError, match="frame: expected shape H x W x 3"):

@@ -46,11 +46,13 @@ def test_top_only_and_errors(tiny_data, tmp_path):
     assert result["distances"] is None
     assert not (tmp_path / "top" / "distances.npy").exists()
     # `top` is the deprecated name of k, kept for one release.
-    with pytest.warns(DeprecationWarning, match="top= is deprecated, use k="):
+    with pytest.warns(DeprecationWarning, match="match: keyword 'top' is deprecated, use 'k'"):
         old = py_match(tiny_data, tmp_path / "old", top_only=True, top=3)
     assert np.array_equal(old["top"], result["top"])
     with pytest.raises(TypeError, match="give k"):
         py_match(tiny_data, tmp_path / "x", k=4, top=3)
+    with pytest.raises(TypeError, match="give k"):  # k at its default is still given
+        py_match(tiny_data, tmp_path / "x", k=20, top=3)
     with pytest.raises(vprfilter.Error, match="give one ground truth source: GroundTruthSpec::"):
         py_match(tiny_data, tmp_path / "x", gt_npy="gt.npy")
     with pytest.raises(vprfilter.Error, match="GroundTruthSpec::gps needs GroundTruthSpec::radius_m"):

@@ -1,5 +1,7 @@
 """The package itself: version, exception type, C++ errors carried over with their message."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -39,12 +41,12 @@ def test_shape_error_message_equals_the_cli_one(cli, tmp_path):
         vprfilter.evaluate(np.zeros((3, 4), dtype=np.float32),
                            vprfilter.read_npy_ground_truth(str(gt)))
     assert str(caught.value) == cli_message
-    assert "the distance matrix is 4 references x 3 queries" in cli_message
+    assert "the distance matrix: 4 references x 3 queries" in cli_message
 
 
 def test_a_transposed_distance_matrix_is_named_as_such():
     gt = vprfilter.GroundTruth.from_frame_tolerance(5, 3, 1)  # 5 references x 3 queries
-    with pytest.raises(vprfilter.Error, match=r"but the distance matrix is 3 references x 5 "
+    with pytest.raises(vprfilter.Error, match=r"the distance matrix: 3 references x 5 "
                                               r"queries \(transposed\?"):
         vprfilter.evaluate(np.zeros((5, 3), dtype=np.float32), gt)  # references x queries
 
@@ -62,25 +64,31 @@ def test_list_images_natural_order(tmp_path):
 
 
 def _import_in_fresh_interpreter(prelude, env_update):
-    """__version_info__ and the child's OMP_WAIT_POLICY after `prelude; import vprfilter`."""
+    """__version_info__, the child's OMP_WAIT_POLICY and its warnings after `prelude; import
+    vprfilter`, and what libgomp itself says it runs with (OMP_DISPLAY_ENV, printed on stderr when
+    it loads: GOMP_SPINCOUNT is 0 when the threads wait passively)."""
     import json
     import os
     import subprocess
     import sys
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env["OMP_DISPLAY_ENV"] = "VERBOSE"
     env.update(env_update)
     code = (prelude + "\nimport json, os, warnings\nwarnings.simplefilter('always')\n"
             "with warnings.catch_warnings(record=True) as caught:\n"
             "    import vprfilter\n"
             "print(json.dumps([vprfilter.__version_info__, os.environ.get('OMP_WAIT_POLICY'),\n"
             "                  [str(w.message) for w in caught]]))")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True).stdout
-    return json.loads(out.splitlines()[-1])
+    child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           check=True)
+    spincount = re.search(r"GOMP_SPINCOUNT = '(\d+)'", child.stderr)
+    assert spincount, "libgomp did not display its environment:\n" + child.stderr
+    return (*json.loads(child.stdout.splitlines()[-1]), int(spincount.group(1)))
 
 
 def test_openmp_waits_passively_by_default_without_changing_the_environment():
-    info, env_after, warned = _import_in_fresh_interpreter("", {})
+    info, env_after, warned, spincount = _import_in_fresh_interpreter("", {})
+    assert spincount == 0  # the runtime itself waits passively, not only the record
     assert info["omp_wait_policy"] == "PASSIVE"
     assert info["omp_wait_policy_origin"] == "set by vprfilter"
     assert env_after is None  # children see the user's environment
@@ -89,7 +97,9 @@ def test_openmp_waits_passively_by_default_without_changing_the_environment():
 
 
 def test_openmp_wait_policy_of_the_user_is_kept():
-    info, env_after, warned = _import_in_fresh_interpreter("", {"OMP_WAIT_POLICY": "ACTIVE"})
+    info, env_after, warned, spincount = _import_in_fresh_interpreter(
+        "", {"OMP_WAIT_POLICY": "ACTIVE"})
+    assert spincount > 0
     assert (info["omp_wait_policy"], info["omp_wait_policy_origin"]) == ("ACTIVE", "environment")
     assert env_after == "ACTIVE"
     assert warned == []
@@ -97,7 +107,8 @@ def test_openmp_wait_policy_of_the_user_is_kept():
 
 def test_openmp_loaded_before_vprfilter_is_reported():
     # cv2 (Debian's OpenCV) loads libgomp, which then has read its policy already.
-    info, env_after, warned = _import_in_fresh_interpreter("import cv2", {})
+    info, env_after, warned, spincount = _import_in_fresh_interpreter("import cv2", {})
+    assert spincount > 0  # cv2's libgomp spins: what the warning is about
     assert info["omp_wait_policy"] == "default"
     assert info["omp_wait_policy_origin"] == "OpenMP runtime loaded before vprfilter"
     assert env_after is None

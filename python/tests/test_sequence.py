@@ -48,8 +48,11 @@ def test_match_sequences_keywords_are_read_by_the_library():
     with pytest.raises(vprfilter.Error, match="key 'ds' has the wrong type"):
         vprfilter.match_sequences(d, ds="six")
     # top_n is the deprecated name of k, kept for one release.
-    with pytest.warns(DeprecationWarning, match="top_n= is deprecated, use k="):
+    with pytest.warns(DeprecationWarning,
+                      match="match_sequences: keyword 'top_n' is deprecated, use 'k'"):
         old = vprfilter.match_sequences(d, ds=6, top_n=5)
+    with pytest.raises(TypeError, match="give k"):
+        vprfilter.match_sequences(d, ds=6, k=20, top_n=5)
     assert old["top"].shape == (30, 5)
     assert np.array_equal(old["top"], vprfilter.match_sequences(d, ds=6, k=5)["top"])
 

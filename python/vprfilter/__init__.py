@@ -2,8 +2,9 @@
 
 The compiled extension ``vprfilter._vprfilter`` does the work; this package re-exports it.
 Every failure the C++ library reports is raised as :class:`vprfilter.Error` (a ``RuntimeError``)
-with the library's message; wrong argument types or array layouts raise ``TypeError`` or
-``ValueError`` naming the argument.
+with the library's message, including option values it checks (a negative window, an unknown
+key of a sequence dict); an argument of the wrong Python type raises ``TypeError`` and an array
+of the wrong dtype or shape ``ValueError``, naming the argument.
 
 ``vprfilter.__version_info__`` says which version this is and which OpenMP wait policy the
 engine's threads run with (see ``_openmp_wait_policy`` below).

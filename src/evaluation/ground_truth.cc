@@ -122,9 +122,9 @@ void GroundTruth::CheckShape(int64_t num_references, int64_t num_queries, const 
                              const std::string& compared) const {
   if (num_references == num_references_ && num_queries == this->num_queries()) return;
   const bool swapped = num_references == this->num_queries() && num_queries == num_references_;
-  throw Error(what + ": the ground truth is " + ShapeString() + " but " + compared + " " +
-              (compared == "the descriptors" ? "are " : "is ") + std::to_string(num_references) +
-              " references x " + std::to_string(num_queries) + " queries" +
+  throw Error(what + ": the ground truth is " + ShapeString() + ", " + compared + ": " +
+              std::to_string(num_references) + " references x " + std::to_string(num_queries) +
+              " queries" +
               (swapped ? " (transposed? queries and references are the other way round)" : ""));
 }
 

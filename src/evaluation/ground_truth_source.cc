@@ -127,8 +127,6 @@ GroundTruthSource MatGroundTruthSource(const std::string& spec, const std::strin
   return source;
 }
 
-bool GroundTruthSpec::given() const { return tolerance || matrix || npy || csv || gps; }
-
 GroundTruthSource GroundTruthSpec::ToSource() const {
   if (tolerance.has_value() + matrix.has_value() + npy.has_value() + csv.has_value() +
           gps.has_value() >

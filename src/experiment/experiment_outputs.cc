@@ -18,10 +18,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string Number(const json& value) {
-  return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
-}
-
 // The comparison columns appended to results.csv: empty where the row has no comparison.
 const char kComparisonCsvHeader[] =
     ",max_f1_at_floor,delta_recall_at_1,delta_recall_at_1_lower,delta_recall_at_1_upper,"
@@ -30,7 +26,7 @@ const char kComparisonCsvHeader[] =
 
 std::string ComparisonCsv(const ExperimentRow& r) {
   auto number = [](double v, bool p_value) {
-    if (std::isnan(v)) return std::string("nan");
+    if (std::isnan(v)) return std::string("n/a");
     return p_value ? fmt::format("{:.4g}", v) : fmt::format("{:.4f}", v);
   };
   std::string csv = fmt::format(",{}", internal::MaxF1AtFloor(r) ? 1 : 0);
@@ -171,7 +167,7 @@ std::vector<std::string> WriteExperimentOutputs(const ExperimentConfig& config,
                        r.sequence ? ToString(r.sequence->placement) : "");
     for (const auto& [key, header] : internal::MetricColumns()) {
       // (fmt rather than "," + std::string: GCC 12 warns falsely (-Wrestrict) on the latter)
-      csv += fmt::format(",{}", Number(r.metrics.value(key, json())));
+      csv += fmt::format(",{}", internal::MetricCell(r.metrics.value(key, json())));
     }
     csv += ComparisonCsv(r);
     csv += "\n";

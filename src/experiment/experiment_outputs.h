@@ -6,6 +6,8 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "vprfilter/experiment/experiment.h"
 
 namespace vprfilter {
@@ -20,6 +22,8 @@ std::string MatchingSuffix(const ExperimentRow& row);
 std::string FileSafe(std::string name);
 
 namespace internal {
+// A metric cell of the tables: four decimals, "n/a" for a missing or NaN (null) metric.
+std::string MetricCell(const nlohmann::json& value);
 // The metric columns of the tables: metric key, header.
 const std::vector<std::pair<std::string, std::string>>& MetricColumns();
 // The row's max F1 (paper) equals its f1_floor (MaxF1AtFloor).

@@ -12,10 +12,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string Number(const json& value) {
-  return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
-}
-
 std::string Signed(double v) { return std::isnan(v) ? "n/a" : fmt::format("{:+.4f}", v); }
 
 std::string DeltaCell(const std::optional<PairedComparison>& c, bool max_f1) {
@@ -31,15 +27,13 @@ std::string PValue(const std::optional<PairedComparison>& c) {
   return p >= 0.001 ? fmt::format("{:.3f}", p) : fmt::format("{:.1e}", p);
 }
 
-bool AtFloor(const ExperimentRow& r) {
-  const json& f1 = r.metrics.value("max_f1_paper", json());
-  const json& floor = r.metrics.value("f1_floor", json());
-  return f1.is_number() && floor.is_number() && MaxF1AtFloor(f1.get<double>(), floor.get<double>());
-}
-
 }  // namespace
 
 namespace internal {
+
+std::string MetricCell(const json& value) {
+  return value.is_number() ? fmt::format("{:.4f}", value.get<double>()) : "n/a";
+}
 
 const std::vector<std::pair<std::string, std::string>>& MetricColumns() {
   static const std::vector<std::pair<std::string, std::string>> columns = {
@@ -53,7 +47,12 @@ const std::vector<std::pair<std::string, std::string>>& MetricColumns() {
   return columns;
 }
 
-bool MaxF1AtFloor(const ExperimentRow& row) { return AtFloor(row); }
+bool MaxF1AtFloor(const ExperimentRow& row) {
+  const json& f1 = row.metrics.value("max_f1_paper", json());
+  const json& floor = row.metrics.value("f1_floor", json());
+  return f1.is_number() && floor.is_number() &&
+         vprfilter::MaxF1AtFloor(f1.get<double>(), floor.get<double>());
+}
 
 }  // namespace internal
 
@@ -69,15 +68,20 @@ ExperimentTable MakeExperimentTable(const ExperimentConfig& config,
   }
   table.headers.push_back("p vs no filter");
   table.headers.push_back("p vs random");
+  const auto& metrics = internal::MetricColumns();
+  const size_t max_f1_column =
+      3 + (std::find_if(metrics.begin(), metrics.end(),
+                        [](const auto& column) { return column.first == "max_f1_paper"; }) -
+           metrics.begin());
   bool any_floor = false, any_comparison = false, any_baseline = false;
   for (const ExperimentRow& r : rows) {
     std::vector<std::string> cells = {r.extraction_layer.empty() ? "-" : r.extraction_layer,
                                       ConfigurationName(r), std::to_string(r.maps_removed)};
     for (const auto& [key, header] : internal::MetricColumns()) {
-      cells.push_back(Number(r.metrics.value(key, json())));
+      cells.push_back(internal::MetricCell(r.metrics.value(key, json())));
     }
-    if (AtFloor(r)) {
-      cells[3] += " (= floor)";
+    if (internal::MaxF1AtFloor(r)) {
+      cells[max_f1_column] += " (= floor)";
       any_floor = true;
     }
     cells.push_back(DeltaCell(r.vs_no_filter, false));

@@ -69,8 +69,8 @@ std::string IdentityMismatch(const std::string& what, const DescriptorIdentity& 
                              const DescriptorIdentity& actual) {
   if (recorded.empty()) {
     return what +
-           " records no describer (it was made from descriptors of unknown origin), so these "
-           "descriptors cannot be checked against it: make it with the describer (e.g. "
+           " records no descriptor identity (it was made from descriptors of unknown origin), "
+           "so these descriptors cannot be checked against it: make it with the describer (e.g. "
            "PlaceDatabase(describer), `vprfilter build-database`)";
   }
   const std::string difference = recorded.Difference(actual);

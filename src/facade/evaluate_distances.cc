@@ -109,9 +109,15 @@ DistanceEvaluation EvaluateDistanceMatrix(const float* distances, int64_t num_qu
                                           const nlohmann::json& sources,
                                           const EvaluationOptions& o) {
   o.Check();
+  if (num_queries < 0 || num_references < 0 || (distances == nullptr && num_queries > 0)) {
+    throw Error(fmt::format(
+        "EvaluateDistanceMatrix: distances must point at num_queries x num_references floats, "
+        "got {} x {}{}",
+        num_queries, num_references, distances == nullptr ? " and no data" : ""));
+  }
+  truth.truth.CheckShape(num_references, num_queries, truth.what, "the distance matrix");
   std::vector<int64_t> indices =
       SelectQueryIndices(o.queries, num_queries, "EvaluationOptions::queries");
-  truth.truth.CheckShape(num_references, num_queries, truth.what, "the distance matrix");
   const GroundTruth selected = SelectEvaluatedQueries(truth.truth, indices, o.warning);
   const int64_t window = o.window.value_or(truth.default_window);
   std::vector<QueryMatch> matches =

@@ -138,7 +138,8 @@ ImageSize ParseImageSize(const std::string& text, const std::string& what) {
     // At most 9 digits, so the value fits an int.
     const auto value = digits.size() <= 9 ? internal::ParseInt(digits) : std::nullopt;
     if (!value || *value < 1) {
-      throw Error(what + " \"" + text + "\": expected WxH, two positive integers (e.g. 227x227)");
+      throw Error(what + " \"" + text +
+                  "\": expected WxH, the width and the height as positive integers joined by x");
     }
     return static_cast<int>(*value);
   };

@@ -39,7 +39,6 @@ TEST(MatGroundTruthSource, OnlyASuffixAfterDotMatColonNamesTheVariable) {
 }
 
 TEST(GroundTruthSpec, EachSourceBecomesItsKind) {
-  EXPECT_FALSE(GroundTruthSpec{}.given());
   EXPECT_EQ(GroundTruthSpec{}.ToSource().kind, GroundTruthKind::kNone);
   const GroundTruthSource tolerance = Spec([](auto& s) { s.tolerance = 3; }).ToSource();
   EXPECT_EQ(tolerance.kind, GroundTruthKind::kFrameTolerance);
@@ -58,7 +57,6 @@ TEST(GroundTruthSpec, EachSourceBecomesItsKind) {
     s.gps = {"r.csv", "q.csv"};
     s.radius_m = 25;
   });
-  EXPECT_TRUE(gps_spec.given());
   const GroundTruthSource gps = gps_spec.ToSource();
   EXPECT_EQ(gps.kind, GroundTruthKind::kGps);
   EXPECT_EQ(gps.reference_csv, "r.csv");

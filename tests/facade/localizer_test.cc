@@ -216,7 +216,8 @@ TEST(LocalizerTest, OpenRefusesADatabaseWithoutADescriber) {
     Localizer(w.describer, std::make_shared<const PlaceDatabase>(bare));
     FAIL() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("records no describer"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("records no descriptor identity"), std::string::npos)
+        << e.what();
   }
 }
 

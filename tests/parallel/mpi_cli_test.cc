@@ -272,7 +272,8 @@ TEST_F(MpiCli, LocalizeOverRanksIsIdentical) {
   const auto s = Run(localize + Folder("seq.jsonl") + " --sequence --ds 3", 2);
   EXPECT_NE(s.exit_code, 0);
   EXPECT_EQ(Count(s.output, "error:"), 1) << s.output;
-  EXPECT_THAT(s.output, HasSubstr("one process"));
+  EXPECT_THAT(s.output, HasSubstr("--sequence localizes frame after frame"));
+  EXPECT_THAT(s.output, HasSubstr("without mpirun"));
 }
 
 TEST_F(MpiCli, AFailingRankStopsAllWithOneMessage) {

@@ -72,10 +72,11 @@ nlohmann::ordered_json FrameLine(nlohmann::ordered_json line, const FrameLocaliz
 void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
   RequireSequenceFlag(command, f.sequence, "--sequence");
   if (f.images.empty() == f.video.empty()) throw Error("give one of --images DIR or --video FILE");
-  if (NumRanks() > 1 && !f.video.empty()) {
-    throw Error(
-        "--video localizes frame after frame and runs in one process only for now; start it "
-        "without mpirun");
+  if (NumRanks() > 1 && (!f.video.empty() || f.sequence)) {
+    // Before the model loads on every rank; LocalizeImages refuses the sequence too.
+    throw Error(std::string(f.sequence ? "--sequence" : "--video") +
+                " localizes frame after frame and runs in one process only for now; start it "
+                "without mpirun");
   }
   if (f.out != "-" && std::filesystem::is_directory(f.out)) {
     throw Error("--out " + f.out + ": is a folder, expected a file (or - for stdout)");
@@ -142,7 +143,7 @@ void RunLocalize(const LocalizeFlags& f, const CLI::App& command) {
   }
   sink->Commit();
   if (!f.quiet) {
-    fmt::print(stderr, "localized {} frames ({} accepted, {} not decoded) against {} references\n",
+    fmt::print(stderr, "localized {} frames ({} accepted, {} failed) against {} references\n",
                counts.frames, counts.accepted, counts.failed, database.size());
     if (options.sequence) {
       fmt::print(stderr, "sequence matching (causal, ds {}): {} frames accepted\n",

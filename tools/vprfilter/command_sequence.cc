@@ -56,8 +56,7 @@ void RunSequence(const SequenceCommandFlags& f) {
   const int64_t num_queries = all.dim(0);
   std::vector<int64_t> rows(num_queries);
   for (int64_t i = 0; i < num_queries; ++i) rows[i] = i;
-  const std::vector<int64_t> asked =
-      SelectQueryIndices(f.truth.queries, num_queries, "EvaluationOptions::queries");
+  const std::vector<int64_t> asked = SelectQueryIndices(f.truth.queries, num_queries, "--queries");
   nlohmann::json protocol =
       EvaluationProtocol(source.ToJson(), DefaultQualityWindow(source), f.truth.queries, asked);
   protocol["sources"] = {{"distances", f.distances}};

@@ -61,9 +61,13 @@ class GroundTruth {
   std::vector<int64_t> references_;
 };
 
+// The variable the authors' ground-truth .mat files hold their matrix in.
+inline constexpr const char* kAuthorsMatVariable = "GPSMatrix";
+
 // A MATLAB .mat file (v5 or v7.3) holding a references x queries matrix, sparse (the authors'
 // GPSMatrix files) or dense numeric/logical; nonzero = true. Not transposed.
-GroundTruth ReadMatGroundTruth(const std::string& path, const std::string& variable = "GPSMatrix");
+GroundTruth ReadMatGroundTruth(const std::string& path,
+                               const std::string& variable = kAuthorsMatVariable);
 
 // A plain 2-D .npy (references x queries, any numeric or bool dtype, not pickled); nonzero = true.
 GroundTruth ReadNpyGroundTruth(const std::string& path);

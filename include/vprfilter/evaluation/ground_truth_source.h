@@ -29,7 +29,7 @@ struct GroundTruthSource {
   // kMat, kNpy, kCsv: the file (references x queries; see ground_truth.h for each format).
   std::string file;
   // kMat: the variable holding the matrix; the authors' name.
-  std::string mat_variable = "GPSMatrix";
+  std::string mat_variable = kAuthorsMatVariable;
   // kGps: position CSV files of the references and the queries, and the match radius in metres.
   std::string reference_csv, query_csv;
   double radius_m = 0;
@@ -59,8 +59,6 @@ struct GroundTruthSpec {
   std::optional<std::pair<std::string, std::string>> gps;  // reference CSV, query CSV
   std::optional<double> radius_m;  // the GPS match radius: given exactly when gps is
 
-  // Whether a source is given.
-  bool given() const;
   // The source given (kind kNone when none), Check()ed. Error naming the fields for more than
   // one source, gps without radius_m or radius_m without gps, or a bad value.
   GroundTruthSource ToSource() const;

@@ -56,10 +56,10 @@ struct RecallAtN {
   int64_t hits = 0;
   int64_t denominator = 0;  // queries with at least one true match
 };
-std::vector<RecallAtN> RecallAtNs(const std::vector<QueryMatch>& matches, const GroundTruth& truth,
-                                  const std::vector<int64_t>& ns = {1, 5, 10, 20});
 // The largest N that Evaluate reports: the nearest references each evaluated query needs.
 inline constexpr int64_t kMaxRecallN = 20;
+std::vector<RecallAtN> RecallAtNs(const std::vector<QueryMatch>& matches, const GroundTruth& truth,
+                                  const std::vector<int64_t>& ns = {1, 5, 10, kMaxRecallN});
 
 // NetVLAD-style conversion of a Recall@1 (or best-match accuracy) a into F1 = 2a / (1 + a): the
 // F1 of precision 1 and recall a (the paper compares NetVLAD, which reports only Recall@1, this

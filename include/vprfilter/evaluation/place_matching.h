@@ -8,7 +8,8 @@
 namespace vprfilter {
 
 // Nearest references listed per query (QueryMatch::top) when the caller does not ask for
-// another k: the default of every matcher, the CLI and Python.
+// another k: the default of MatchPlaces, BlockedTopMatches, sequence matching and `match` (CLI
+// and Python). A localization lists fewer (PlaceSearchOptions::k).
 inline constexpr int64_t kDefaultK = 20;
 
 // The single-frame place recognition result of one query (method.md section 6).

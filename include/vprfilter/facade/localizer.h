@@ -19,8 +19,8 @@
 namespace vprfilter {
 
 struct LocalizerOptions {
-  // The search of every frame: `k` nearest references reported (default 5), the quality window
-  // (the authors' 10 reference frames), the block size and, with a database that has an index
+  // The search of every frame (PlaceSearchOptions: the nearest references reported, the quality
+  // window, the block size) and, with a database that has an index
   // (docs/index.md), its search parameters. The sequence's distance rows are always exact.
   // `distance` must stay cosine (a Describer's descriptors).
   PlaceSearchOptions search;

@@ -50,8 +50,9 @@ struct PlaceSearchResult {
 class PlaceDatabase {
  public:
   // An empty database of `dim`-long descriptors. The identity's dim, when set, must equal `dim`.
-  // Without a describer (describer() null) the database can be searched with descriptors from
-  // anywhere, but not reopened as a Localizer (Localizer::Open) or used with a Describer.
+  // Without a describer record (describer() null) it cannot be reopened alone as a Localizer
+  // (Localizer::Open); without an identity (identity().empty()) its descriptors cannot be
+  // checked against a Describer's, so a Localizer refuses it.
   explicit PlaceDatabase(int64_t dim, DescriptorIdentity identity = {});
   // An empty database for `describer`'s descriptors: its dim, identity and describer record.
   explicit PlaceDatabase(const Describer& describer);

@@ -1,7 +1,9 @@
 #pragma once
 
 // SequenceOptions read from JSON keyed by field name (docs/sequence.md): the experiment config's
-// form and Python's sequence dicts; SequenceOptionsToJson (seqslam.h) writes the same keys.
+// form and Python's sequence dicts. The keys are the field names; SequenceOptionsToJson
+// (seqslam.h) writes the record summary.json keeps, with ds_used and without num_threads, so its
+// output is a record, not an input for this reader.
 
 #include <string>
 
