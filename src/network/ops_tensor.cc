@@ -1,0 +1,65 @@
+// The layers of a plan that move data: reshape (an alias), concatenation and softmax.
+
+#include "plan_builder.h"
+
+#include <cstdint>
+
+namespace vprfilter::internal {
+
+// A reshape is free on plain (C order) data: the new value aliases the buffer.
+int ExecutionPlan::Builder::Reshaped(int in, const Dims& out_dims) {
+  int src = plan_.values_[in].buffer < 0 ? -1 : Plain(in);
+  if (src < 0) {  // never alias the caller's input: copy it
+    src = NewValue(plan_.values_[in].md);
+    AddRefs(src, 1);
+    dnnl::reorder::primitive_desc pd(plan_.engine_, plan_.values_[in].md, plan_.engine_,
+                                     plan_.values_[src].md, Attr());
+    AddStep(dnnl::reorder(pd), 0).value_args = {{DNNL_ARG_FROM, in}, {DNNL_ARG_TO, src}};
+  }
+  const int out = NewValue(PlainDesc(out_dims), plan_.values_[src].buffer);
+  if (src != in) ReleaseLater(src);
+  return out;
+}
+
+int ExecutionPlan::Builder::Concat(const LayerDef& node, const std::vector<int>& inputs,
+                                   const Dims& out_dims) {
+  std::vector<memory::desc> mds;
+  for (int v : inputs) mds.push_back(plan_.values_[v].md);
+  int64_t axis = std::get<ConcatParams>(node.params).axis;
+  if (axis < 0) axis += static_cast<int64_t>(out_dims.size());
+  dnnl::concat::primitive_desc pd(static_cast<int>(axis), mds, plan_.engine_, Attr());
+  const int out = NewValue(pd.dst_desc());
+  Step& step = AddStep(dnnl::concat(pd), pd.scratchpad_desc().get_size());
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    step.value_args.push_back({DNNL_ARG_MULTIPLE_SRC + static_cast<int>(i), inputs[i]});
+  }
+  step.value_args.push_back({DNNL_ARG_DST, out});
+  return out;
+}
+
+int ExecutionPlan::Builder::Softmax(const LayerDef& node, int in, const Dims& out_dims) {
+  const auto& p = std::get<SoftmaxParams>(node.params);
+  int64_t axis = p.axis < 0 ? p.axis + static_cast<int64_t>(out_dims.size()) : p.axis;
+  const int plain = Plain(in);
+  memory::desc md = plan_.values_[plain].md;
+  if (p.flatten_from_axis && axis + 1 < static_cast<int64_t>(out_dims.size())) {
+    int64_t outer = 1, inner = 1;
+    for (int64_t d = 0; d < static_cast<int64_t>(out_dims.size()); ++d) {
+      (d < axis ? outer : inner) *= out_dims[d];
+    }
+    md = PlainDesc({outer, inner});
+    axis = 1;
+  }
+  dnnl::softmax_forward::desc desc(dnnl::prop_kind::forward_inference, md, static_cast<int>(axis));
+  dnnl::softmax_forward::primitive_desc pd(desc, Attr(), plan_.engine_);
+  const int out = NewValue(PlainDesc(out_dims));
+  // The view `md` and the value's layout describe the same bytes.
+  const int src_view = NewValue(md, plan_.values_[plain].buffer);
+  const int dst_view = NewValue(md, plan_.values_[out].buffer);
+  Step& step = AddStep(dnnl::softmax_forward(pd), pd.scratchpad_desc().get_size());
+  step.value_args = {{DNNL_ARG_SRC, src_view}, {DNNL_ARG_DST, dst_view}};
+  if (plain != in) ReleaseLater(plain);
+  return out;
+}
+
+}  // namespace vprfilter::internal

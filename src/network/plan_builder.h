@@ -1,0 +1,150 @@
+#pragma once
+
+// Internal: the builder of an ExecutionPlan. It walks the graph once (plan_builder.cc), creating
+// oneDNN primitives and assigning values to reusable buffers; each family of layers has its own
+// file (ops_cnn.cc, ops_elementwise.cc, ops_tensor.cc).
+
+#include <algorithm>
+#include <set>
+#include <vector>
+
+#include <dnnl.hpp>
+
+#include "execution_plan.h"
+#include "layer_geometry.h"
+
+namespace vprfilter::internal {
+
+using dnnl::memory;
+
+// A 1 x C x 1 x ... x 1 per-channel operand for a tensor of `rank`.
+inline memory::desc ChannelDesc(int64_t channels, size_t rank) {
+  Dims dims(rank, 1);
+  dims[1] = channels;
+  return PlainDesc(dims);
+}
+
+class ExecutionPlan::Builder {
+ public:
+  Builder(ExecutionPlan& plan, const ExecGraph& graph, int64_t batch)
+      : plan_(plan), graph_(graph), batch_(batch), stream_(plan.engine_) {}
+
+  void Build(const std::vector<int>& output_nodes, const std::vector<int>& zeroing_nodes);
+
+ private:
+  // --- values and buffers -------------------------------------------------------------------
+  int NewValue(const memory::desc& md, int buffer_hint = -2) {
+    Value v;
+    v.md = md;
+    v.buffer = buffer_hint == -2 ? AcquireBuffer(md.get_size()) : buffer_hint;
+    plan_.values_.push_back(v);
+    return static_cast<int>(plan_.values_.size()) - 1;
+  }
+  int AcquireBuffer(size_t bytes) {
+    int best = -1;
+    for (int b : free_buffers_) {
+      if (buffer_sizes_[b] >= bytes && (best < 0 || buffer_sizes_[b] < buffer_sizes_[best])) {
+        best = b;
+      }
+    }
+    if (best < 0) {  // grow the largest free buffer rather than allocating another one
+      for (int b : free_buffers_) {
+        if (best < 0 || buffer_sizes_[b] > buffer_sizes_[best]) best = b;
+      }
+      if (best >= 0) buffer_sizes_[best] = bytes;
+    }
+    if (best < 0) {
+      buffer_sizes_.push_back(bytes);
+      buffer_refs_.push_back(0);
+      return static_cast<int>(buffer_sizes_.size()) - 1;
+    }
+    free_buffers_.erase(best);
+    return best;
+  }
+  void AddRefs(int value, int count) {
+    const int b = plan_.values_[value].buffer;
+    if (b >= 0) buffer_refs_[b] += count;
+  }
+  void Release(int value) {
+    const int b = plan_.values_[value].buffer;
+    if (b >= 0 && --buffer_refs_[b] == 0) free_buffers_.insert(b);
+  }
+  // For temporaries of a layer: released once the layer's result is pinned, so a buffer the
+  // result shares is never put on the free list.
+  void ReleaseLater(int value) { pending_release_.push_back(value); }
+  // The value can be overwritten by the step consuming it (its last reader, not the input).
+  bool CanOverwrite(int value) const {
+    const int b = plan_.values_[value].buffer;
+    return b >= 0 && buffer_refs_[b] == 1;
+  }
+
+  // --- steps --------------------------------------------------------------------------------
+  Step& AddStep(dnnl::primitive primitive, size_t scratchpad_bytes) {
+    scratchpad_bytes_ = std::max(scratchpad_bytes_, scratchpad_bytes);
+    plan_.steps_.push_back(Step{std::move(primitive), {}, {}, {}});
+    return plan_.steps_.back();
+  }
+  dnnl::primitive_attr Attr(const dnnl::post_ops& ops = {}) {
+    dnnl::primitive_attr attr;
+    attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+    attr.set_post_ops(ops);
+    return attr;
+  }
+  // A value of layout `md`: `value` itself if it already has it, else a reordered copy that is
+  // pinned (one reference) until the caller releases it.
+  int Reordered(int value, const memory::desc md) {  // by value: NewValue() may grow values_
+    if (plan_.values_[value].md == md) return value;
+    const int out = NewValue(md);
+    AddRefs(out, 1);
+    dnnl::reorder::primitive_desc pd(plan_.engine_, plan_.values_[value].md, plan_.engine_, md,
+                                     Attr());
+    Step& step = AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size());
+    step.value_args = {{DNNL_ARG_FROM, value}, {DNNL_ARG_TO, out}};
+    return out;
+  }
+  int Plain(int value) { return Reordered(value, PlainDesc(plan_.values_[value].md.dims())); }
+
+  // --- layers -------------------------------------------------------------------------------
+  // ops_cnn.cc
+  int Convolution(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops);
+  // A channel-concatenation kept as its parts (value, channels) instead of copied into one
+  // tensor: what its readers compute per part.
+  struct Part {
+    int value;
+    int64_t channels;
+  };
+  // A convolution (groups 1) of the concatenation of `parts`: one convolution per part with its
+  // slice of the input channels, the later ones adding into the first's output (post-op sum);
+  // `ops` (the fused activation) after the last.
+  int SplitConvolution(const LayerDef& node, const std::vector<Part>& parts, const Dims& out_dims,
+                       const dnnl::post_ops& ops);
+  int InnerProduct(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops);
+  int Pooling(const LayerDef& node, int in, const Dims& out_dims);
+  int Lrn(const LayerDef& node, int in);
+  int ChannelAffine(const LayerDef& node, int in, const Dims& out_dims);
+  int Pad(const LayerDef& node, int in, const Dims& out_dims);
+  // ops_elementwise.cc: out = op(in); out = a (op) b, b a value (b_value >= 0) or a fixed memory
+  // (a per-channel operand); the sum of several values.
+  int Eltwise(dnnl::algorithm alg, float alpha, float beta, int in);
+  int Binary(dnnl::algorithm alg, int a, int b_value, const memory& b_memory);
+  int Sum(const std::vector<int>& inputs);
+  // ops_tensor.cc
+  int Reshaped(int in, const Dims& out_dims);
+  int Concat(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
+  int Softmax(const LayerDef& node, int in, const Dims& out_dims);
+  // plan_builder.cc: one layer by its type (the family functions above), and the walk.
+  int Layer(int node_index, const std::vector<int>& inputs, const dnnl::post_ops& fused);
+  static bool FusedActivation(const LayerDef& node, dnnl::post_ops& ops);
+
+  ExecutionPlan& plan_;
+  const ExecGraph& graph_;
+  const int64_t batch_;
+  dnnl::stream stream_;  // for one-off weight reorders
+  std::vector<size_t> buffer_sizes_;
+  std::vector<int> buffer_refs_;
+  std::set<int> free_buffers_;
+  std::vector<int> pending_release_;
+  size_t scratchpad_bytes_ = 0;
+};
+
+}  // namespace vprfilter::internal
