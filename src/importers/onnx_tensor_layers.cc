@@ -208,7 +208,19 @@ void ConvertSum(ImportContext& ctx, const onnx::NodeProto& node) {
 void ConvertFlatten(ImportContext& ctx, const onnx::NodeProto& node) {
   const ComputeTensor& x = ctx.ComputeInput(node, 0);
   int64_t axis = IntAttribute(ctx, node, "axis", 1);
-  if (axis < 0) axis += static_cast<int64_t>(x.shape.size());
+  const int64_t rank = static_cast<int64_t>(x.shape.size());
+  if (axis < 0) axis += rank;
+  // ONNX's output is (d0 * ... * d(axis-1), rest), 2-D; kFlatten keeps the dimensions before its
+  // axis (Caffe). They agree at axis 1, and at a larger axis when d1 ... d(axis-1) are all 1.
+  for (int64_t d = 1; d < axis && d < rank; ++d) {
+    if (x.shape[d] != 1) {
+      ctx.Fail(node, "has axis " + std::to_string(axis) + " on an input of shape " +
+                         ShapeToString(x.shape) +
+                         ", which merges the batch dimension with the next ones; only axis 1 "
+                         "(N x rest) is supported");
+    }
+  }
+  if (axis > 1 && axis <= rank) axis = 1;  // out of range stays, for the shape check's message
   LayerDef layer;
   layer.type = LayerType::kFlatten;
   layer.params = FlattenParams{axis};

@@ -610,6 +610,24 @@ TEST(OnnxImporterTest, SqueezingTheBatchIsRejected) {
   EXPECT_THAT(error, HasSubstr("batch"));
 }
 
+// ONNX's Flatten is 2-D: (d0 * ... * d(axis-1), rest). Found by the node tests
+// (test_flatten_axis2: the importer gave 2x3x20 for 6x20).
+TEST(OnnxImporterTest, FlattenBeyondAxis1IsRejectedUnlessTheMergedDimsAreOne) {
+  for (int64_t axis : {2, -1}) {
+    ModelBuilder b(13, {2, 3, 4, 5});
+    SetInt(b.Node("Flatten", {"data"}, {"flat"}, "flatten"), "axis", axis);
+    testing::TempDir dir;
+    const std::string error = ErrorOf(b.Save(dir));
+    EXPECT_THAT(error, HasSubstr("node 'flatten' (op 'Flatten')"));
+    EXPECT_THAT(error, HasSubstr("merges the batch dimension")) << "axis " << axis;
+  }
+  ModelBuilder b(13, {2, 1, 1, 5});
+  SetInt(b.Node("Flatten", {"data"}, {"flat"}), "axis", 3);
+  testing::TempDir dir;
+  const NetworkDef def = ImportOnnx(b.Save(dir));
+  EXPECT_EQ(InferShapes(def, def.input_shape).back(), (Shape{2, 5}));
+}
+
 TEST(OnnxImporterTest, ConcatOfImageTensors) {
   ModelBuilder b(11);
   b.Node("Relu", {"data"}, {"a"});
