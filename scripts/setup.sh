@@ -21,6 +21,8 @@ packages=(
   python3-scipy
   # `localize --video` (OpenCV's videoio, CLI only); scripts/fetch_data.sh and its offline test.
   libopencv-videoio-dev curl
+  # Test-only: ONNX's backend node tests, run by ctest onnx_conformance (docs/onnx_conformance.md).
+  libonnx-testdata
 )
 
 if [ "${1:-}" = "--sanitizers" ]; then

@@ -47,6 +47,7 @@ add_subdirectory(experiment)
 add_subdirectory(tools)
 add_subdirectory(facade)
 add_subdirectory(fuzz)
+add_subdirectory(conformance)
 # Packaging: cmake --install into a temporary prefix, a find_package(vprfilter) consumer and
 # pkg-config (tests/install/install_test.sh).
 add_test(NAME install_find_package
