@@ -10,6 +10,14 @@
 namespace vprfilter {
 namespace {
 
+// Images become N x C x H x W batches; a model with another input runs only as a Network.
+void RequireImageInput(const NetworkDef& def, const std::string& model) {
+  if (def.input_shape.size() != 4) {
+    throw Error("model input '" + def.input_name + "' of " + model + " is " +
+                ShapeToString(def.input_shape) + "; an image model takes N x C x H x W");
+  }
+}
+
 std::string Extension(const std::string& path) {
   std::string ext = std::filesystem::path(path).extension().string();
   for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -78,10 +86,12 @@ Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
                   ": expected a model card (.json), an ONNX model (.onnx) or a Caffe "
                   "deploy.prototxt (.prototxt)");
     }
+    RequireImageInput(def, source.model);
     preprocessing.height = static_cast<int>(def.input_shape.at(2));
     preprocessing.width = static_cast<int>(def.input_shape.at(3));
   }
   ApplyOverrides(source, preprocessing);
+  RequireImageInput(def, source.model);
   if (def.input_shape.at(1) != 3) {
     throw Error("model input '" + def.input_name + "' has " + std::to_string(def.input_shape[1]) +
                 " channels; images give 3");

@@ -24,7 +24,20 @@ dnnl::memory::format_tag PlainTag(size_t rank) {
 }
 
 dnnl::memory::desc PlainDesc(const Dims& dims) {
-  return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, PlainTag(dims.size()));
+  if (dims.size() >= 1 && dims.size() <= 5) {
+    return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, PlainTag(dims.size()));
+  }
+  if (dims.empty() || dims.size() > DNNL_MAX_NDIMS) {
+    throw Error("tensors of rank " + std::to_string(dims.size()) + " are not supported (1 to " +
+                std::to_string(DNNL_MAX_NDIMS) + ")");
+  }
+  return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, PlainStrides(dims));
+}
+
+Dims PlainStrides(const Dims& dims) {
+  Dims strides(dims.size(), 1);
+  for (size_t d = dims.size(); d-- > 1;) strides[d - 1] = strides[d] * dims[d];
+  return strides;
 }
 
 dnnl::memory::desc AnyDesc(const Dims& dims) {

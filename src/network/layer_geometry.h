@@ -14,8 +14,10 @@ using Dims = dnnl::memory::dims;
 
 // The plain (C order) format tag of a tensor of `rank` 1 to 5; Error otherwise.
 dnnl::memory::format_tag PlainTag(size_t rank);
-// f32 descriptors: plain C order, or any layout (the primitive chooses).
+// f32 descriptors: plain C order (any rank oneDNN takes), or any layout (the primitive chooses).
 dnnl::memory::desc PlainDesc(const Dims& dims);
+// The strides of plain C order.
+Dims PlainStrides(const Dims& dims);
 dnnl::memory::desc AnyDesc(const Dims& dims);
 // A per-image shape (batch 1) with the batch dimension set to `batch`.
 Dims WithBatch(const Shape& shape, int64_t batch);

@@ -28,8 +28,10 @@ struct Network::Impl {
 };
 
 Network::Network(NetworkDef def, NetworkOptions options) : impl_(std::make_unique<Impl>()) {
-  if (def.input_shape.size() != 4) {
-    throw Error("model input '" + def.input_name + "' must be 4-D (N x C x H x W), got " +
+  // Images are N x C x H x W; token sequences and features have other ranks. Dim 0 is the batch.
+  if (def.input_shape.size() < 2 || def.input_shape.size() > DNNL_MAX_NDIMS) {
+    throw Error("model input '" + def.input_name + "' must have 2 to " +
+                std::to_string(DNNL_MAX_NDIMS) + " dimensions (batch first), got " +
                 ShapeToString(def.input_shape));
   }
   Shape single = def.input_shape;
@@ -85,10 +87,12 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
                           std::vector<Tensor>& results,
                           const std::vector<ChannelZeroing>& zeroings) {
   const Shape expected = impl_->graph.input_shape;
-  if (input.rank() != 4 || input.dim(1) != expected[1] || input.dim(2) != expected[2] ||
-      input.dim(3) != expected[3] || input.dim(0) < 1) {
+  bool fits = input.rank() == static_cast<int>(expected.size()) && input.dim(0) >= 1;
+  for (size_t d = 1; fits && d < expected.size(); ++d) fits = input.dim(d) == expected[d];
+  if (!fits) {
     throw Error("input batch " + ShapeToString(input.shape()) + " does not fit the model input " +
-                ShapeToString(expected) + " (N x C x H x W)");
+                ShapeToString(expected) +
+                (expected.size() == 4 ? " (N x C x H x W)" : " (any batch first)"));
   }
   if (outputs.empty()) throw Error("no output layer requested");
   std::vector<int> output_nodes;

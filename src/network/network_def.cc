@@ -105,7 +105,111 @@ Shape ReshapeTarget(const LayerDef& layer, const ReshapeParams& p, const Shape& 
   return out;
 }
 
+// numpy broadcasting: dims aligned at the end, each pair equal or one of them 1. The batch must
+// stay dimension 0, so the second operand may not have more dims than the first.
+Shape BroadcastShape(const LayerDef& layer, const Shape& a, const Shape& b) {
+  if (b.size() > a.size()) {
+    Fail(layer, "operand of shape " + ShapeToString(b) + " has more dimensions than the tensor " +
+                    ShapeToString(a) + " (the batch must stay the first dimension)");
+  }
+  Shape out = a;
+  const size_t offset = a.size() - b.size();
+  for (size_t d = 0; d < b.size(); ++d) {
+    int64_t& o = out[offset + d];
+    if (b[d] == o || b[d] == 1) continue;
+    if (o == 1) {
+      o = b[d];
+      continue;
+    }
+    Fail(layer, "shapes " + ShapeToString(a) + " and " + ShapeToString(b) + " do not broadcast");
+  }
+  return out;
+}
+
+// The shape of a matmul's right-hand side: the second input or the constant blob 0.
+Shape MatMulRight(const LayerDef& layer, const std::vector<Shape>& in) {
+  if (in.size() == 2) return in[1];
+  if (in.size() != 1 || layer.blobs.empty()) {
+    Fail(layer, "expects two inputs, or one input and a constant right-hand side");
+  }
+  return layer.blobs[0].shape();
+}
+
+Shape MatMulShape(const LayerDef& layer, const std::vector<Shape>& in) {
+  if (in.empty()) Fail(layer, "expects at least one input");
+  const Shape& a = in[0];
+  const Shape b = MatMulRight(layer, in);
+  if (a.size() < 2 || b.size() < 2) {
+    Fail(layer, "multiplies " + ShapeToString(a) + " by " + ShapeToString(b) +
+                    "; both operands need at least 2 dimensions");
+  }
+  const int64_t k = a[a.size() - 1];
+  if (b[b.size() - 2] != k) {
+    Fail(layer, "inner dimensions differ: " + ShapeToString(a) + " x " + ShapeToString(b));
+  }
+  Shape batch_a(a.begin(), a.end() - 2), batch_b(b.begin(), b.end() - 2);
+  Shape out =
+      batch_a.empty() && batch_b.empty() ? Shape{} : BroadcastShape(layer, batch_a, batch_b);
+  out.push_back(a[a.size() - 2]);
+  out.push_back(b[b.size() - 1]);
+  if (std::get<MatMulParams>(layer.params).has_bias) {
+    const size_t bias = in.size() == 2 ? 0 : 1;
+    if (layer.blobs.size() <= bias || layer.blobs[bias].size() != out.back()) {
+      Fail(layer, "expects a bias of " + std::to_string(out.back()) + " values");
+    }
+  }
+  return out;
+}
+
 }  // namespace
+
+const char* UnaryOpName(UnaryOp op) {
+  switch (op) {
+    case UnaryOp::kGeluErf:
+      return "gelu_erf";
+    case UnaryOp::kGeluTanh:
+      return "gelu_tanh";
+    case UnaryOp::kErf:
+      return "erf";
+    case UnaryOp::kSqrt:
+      return "sqrt";
+    case UnaryOp::kExp:
+      return "exp";
+    case UnaryOp::kLog:
+      return "log";
+    case UnaryOp::kAbs:
+      return "abs";
+    case UnaryOp::kNeg:
+      return "neg";
+    case UnaryOp::kSigmoid:
+      return "sigmoid";
+    case UnaryOp::kTanh:
+      return "tanh";
+    case UnaryOp::kReciprocal:
+      return "reciprocal";
+  }
+  return "?";
+}
+
+const char* BinaryOpName(BinaryOp op) {
+  switch (op) {
+    case BinaryOp::kAdd:
+      return "add";
+    case BinaryOp::kSub:
+      return "sub";
+    case BinaryOp::kMul:
+      return "mul";
+    case BinaryOp::kDiv:
+      return "div";
+    case BinaryOp::kPow:
+      return "pow";
+    case BinaryOp::kMax:
+      return "max";
+    case BinaryOp::kMin:
+      return "min";
+  }
+  return "?";
+}
 
 const char* LayerTypeName(LayerType type) {
   switch (type) {
@@ -139,6 +243,16 @@ const char* LayerTypeName(LayerType type) {
       return "ChannelAffine";
     case LayerType::kPad:
       return "Pad";
+    case LayerType::kMatMul:
+      return "MatMul";
+    case LayerType::kLayerNorm:
+      return "LayerNorm";
+    case LayerType::kUnary:
+      return "Unary";
+    case LayerType::kBinary:
+      return "Binary";
+    case LayerType::kTranspose:
+      return "Transpose";
   }
   return "?";
 }
@@ -278,6 +392,52 @@ Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) 
         if (out[d] <= 0) Fail(layer, "padding removes the whole tensor");
       }
       if (p.pads[0] != 0 || p.pads[out.size()] != 0) Fail(layer, "padding the batch dimension");
+      return out;
+    }
+    case LayerType::kMatMul:
+      return MatMulShape(layer, in);
+    case LayerType::kLayerNorm: {
+      ExpectInputs(layer, in, 1);
+      const int64_t axis =
+          NormalizeAxis(layer, std::get<LayerNormParams>(layer.params).axis, in[0].size());
+      if (axis == 0) Fail(layer, "normalising over the batch dimension is not supported");
+      int64_t normalised = 1;
+      for (size_t d = static_cast<size_t>(axis); d < in[0].size(); ++d) {
+        normalised = Mul(layer, normalised, in[0][d]);
+      }
+      if (layer.blobs.size() != 2 || layer.blobs[0].size() != normalised ||
+          layer.blobs[1].size() != normalised) {
+        Fail(layer, "expects a scale and a bias of " + std::to_string(normalised) + " values");
+      }
+      return in[0];
+    }
+    case LayerType::kUnary:
+      ExpectInputs(layer, in, 1);
+      return in[0];
+    case LayerType::kBinary: {
+      if (in.size() == 2) return BroadcastShape(layer, in[0], in[1]);
+      if (in.size() != 1 || layer.blobs.size() != 1) {
+        Fail(layer, "expects two inputs, or one input and a constant operand");
+      }
+      return BroadcastShape(layer, in[0], layer.blobs[0].shape());
+    }
+    case LayerType::kTranspose: {
+      ExpectInputs(layer, in, 1);
+      const auto& perm = std::get<TransposeParams>(layer.params).perm;
+      std::vector<bool> seen(in[0].size(), false);
+      if (perm.size() != in[0].size()) {
+        Fail(layer, "permutation of " + std::to_string(perm.size()) + " dims for a rank-" +
+                        std::to_string(in[0].size()) + " input");
+      }
+      Shape out(perm.size());
+      for (size_t d = 0; d < perm.size(); ++d) {
+        if (perm[d] < 0 || perm[d] >= static_cast<int64_t>(perm.size()) || seen[perm[d]]) {
+          Fail(layer, "perm is not a permutation of the input's dimensions");
+        }
+        seen[perm[d]] = true;
+        out[d] = in[0][perm[d]];
+      }
+      if (perm[0] != 0) Fail(layer, "moving the batch dimension is not supported");
       return out;
     }
   }

@@ -1,4 +1,5 @@
-// The layers of a plan that move data: reshape (an alias), concatenation and softmax.
+// The layers of a plan that move data: reshape (an alias), concatenation, softmax and
+// transposition.
 
 #include "plan_builder.h"
 
@@ -59,6 +60,23 @@ int ExecutionPlan::Builder::Softmax(const LayerDef& node, int in, const Dims& ou
   Step& step = AddStep(dnnl::softmax_forward(pd), pd.scratchpad_desc().get_size());
   step.value_args = {{DNNL_ARG_SRC, src_view}, {DNNL_ARG_DST, dst_view}};
   if (plain != in) ReleaseLater(plain);
+  return out;
+}
+
+int ExecutionPlan::Builder::Transpose(const LayerDef& node, int in, const Dims& out_dims) {
+  const auto& perm = std::get<TransposeParams>(node.params).perm;
+  // Input axis perm[d] becomes output axis d: a reorder from the permuted view does the copy.
+  std::vector<int> to_output(perm.size());
+  for (size_t d = 0; d < perm.size(); ++d) to_output[perm[d]] = static_cast<int>(d);
+  const int src = Plain(in);
+  const memory::desc permuted = plan_.values_[src].md.permute_axes(to_output);
+  const int view = View(src, permuted);
+  const int out = NewValue(PlainDesc(out_dims));
+  dnnl::reorder::primitive_desc pd(plan_.engine_, permuted, plan_.engine_, plan_.values_[out].md,
+                                   Attr());
+  AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size()).value_args = {{DNNL_ARG_FROM, view},
+                                                                            {DNNL_ARG_TO, out}};
+  if (src != in) ReleaseLater(src);
   return out;
 }
 

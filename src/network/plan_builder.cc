@@ -67,6 +67,16 @@ int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs
       return Softmax(node, inputs[0], out_dims);
     case LayerType::kPad:
       return Pad(node, inputs[0], out_dims);
+    case LayerType::kMatMul:
+      return MatMul(node, inputs, out_dims);
+    case LayerType::kLayerNorm:
+      return LayerNorm(node, inputs[0], out_dims);
+    case LayerType::kUnary:
+      return Unary(node, inputs[0]);
+    case LayerType::kBinary:
+      return BroadcastBinary(node, inputs, out_dims);
+    case LayerType::kTranspose:
+      return Transpose(node, inputs[0], out_dims);
     case LayerType::kDropout:
     case LayerType::kIdentity:
       break;  // removed by BuildExecGraph

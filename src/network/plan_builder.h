@@ -2,10 +2,13 @@
 
 // Internal: the builder of an ExecutionPlan. It walks the graph once (plan_builder.cc), creating
 // oneDNN primitives and assigning values to reusable buffers; each family of layers has its own
-// file (ops_cnn.cc, ops_elementwise.cc, ops_tensor.cc).
+// file (ops_cnn.cc, ops_elementwise.cc, ops_tensor.cc, ops_transformer.cc).
 
 #include <algorithm>
+#include <functional>
 #include <set>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include <dnnl.hpp>
@@ -128,10 +131,31 @@ class ExecutionPlan::Builder {
   int Eltwise(dnnl::algorithm alg, float alpha, float beta, int in);
   int Binary(dnnl::algorithm alg, int a, int b_value, const memory& b_memory);
   int Sum(const std::vector<int>& inputs);
+  int Unary(const LayerDef& node, int in);
+  // numpy broadcasting of input 0 with input 1 or the constant blob 0 (kBinary).
+  int BroadcastBinary(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
   // ops_tensor.cc
   int Reshaped(int in, const Dims& out_dims);
   int Concat(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
   int Softmax(const LayerDef& node, int in, const Dims& out_dims);
+  int Transpose(const LayerDef& node, int in, const Dims& out_dims);
+  // A view of value `value`'s buffer as `md` (same bytes; plain layouts only).
+  int View(int value, const memory::desc& md) { return NewValue(md, plan_.values_[value].buffer); }
+  // ops_transformer.cc
+  int MatMul(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
+  int LayerNorm(const LayerDef& node, int in, const Dims& out_dims);
+  // A constant (a blob) as a plain memory of its shape with leading 1s up to `rank`. As an operand
+  // broadcast against a batch (`batch_aligned`), Error naming the layer when it has the full rank
+  // and its first dim is neither 1 nor the batch.
+  memory ConstantMemory(const LayerDef& node, const Tensor& value, size_t rank,
+                        bool batch_aligned = true);
+  // A step computed by `kernel` instead of a oneDNN primitive, reading and writing the memories
+  // bound to its arguments.
+  Step& AddCustomStep(std::function<void(std::unordered_map<int, memory>&)> kernel) {
+    plan_.steps_.push_back(Step{});
+    plan_.steps_.back().custom = std::move(kernel);
+    return plan_.steps_.back();
+  }
   // plan_builder.cc: one layer by its type (the family functions above), and the walk.
   int Layer(int node_index, const std::vector<int>& inputs, const dnnl::post_ops& fused);
   static bool FusedActivation(const LayerDef& node, dnnl::post_ops& ops);

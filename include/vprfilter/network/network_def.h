@@ -32,6 +32,16 @@ enum class LayerType {
   kChannelAffine,  // y = scale[c] * x + shift[c]: BatchNorm (inference) and Caffe Scale, already
                    // reduced by the importer; blobs: scale (C), shift (C)
   kPad,            // constant padding; params: PadParams
+  // The transformer and head family (N-D tensors, dimension 0 the batch):
+  kMatMul,     // numpy matmul of input 0 (..., M, K) with input 1 or, with one input, with blob 0
+               // (K x N, or batch dims too); batch dims broadcast; optional bias blob (N) added
+               // to the last dimension; params: MatMulParams
+  kLayerNorm,  // normalised over the dims from `axis` on; blobs: scale, bias (their product
+               // shape); params: LayerNormParams
+  kUnary,      // element-wise function; params: UnaryParams
+  kBinary,     // element-wise binary op with numpy broadcasting of input 0 with input 1 or, with
+               // one input, with blob 0 (a constant); params: BinaryParams
+  kTranspose,  // permutation of the dimensions (the batch stays first); params: TransposeParams
 };
 
 const char* LayerTypeName(LayerType type);
@@ -112,9 +122,51 @@ struct PadParams {
   float value = 0.0f;
 };
 
+struct MatMulParams {
+  bool has_bias = false;  // blob 1 (or blob 0 with two inputs): N values added per output column
+};
+
+struct LayerNormParams {
+  int64_t axis = -1;  // the normalised dims are [axis, rank); negative counts from the end
+  float epsilon = 1e-5f;
+};
+
+enum class UnaryOp {
+  kGeluErf,
+  kGeluTanh,
+  kErf,
+  kSqrt,
+  kExp,
+  kLog,
+  kAbs,
+  kNeg,
+  kSigmoid,
+  kTanh,
+  kReciprocal
+};
+const char* UnaryOpName(UnaryOp op);
+
+struct UnaryParams {
+  UnaryOp op = UnaryOp::kSqrt;
+};
+
+enum class BinaryOp { kAdd, kSub, kMul, kDiv, kPow, kMax, kMin };
+const char* BinaryOpName(BinaryOp op);
+
+struct BinaryParams {
+  BinaryOp op = BinaryOp::kAdd;
+  // With one input: the constant (blob 0) is the left operand (1 - x, 1 / x), not the right.
+  bool constant_first = false;
+};
+
+struct TransposeParams {
+  std::vector<int64_t> perm;  // output dim d is input dim perm[d]; perm[0] must be 0
+};
+
 using LayerParams = std::variant<std::monostate, ConvolutionParams, InnerProductParams, ReLUParams,
                                  ClipParams, PoolingParams, LRNParams, FlattenParams, ReshapeParams,
-                                 ConcatParams, SoftmaxParams, PadParams>;
+                                 ConcatParams, SoftmaxParams, PadParams, MatMulParams,
+                                 LayerNormParams, UnaryParams, BinaryParams, TransposeParams>;
 
 struct LayerDef {
   std::string name;         // the addressable output name

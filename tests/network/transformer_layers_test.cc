@@ -1,0 +1,337 @@
+// The transformer and head layers of the engine (matmul, layer normalisation, element-wise
+// functions and broadcast binary ops, transposition) against naive loops written here, at the
+// declared batch and at other batch sizes.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "net_builder.h"
+#include "vprfilter/core/error.h"
+#include "vprfilter/network/network.h"
+#include "vprfilter/network/network_def.h"
+
+namespace vprfilter {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::RandomTensor;
+using testing::Rng;
+
+LayerDef Layer(const std::string& name, LayerType type, std::vector<std::string> inputs,
+               LayerParams params = {}, std::vector<Tensor> blobs = {}) {
+  LayerDef layer;
+  layer.name = name;
+  layer.source_type = LayerTypeName(type);
+  layer.type = type;
+  layer.inputs = std::move(inputs);
+  layer.params = std::move(params);
+  layer.blobs = std::move(blobs);
+  return layer;
+}
+
+NetworkDef Def(const Shape& input, std::vector<LayerDef> layers) {
+  NetworkDef def;
+  def.name = "transformer-test";
+  def.input_shape = input;
+  def.source_format = ModelFormat::kOnnx;
+  def.layers = std::move(layers);
+  return def;
+}
+
+// Row-major index helpers for the naive references.
+struct Index3 {
+  int64_t b, r, c;
+  int64_t operator()(int64_t i, int64_t j, int64_t k) const { return (i * r + j) * c + k; }
+};
+
+void ExpectNear(const Tensor& got, const Tensor& want, float tolerance) {
+  ASSERT_EQ(got.shape(), want.shape());
+  for (int64_t i = 0; i < got.size(); ++i) {
+    ASSERT_NEAR(got.data()[i], want.data()[i], tolerance * (1.0f + std::fabs(want.data()[i])))
+        << "element " << i;
+  }
+}
+
+// a (B x M x K) times b (K x N, or B x K x N when batched).
+Tensor NaiveMatMul(const Tensor& a, const Tensor& b, bool batched_b) {
+  const int64_t batch = a.dim(0), m = a.dim(1), k = a.dim(2);
+  const int64_t n = b.dim(b.rank() - 1);
+  Tensor out({batch, m, n}, 0.0f);
+  for (int64_t i = 0; i < batch; ++i) {
+    for (int64_t r = 0; r < m; ++r) {
+      for (int64_t c = 0; c < n; ++c) {
+        double sum = 0;
+        for (int64_t j = 0; j < k; ++j) {
+          const float bv = batched_b ? b.data()[(i * k + j) * n + c] : b.data()[j * n + c];
+          sum += a.data()[(i * m + r) * k + j] * bv;
+        }
+        out.values()[(i * m + r) * n + c] = static_cast<float>(sum);
+      }
+    }
+  }
+  return out;
+}
+
+TEST(TransformerLayers, MatMulWithConstantWeightsAndBias) {
+  Rng rng(3);
+  const Tensor w = RandomTensor({6, 4}, rng), bias = RandomTensor({4}, rng);
+  Network net(
+      Def({1, 5, 6}, {Layer("fc", LayerType::kMatMul, {"data"}, MatMulParams{true}, {w, bias})}));
+  for (int64_t batch : {1, 3}) {
+    const Tensor x = RandomTensor({batch, 5, 6}, rng);
+    Tensor want = NaiveMatMul(x, w, false);
+    for (int64_t i = 0; i < want.size(); ++i) want.values()[i] += bias.data()[i % 4];
+    ExpectNear(net.Forward(x, {"fc"})[0], want, 1e-5f);
+  }
+}
+
+TEST(TransformerLayers, AttentionFromTwoActivationProducts) {
+  // softmax(Q K^T) Q with Q the input: both products multiply two computed tensors.
+  Network net(
+      Def({1, 5, 6}, {Layer("kt", LayerType::kTranspose, {"data"}, TransposeParams{{0, 2, 1}}),
+                      Layer("scores", LayerType::kMatMul, {"data", "kt"}, MatMulParams{}),
+                      Layer("attention", LayerType::kSoftmax, {"scores"}, SoftmaxParams{-1, false}),
+                      Layer("mixed", LayerType::kMatMul, {"attention", "data"}, MatMulParams{})}));
+  Rng rng(5);
+  const Tensor x = RandomTensor({2, 5, 6}, rng);
+  Tensor kt({2, 6, 5});
+  for (int64_t b = 0; b < 2; ++b) {
+    for (int64_t t = 0; t < 5; ++t) {
+      for (int64_t c = 0; c < 6; ++c)
+        kt.values()[(b * 6 + c) * 5 + t] = x.data()[(b * 5 + t) * 6 + c];
+    }
+  }
+  Tensor scores = NaiveMatMul(x, kt, true);
+  for (int64_t row = 0; row < 10; ++row) {
+    float* s = scores.values().data() + row * 5;
+    const float top = *std::max_element(s, s + 5);
+    double sum = 0;
+    for (int k = 0; k < 5; ++k) sum += s[k] = std::exp(s[k] - top);
+    for (int k = 0; k < 5; ++k) s[k] = static_cast<float>(s[k] / sum);
+  }
+  const std::vector<Tensor> got = net.Forward(x, {"kt", "attention", "mixed"});
+  ExpectNear(got[0], kt, 0.0f);
+  ExpectNear(got[1], scores, 1e-5f);
+  ExpectNear(got[2], NaiveMatMul(scores, x, true), 1e-5f);
+}
+
+TEST(TransformerLayers, LayerNormOverTheLastDimsFromAxis) {
+  Rng rng(7);
+  for (const int64_t axis : {int64_t{-1}, int64_t{1}}) {
+    const int64_t normalised = axis == -1 ? 6 : 30;
+    const Tensor scale = RandomTensor({normalised}, rng, 0.5f, 1.5f);
+    const Tensor bias = RandomTensor({normalised}, rng);
+    Network net(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"},
+                                      LayerNormParams{axis, 1e-6f}, {scale, bias})}));
+    const Tensor x = RandomTensor({2, 5, 6}, rng, -3.0f, 3.0f);
+    Tensor want({2, 5, 6});
+    const int64_t groups = 60 / normalised;
+    for (int64_t g = 0; g < groups; ++g) {
+      const float* in = x.data() + g * normalised;
+      double mean = 0, var = 0;
+      for (int64_t i = 0; i < normalised; ++i) mean += in[i];
+      mean /= normalised;
+      for (int64_t i = 0; i < normalised; ++i) var += (in[i] - mean) * (in[i] - mean);
+      var /= normalised;
+      for (int64_t i = 0; i < normalised; ++i) {
+        want.values()[g * normalised + i] = static_cast<float>(
+            (in[i] - mean) / std::sqrt(var + 1e-6) * scale.data()[i] + bias.data()[i]);
+      }
+    }
+    ExpectNear(net.Forward(x, {"ln"})[0], want, 1e-4f);
+  }
+}
+
+TEST(TransformerLayers, UnaryFunctions) {
+  const std::vector<std::pair<UnaryOp, std::function<double(double)>>> cases = {
+      {UnaryOp::kGeluErf, [](double v) { return 0.5 * v * (1 + std::erf(v / std::sqrt(2.0))); }},
+      {UnaryOp::kGeluTanh,
+       [](double v) {
+         return 0.5 * v * (1 + std::tanh(std::sqrt(2 / M_PI) * (v + 0.044715 * v * v * v)));
+       }},
+      {UnaryOp::kErf, [](double v) { return std::erf(v); }},
+      {UnaryOp::kSqrt, [](double v) { return std::sqrt(std::fabs(v)); }},
+      {UnaryOp::kExp, [](double v) { return std::exp(v); }},
+      {UnaryOp::kLog, [](double v) { return std::log(std::fabs(v)); }},
+      {UnaryOp::kAbs, [](double v) { return std::fabs(v); }},
+      {UnaryOp::kNeg, [](double v) { return -v; }},
+      {UnaryOp::kSigmoid, [](double v) { return 1 / (1 + std::exp(-v)); }},
+      {UnaryOp::kTanh, [](double v) { return std::tanh(v); }},
+      {UnaryOp::kReciprocal, [](double v) { return 1 / v; }}};
+  Rng rng(11);
+  for (const auto& [op, f] : cases) {
+    // sqrt and log of |x|: an Abs first keeps their inputs in their domain.
+    const bool positive = op == UnaryOp::kSqrt || op == UnaryOp::kLog;
+    std::vector<LayerDef> layers;
+    std::string input = "data";
+    if (positive) {
+      layers.push_back(Layer("abs", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kAbs}));
+      input = "abs";
+    }
+    layers.push_back(Layer("f", LayerType::kUnary, {input}, UnaryParams{op}));
+    Network net(Def({1, 4, 3}, std::move(layers)));
+    Tensor x = RandomTensor({2, 4, 3}, rng, -2.0f, 2.0f);
+    for (float& v : x.values()) v += v >= 0 ? 0.1f : -0.1f;  // away from 0 (1/x, log)
+    Tensor want(x.shape());
+    for (int64_t i = 0; i < x.size(); ++i) want.values()[i] = static_cast<float>(f(x.data()[i]));
+    SCOPED_TRACE(UnaryOpName(op));
+    ExpectNear(net.Forward(x, {"f"})[0], want, 1e-5f);
+  }
+}
+
+// Naive numpy broadcasting of a (op) b for same-rank operands.
+Tensor NaiveBroadcast(BinaryOp op, const Tensor& a, const Tensor& b) {
+  const size_t rank = a.rank();
+  Shape out(rank);
+  for (size_t d = 0; d < rank; ++d) out[d] = std::max(a.dim(d), b.dim(d));
+  Tensor result(out);
+  std::vector<int64_t> index(rank, 0);
+  for (int64_t i = 0; i < result.size(); ++i) {
+    int64_t rest = i, ai = 0, bi = 0, as = 1, bs = 1;
+    for (size_t d = rank; d-- > 0;) {
+      index[d] = rest % out[d];
+      rest /= out[d];
+      ai += (a.dim(d) == 1 ? 0 : index[d]) * as;
+      bi += (b.dim(d) == 1 ? 0 : index[d]) * bs;
+      as *= a.dim(d);
+      bs *= b.dim(d);
+    }
+    const float x = a.data()[ai], y = b.data()[bi];
+    float z = 0;
+    switch (op) {
+      case BinaryOp::kAdd:
+        z = x + y;
+        break;
+      case BinaryOp::kSub:
+        z = x - y;
+        break;
+      case BinaryOp::kMul:
+        z = x * y;
+        break;
+      case BinaryOp::kDiv:
+        z = x / y;
+        break;
+      case BinaryOp::kPow:
+        z = std::pow(x, y);
+        break;
+      case BinaryOp::kMax:
+        z = std::max(x, y);
+        break;
+      case BinaryOp::kMin:
+        z = std::min(x, y);
+        break;
+    }
+    result.values()[i] = z;
+  }
+  return result;
+}
+
+Tensor WithRank(const Tensor& t, const Shape& shape) { return Tensor(shape, t.values()); }
+
+TEST(TransformerLayers, BinaryWithAConstantBroadcastsLikeNumpy) {
+  Rng rng(13);
+  const std::vector<BinaryOp> ops = {BinaryOp::kAdd, BinaryOp::kSub, BinaryOp::kMul, BinaryOp::kDiv,
+                                     BinaryOp::kPow, BinaryOp::kMax, BinaryOp::kMin};
+  for (const BinaryOp op : ops) {
+    for (const Shape& c_shape : {Shape{1}, Shape{6}, Shape{5, 1}, Shape{1, 5, 6}}) {
+      for (const bool constant_first : {false, true}) {
+        const Tensor c = RandomTensor(c_shape, rng, 0.5f, 1.5f);
+        Network net(Def({1, 5, 6}, {Layer("op", LayerType::kBinary, {"data"},
+                                          BinaryParams{op, constant_first}, {c})}));
+        const Tensor x = RandomTensor({2, 5, 6}, rng, 0.5f, 2.0f);  // positive: pow
+        Shape padded(3 - c_shape.size(), 1);
+        padded.insert(padded.end(), c_shape.begin(), c_shape.end());
+        const Tensor cp = WithRank(c, padded);
+        const Tensor want = constant_first ? NaiveBroadcast(op, cp, x) : NaiveBroadcast(op, x, cp);
+        SCOPED_TRACE(std::string(BinaryOpName(op)) + " " + ShapeToString(c_shape) +
+                     (constant_first ? " constant first" : ""));
+        ExpectNear(net.Forward(x, {"op"})[0], want, 1e-5f);
+      }
+    }
+  }
+}
+
+TEST(TransformerLayers, BinaryOfTwoTensorsBroadcastsEitherOperand) {
+  // pooled (N x C x 1 x 1) against the input (N x C x H x W), both ways round.
+  PoolingParams global;
+  global.method = PoolMethod::kAverage;
+  global.global = true;
+  Rng rng(17);
+  for (const BinaryOp op : {BinaryOp::kAdd, BinaryOp::kSub, BinaryOp::kDiv, BinaryOp::kMax}) {
+    for (const bool pooled_first : {false, true}) {
+      const std::vector<std::string> inputs = pooled_first
+                                                  ? std::vector<std::string>{"pool", "data"}
+                                                  : std::vector<std::string>{"data", "pool"};
+      Network net(Def({1, 3, 4, 4}, {Layer("pool", LayerType::kPooling, {"data"}, global),
+                                     Layer("op", LayerType::kBinary, inputs, BinaryParams{op})}));
+      const Tensor x = RandomTensor({2, 3, 4, 4}, rng, 0.5f, 2.0f);
+      const std::vector<Tensor> got = net.Forward(x, {"pool", "op"});
+      const Tensor want =
+          pooled_first ? NaiveBroadcast(op, got[0], x) : NaiveBroadcast(op, x, got[0]);
+      SCOPED_TRACE(std::string(BinaryOpName(op)) + (pooled_first ? " pooled first" : ""));
+      ExpectNear(got[1], want, 1e-5f);
+    }
+  }
+}
+
+TEST(TransformerLayers, TransposeOfFourDims) {
+  Network net(Def({1, 2, 3, 4},
+                  {Layer("t", LayerType::kTranspose, {"data"}, TransposeParams{{0, 3, 1, 2}})}));
+  Rng rng(19);
+  const Tensor x = RandomTensor({2, 2, 3, 4}, rng);
+  Tensor want({2, 4, 2, 3});
+  for (int64_t n = 0; n < 2; ++n) {
+    for (int64_t c = 0; c < 2; ++c) {
+      for (int64_t h = 0; h < 3; ++h) {
+        for (int64_t w = 0; w < 4; ++w) {
+          want.values()[((n * 4 + w) * 2 + c) * 3 + h] = x.data()[((n * 2 + c) * 3 + h) * 4 + w];
+        }
+      }
+    }
+  }
+  ExpectNear(net.Forward(x, {"t"})[0], want, 0.0f);
+}
+
+TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
+  const auto error = [](NetworkDef def) {
+    try {
+      Network net(std::move(def));
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  Rng rng(23);
+  EXPECT_THAT(error(Def({1, 5, 6}, {Layer("fc", LayerType::kMatMul, {"data"}, MatMulParams{},
+                                          {RandomTensor({7, 4}, rng)})})),
+              HasSubstr("layer 'fc' (MatMul): inner dimensions differ"));
+  EXPECT_THAT(error(Def({1, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
+                                          {RandomTensor({4}, rng)})})),
+              HasSubstr("layer 'add' (Binary): shapes 1x5x6 and 4 do not broadcast"));
+  EXPECT_THAT(error(Def({1, 5, 6},
+                        {Layer("t", LayerType::kTranspose, {"data"}, TransposeParams{{1, 0, 2}})})),
+              HasSubstr("moving the batch dimension is not supported"));
+  EXPECT_THAT(
+      error(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-5f},
+                                  {RandomTensor({5}, rng), RandomTensor({5}, rng)})})),
+      HasSubstr("expects a scale and a bias of 6 values"));
+  // A constant exported for a batch of 2 does not broadcast over a batch of 3.
+  Network net(Def({2, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
+                                    {RandomTensor({2, 5, 6}, rng)})}));
+  try {
+    net.Forward(RandomTensor({3, 5, 6}, rng), {"add"});
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("exported for a batch of 2 and does not broadcast over a "
+                                    "batch of 3"));
+  }
+}
+
+}  // namespace
+}  // namespace vprfilter
