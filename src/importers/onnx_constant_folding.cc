@@ -417,7 +417,13 @@ bool TryFoldNode(ImportContext& ctx, const onnx::NodeProto& node) {
     } else {
       return false;
     }
-    ctx.constants[node.output(0)] = MakeInts({static_cast<int64_t>(shape.size())}, shape);
+    // Opset 15: the dims [start, end) only, negative counting from the end, clamped.
+    const int64_t rank = static_cast<int64_t>(shape.size());
+    auto clamp = [rank](int64_t v) { return std::clamp(v < 0 ? v + rank : v, int64_t{0}, rank); };
+    const int64_t start = clamp(IntAttribute(ctx, node, "start", 0));
+    const int64_t end = std::max(start, clamp(IntAttribute(ctx, node, "end", rank)));
+    Shape dims(shape.begin() + start, shape.begin() + end);
+    ctx.constants[node.output(0)] = MakeInts({static_cast<int64_t>(dims.size())}, dims);
     return true;
   }
   const auto it = Folders().find(node.op_type());

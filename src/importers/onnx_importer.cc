@@ -21,7 +21,7 @@ namespace {
 using onnx_import::ImportContext;
 
 constexpr int64_t kMinOpset = 7;
-constexpr int64_t kMaxOpset = 13;
+constexpr int64_t kMaxOpset = 17;
 
 onnx::ModelProto ReadModel(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
@@ -82,12 +82,15 @@ void ReadInput(const onnx::GraphProto& graph, const std::string& path, NetworkDe
     throw Error(what + " is not a float tensor");
   }
   const auto& tensor_type = input->type().tensor_type();
-  if (!tensor_type.has_shape() || tensor_type.shape().dim_size() != 4) {
-    throw Error(what + " must have a 4-D shape (N x C x H x W)");
+  // Images are N x C x H x W; token or feature inputs of other ranks run as a Network.
+  const int rank = tensor_type.has_shape() ? tensor_type.shape().dim_size() : 0;
+  if (rank < 2 || rank > 12) {
+    throw Error(what + " must have a shape of 2 to 12 dimensions, the batch first (N x C x H x W "
+                       "for images)");
   }
   def.input_name = input->name();
   def.input_shape.clear();
-  for (int d = 0; d < 4; ++d) {
+  for (int d = 0; d < rank; ++d) {
     const auto& dim = tensor_type.shape().dim(d);
     if (dim.has_dim_value() && dim.dim_value() > 0) {
       def.input_shape.push_back(dim.dim_value());

@@ -110,6 +110,12 @@ void ConvertFlatten(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertReshape(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertConcat(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertSqueeze(ImportContext& ctx, const onnx::NodeProto& node);  // and Unsqueeze
+// The transformer and head ops (onnx_transformer_layers.cc).
+void ConvertBatchedMatMul(ImportContext& ctx, const onnx::NodeProto& node);  // kMatMul
+void ConvertBinary(ImportContext& ctx, const onnx::NodeProto& node);  // Add Sub Mul Div Pow Max Min
+void ConvertUnary(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertLayerNorm(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertTranspose(ImportContext& ctx, const onnx::NodeProto& node);
 
 // Squeeze/Unsqueeze axes: an attribute before opset 13, the optional input 1 from 13 on.
 std::vector<int64_t> SqueezeAxes(const ImportContext& ctx, const onnx::NodeProto& node);

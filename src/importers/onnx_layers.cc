@@ -234,6 +234,9 @@ void ConvertBatchNorm(ImportContext& ctx, const Node& node) {
   if (ctx.opset < 9 && IntAttribute(ctx, node, "spatial", 1) != 1) {
     ctx.Fail(node, "has spatial 0 (per-activation statistics), which is not supported");
   }
+  if (IntAttribute(ctx, node, "training_mode", 0) != 0) {  // opset 14
+    ctx.Fail(node, "has training_mode 1 (batch statistics), which is not supported");
+  }
   const int64_t channels = x.shape[1];
   const char* names[] = {"scale", "B", "mean", "var"};
   const ConstValue* inputs[4];
@@ -296,7 +299,15 @@ void ConvertSoftmax(ImportContext& ctx, const Node& node) {
   EmitLayer(ctx, node, Layer(LayerType::kSoftmax, p), {&ctx.ComputeInput(node, 0)});
 }
 
+// Dropout is the identity at inference; from opset 12 an input can switch training on, which
+// drops at random and is refused rather than run wrong.
 void ConvertDropout(ImportContext& ctx, const Node& node) {
+  if (HasInput(node, 2)) {
+    const ConstValue& training = ctx.ConstInput(node, 2);
+    if (training.size() != 1 || training.AsInt(0) != 0) {
+      ctx.Fail(node, "has training_mode true (random dropping), which is not supported");
+    }
+  }
   EmitLayer(ctx, node, Layer(LayerType::kDropout), {&ctx.ComputeInput(node, 0)});
 }
 
@@ -341,6 +352,20 @@ const std::map<std::string, Converter>& Converters() {
       {"Concat", ConvertConcat},
       {"Squeeze", ConvertSqueeze},
       {"Unsqueeze", ConvertSqueeze},
+      {"Pow", ConvertBinary},
+      {"Max", ConvertBinary},
+      {"Min", ConvertBinary},
+      {"Sqrt", ConvertUnary},
+      {"Exp", ConvertUnary},
+      {"Log", ConvertUnary},
+      {"Abs", ConvertUnary},
+      {"Neg", ConvertUnary},
+      {"Sigmoid", ConvertUnary},
+      {"Tanh", ConvertUnary},
+      {"Erf", ConvertUnary},
+      {"Reciprocal", ConvertUnary},
+      {"LayerNormalization", ConvertLayerNorm},
+      {"Transpose", ConvertTranspose},
   };
   return converters;
 }

@@ -1,5 +1,6 @@
 // Conversion of ONNX ops that combine or reshape image tensors: fully connected (Gemm, MatMul),
-// element-wise arithmetic, Sum, Flatten, Reshape, Concat, Squeeze and Unsqueeze.
+// element-wise arithmetic, Sum, Flatten, Reshape, Concat, Squeeze and Unsqueeze. The
+// transformer forms of MatMul and arithmetic are in onnx_transformer_layers.cc.
 
 #include <utility>
 
@@ -73,6 +74,17 @@ std::vector<float> PerChannel(ImportContext& ctx, const Node& node, const ConstV
   return c.floats;
 }
 
+// Whether PerChannel applies: a float constant that varies at most along axis 1.
+bool IsPerChannel(const ConstValue& c, const Shape& x) {
+  if (c.is_int() || x.size() < 2 || c.shape.size() > x.size()) return false;
+  const size_t offset = x.size() - c.shape.size();
+  for (size_t d = 0; d < c.shape.size(); ++d) {
+    const bool channel_axis = offset + d == 1 && c.shape[d] == x[1];
+    if (!channel_axis && c.shape[d] != 1) return false;
+  }
+  return true;
+}
+
 // A constant bias added right after a fully connected layer becomes that layer's bias; the layer
 // takes the Add's output name, so it stays addressable by the tensor name the model uses. Only
 // done when the Add is the single reader, so no other layer sees the change.
@@ -132,9 +144,13 @@ void ConvertGemm(ImportContext& ctx, const onnx::NodeProto& node) {
 // bias; a following Add of a constant vector becomes its bias (see ConvertElementwise).
 void ConvertMatMul(ImportContext& ctx, const onnx::NodeProto& node) {
   const ComputeTensor& a = ctx.ComputeInput(node, 0);
-  if (a.shape.size() != 2) {
-    ctx.Fail(node, "multiplies a rank-" + std::to_string(a.shape.size()) +
-                       " tensor; only N x K inputs (a fully connected layer) are supported");
+  // Token sequences (N x T x K), batched weights and products of two computed tensors
+  // (attention) are the engine's kMatMul; an N x K input with a 2-D constant stays a fully
+  // connected layer, which the CNN path (bias folding, filtering) knows.
+  if (a.shape.size() != 2 || ctx.IsCompute(node.input(1)) ||
+      ctx.ConstInput(node, 1).shape.size() != 2) {
+    ConvertBatchedMatMul(ctx, node);
+    return;
   }
   const ConstValue& b = FloatWeights(ctx, node, 1, 2);
   const int64_t inputs = b.shape[0], outputs = b.shape[1];
@@ -146,22 +162,18 @@ void ConvertMatMul(ImportContext& ctx, const onnx::NodeProto& node) {
   EmitLayer(ctx, node, InnerProduct(std::move(weights), outputs, inputs), {&a});
 }
 
-// Add/Sub/Mul/Div with one image tensor and one per-channel constant -> kChannelAffine;
-// Add of two image tensors -> kAdd.
+// Add/Sub/Mul/Div with one image tensor and one per-channel constant -> kChannelAffine (what
+// batch norm folding and filtering know); Add of two tensors of one shape -> kAdd; everything
+// else (broadcasting, a constant divided by a tensor, products of two tensors) -> kBinary.
 void ConvertElementwise(ImportContext& ctx, const onnx::NodeProto& node) {
   const std::string& op = node.op_type();
   if (node.input_size() != 2) ctx.Fail(node, "expects two inputs");
   if (ctx.IsCompute(node.input(0)) && ctx.IsCompute(node.input(1))) {
-    if (op != "Add") {
-      ctx.Fail(node,
-               "combines two tensors computed from the image; only Add and Sum of such "
-               "tensors are supported");
-    }
     const ComputeTensor& a = ctx.ComputeInput(node, 0);
     const ComputeTensor& b = ctx.ComputeInput(node, 1);
-    if (a.shape != b.shape) {
-      ctx.Fail(node, "adds tensors of shapes " + ShapeToString(a.shape) + " and " +
-                         ShapeToString(b.shape) + " (broadcasting is not supported)");
+    if (op != "Add" || a.shape != b.shape) {
+      ConvertBinary(ctx, node);
+      return;
     }
     LayerDef layer;
     layer.type = LayerType::kAdd;
@@ -170,7 +182,12 @@ void ConvertElementwise(ImportContext& ctx, const onnx::NodeProto& node) {
   }
   const int xi = ctx.IsCompute(node.input(0)) ? 0 : 1;
   const ComputeTensor& x = ctx.ComputeInput(node, xi);
-  const std::vector<float> c = PerChannel(ctx, node, ctx.ConstInput(node, 1 - xi), x.shape);
+  const ConstValue& constant = ctx.ConstInput(node, 1 - xi);
+  if (!IsPerChannel(constant, x.shape) || (op == "Div" && xi != 0)) {
+    ConvertBinary(ctx, node);
+    return;
+  }
+  const std::vector<float> c = PerChannel(ctx, node, constant, x.shape);
   if (op == "Add" && FoldBiasIntoInnerProduct(ctx, node, x, node.input(xi), c)) return;
   const int64_t channels = x.shape[1];
   std::vector<float> scale(channels, 1.0f), shift(channels, 0.0f);
@@ -229,6 +246,9 @@ void ConvertFlatten(ImportContext& ctx, const onnx::NodeProto& node) {
 
 void ConvertReshape(ImportContext& ctx, const onnx::NodeProto& node) {
   const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  if (IntAttribute(ctx, node, "allowzero", 0) != 0) {  // opset 14
+    ctx.Fail(node, "has allowzero 1 (0 as an empty dimension), which is not supported");
+  }
   const ConstValue& shape = ctx.ConstInput(node, 1);
   if (!shape.is_int() || shape.shape.size() != 1) {
     ctx.Fail(node, "expects a 1-D integer target shape, got " + ShapeToString(shape.shape));

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <onnx/onnx_pb.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -17,6 +18,7 @@
 
 #include "test_support.h"
 #include "vprfilter/core/error.h"
+#include "vprfilter/network/network.h"
 
 namespace vprfilter {
 namespace {
@@ -461,14 +463,65 @@ TEST(OnnxImporterTest, ElementwiseOps) {
   EXPECT_EQ(def.layers[5].inputs.size(), 3u);
 }
 
-TEST(OnnxImporterTest, NonPerChannelConstantIsRejected) {
+TEST(OnnxImporterTest, ConstantsThatAreNotPerChannelBroadcast) {
+  // (2) broadcasts along W, not C: a broadcast binary op, not a per-channel affine. So does a
+  // constant divided by the tensor.
   ModelBuilder b(13, {1, 2, 2, 2});
-  b.Floats("c", {2}, {1.0f, 2.0f});  // broadcasts along W, not C
+  b.Floats("c", {2}, {1.0f, 2.0f});
+  b.Floats("one", {}, {1.0f});
   b.Node("Add", {"data", "c"}, {"add"}, "add_node");
+  b.Node("Div", {"one", "add"}, {"inverse"});
   testing::TempDir dir;
-  const std::string error = ErrorOf(b.Save(dir));
-  EXPECT_THAT(error, HasSubstr("node 'add_node' (op 'Add')"));
-  EXPECT_THAT(error, HasSubstr("per-channel"));
+  const NetworkDef def = ImportOnnx(b.Save(dir));
+  ASSERT_EQ(def.layers.size(), 2u);
+  EXPECT_EQ(def.layers[0].type, LayerType::kBinary);
+  EXPECT_EQ(def.layers[0].blobs.at(0).shape(), (Shape{2}));
+  const auto& inverse = std::get<BinaryParams>(def.layers[1].params);
+  EXPECT_EQ(inverse.op, BinaryOp::kDiv);
+  EXPECT_TRUE(inverse.constant_first);
+  Network net(def);
+  Tensor x({1, 2, 2, 2}, std::vector<float>{0, 1, 2, 3, 4, 5, 6, 7});
+  const Tensor y = net.Forward(x, {"inverse"})[0];
+  for (int i = 0; i < 8; ++i) EXPECT_FLOAT_EQ(y.data()[i], 1.0f / (i + (i % 2 == 0 ? 1 : 2)));
+}
+
+// A transformer block's ops: LayerNormalization (opset 17), MatMul of tokens with constant
+// weights and its bias folded in, attention's product of two computed tensors after a
+// Transpose, Softmax, and an Erf GELU.
+TEST(OnnxImporterTest, TransformerOpsAtOpset17) {
+  ModelBuilder b(17, {1, 4, 3});
+  b.Floats("ln_scale", {3}, {1.0f, 2.0f, 0.5f});
+  b.Floats("ln_bias", {3}, {0.0f, 0.1f, -0.1f});
+  b.Floats("w", {3, 3}, Iota(9));
+  b.Floats("bias", {3}, {0.5f, -0.5f, 0.25f});
+  b.Floats("half", {}, {0.5f});
+  auto& ln = b.Node("LayerNormalization", {"data", "ln_scale", "ln_bias"}, {"ln"});
+  SetFloat(ln, "epsilon", 1e-6f);
+  b.Node("MatMul", {"ln", "w"}, {"proj"});
+  b.Node("Add", {"proj", "bias"}, {"proj_bias"});
+  auto& t = b.Node("Transpose", {"proj_bias"}, {"keys"});
+  SetInts(t, "perm", {0, 2, 1});
+  b.Node("MatMul", {"proj_bias", "keys"}, {"scores"});
+  auto& softmax = b.Node("Softmax", {"scores"}, {"attention"});
+  SetInt(softmax, "axis", -1);
+  b.Node("Erf", {"attention"}, {"erf"});
+  b.Node("Mul", {"erf", "half"}, {"out"});
+  testing::TempDir dir;
+  const NetworkDef def = ImportOnnx(b.Save(dir));
+  std::vector<LayerType> types;
+  for (const LayerDef& layer : def.layers) types.push_back(layer.type);
+  EXPECT_EQ(types,
+            (std::vector<LayerType>{LayerType::kLayerNorm, LayerType::kMatMul,
+                                    LayerType::kTranspose, LayerType::kMatMul, LayerType::kSoftmax,
+                                    LayerType::kUnary, LayerType::kBinary}));
+  EXPECT_EQ(def.layers[1].name, "proj_bias");  // the bias folded into the product
+  EXPECT_TRUE(std::get<MatMulParams>(def.layers[1].params).has_bias);
+  EXPECT_FLOAT_EQ(std::get<LayerNormParams>(def.layers[0].params).epsilon, 1e-6f);
+  Network net(def);
+  const Tensor out = net.Forward(Tensor({2, 4, 3}, 0.5f), {"out"})[0];
+  EXPECT_EQ(out.shape(), (Shape{2, 4, 4}));
+  // Equal tokens: equal scores, so attention is 1/4 everywhere and out = erf(1/4) / 2.
+  for (float v : out.values()) EXPECT_NEAR(v, std::erf(0.25f) / 2, 1e-6f);
 }
 
 TEST(OnnxImporterTest, PoolingAttributes) {
@@ -698,7 +751,7 @@ TEST(OnnxImporterTest, CorruptOrMissingFileErrorNamesFile) {
 }
 
 TEST(OnnxImporterTest, OpsetOutsideSupportedRangeIsRejected) {
-  for (int64_t opset : {6, 14}) {
+  for (int64_t opset : {6, 18}) {
     ModelBuilder b(opset);
     b.Node("Relu", {"data"}, {"r"});
     testing::TempDir dir;

@@ -377,8 +377,14 @@ Tensor RefLayer(const LayerDef& layer, const std::vector<const Tensor*>& in) {
       return RefChannelAffine(*in.at(0), layer.blobs.at(0), layer.blobs.at(1));
     case LayerType::kPad:
       return RefPad(*in.at(0), std::get<PadParams>(layer.params));
+    case LayerType::kMatMul:
+    case LayerType::kLayerNorm:
+    case LayerType::kUnary:
+    case LayerType::kBinary:
+    case LayerType::kTranspose:
+      break;  // the transformer family has its references in transformer_layers_test.cc
   }
-  throw std::invalid_argument("reference: unknown layer type");
+  throw std::invalid_argument("reference: no reference for this layer type");
 }
 
 void RefZeroChannels(Tensor& x, const std::vector<int64_t>& channels) {

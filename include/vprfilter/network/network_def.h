@@ -95,7 +95,7 @@ struct LRNParams {
 };
 
 struct FlattenParams {
-  int64_t axis = 1;  // output is (prod(dims[0:axis]), prod(dims[axis:]))
+  int64_t axis = 1;  // output keeps dims[0:axis] and merges dims[axis:] into one (Caffe)
 };
 
 struct ReshapeParams {

@@ -1,0 +1,137 @@
+// Conversion of the ONNX ops of transformers and aggregation heads: MatMul beyond a fully
+// connected layer, LayerNormalization, element-wise functions, element-wise binary ops with
+// numpy broadcasting, and Transpose.
+
+#include <map>
+#include <utility>
+
+#include "importers/onnx_internal.h"
+#include "vprfilter/core/error.h"
+
+namespace vprfilter::onnx_import {
+namespace {
+
+using Node = onnx::NodeProto;
+
+Tensor FloatTensor(ImportContext& ctx, const Node& node, const ConstValue& v, const char* what) {
+  if (v.is_int()) ctx.Fail(node, std::string("expects a floating-point ") + what);
+  Shape shape = v.shape.empty() ? Shape{1} : v.shape;  // a scalar broadcasts as one value
+  return Tensor(std::move(shape), v.floats);
+}
+
+LayerDef Layer(LayerType type, LayerParams params) {
+  LayerDef layer;
+  layer.type = type;
+  layer.params = std::move(params);
+  return layer;
+}
+
+}  // namespace
+
+void ConvertBatchedMatMul(ImportContext& ctx, const Node& node) {
+  const ComputeTensor& a = ctx.ComputeInput(node, 0);
+  LayerDef layer = Layer(LayerType::kMatMul, MatMulParams{});
+  if (ctx.IsCompute(node.input(1))) {
+    EmitLayer(ctx, node, std::move(layer), {&a, &ctx.ComputeInput(node, 1)});
+    return;
+  }
+  layer.blobs.push_back(FloatTensor(ctx, node, ctx.ConstInput(node, 1), "right-hand side"));
+  EmitLayer(ctx, node, std::move(layer), {&a});
+}
+
+bool FoldBiasIntoMatMul(ImportContext& ctx, const Node& node, const ComputeTensor& x,
+                        const ConstValue& c) {
+  const int index = ctx.def->FindLayer(x.layer);
+  if (index < 0 || x.layer != node.input(0) || ctx.readers[x.layer] != 1 || c.is_int()) {
+    return false;
+  }
+  LayerDef& layer = ctx.def->layers[index];
+  if (layer.type != LayerType::kMatMul || layer.inputs.size() != 1) return false;
+  auto& p = std::get<MatMulParams>(layer.params);
+  if (p.has_bias || NumElements(c.shape) != x.shape.back()) return false;
+  for (size_t d = 0; d + 1 < c.shape.size(); ++d) {
+    if (c.shape[d] != 1) return false;
+  }
+  p.has_bias = true;
+  layer.blobs.emplace_back(Shape{x.shape.back()}, c.floats);
+  layer.name = node.output(0);
+  ctx.compute[layer.name] = ComputeTensor{layer.name, x.shape};
+  ctx.compute.erase(x.layer);
+  return true;
+}
+
+void ConvertBinary(ImportContext& ctx, const Node& node) {
+  static const std::map<std::string, BinaryOp> ops = {
+      {"Add", BinaryOp::kAdd}, {"Sub", BinaryOp::kSub}, {"Mul", BinaryOp::kMul},
+      {"Div", BinaryOp::kDiv}, {"Pow", BinaryOp::kPow}, {"Max", BinaryOp::kMax},
+      {"Min", BinaryOp::kMin}};
+  if (node.input_size() != 2) ctx.Fail(node, "expects two inputs");
+  const BinaryOp op = ops.at(node.op_type());
+  if (ctx.IsCompute(node.input(0)) && ctx.IsCompute(node.input(1))) {
+    EmitLayer(ctx, node, Layer(LayerType::kBinary, BinaryParams{op, false}),
+              {&ctx.ComputeInput(node, 0), &ctx.ComputeInput(node, 1)});
+    return;
+  }
+  const int xi = ctx.IsCompute(node.input(0)) ? 0 : 1;
+  const ComputeTensor& x = ctx.ComputeInput(node, xi);
+  const ConstValue& c = ctx.ConstInput(node, 1 - xi);
+  if (op == BinaryOp::kAdd && xi == 0 && FoldBiasIntoMatMul(ctx, node, x, c)) return;
+  LayerDef layer = Layer(LayerType::kBinary, BinaryParams{op, xi == 1});
+  layer.blobs.push_back(FloatTensor(ctx, node, c, "constant operand"));
+  EmitLayer(ctx, node, std::move(layer), {&x});
+}
+
+void ConvertUnary(ImportContext& ctx, const Node& node) {
+  static const std::map<std::string, UnaryOp> ops = {
+      {"Sqrt", UnaryOp::kSqrt}, {"Exp", UnaryOp::kExp}, {"Log", UnaryOp::kLog},
+      {"Abs", UnaryOp::kAbs},   {"Neg", UnaryOp::kNeg}, {"Sigmoid", UnaryOp::kSigmoid},
+      {"Tanh", UnaryOp::kTanh}, {"Erf", UnaryOp::kErf}, {"Reciprocal", UnaryOp::kReciprocal}};
+  EmitLayer(ctx, node, Layer(LayerType::kUnary, UnaryParams{ops.at(node.op_type())}),
+            {&ctx.ComputeInput(node, 0)});
+}
+
+// LayerNormalization (opset 17): scale and optional bias over the dims from `axis` on.
+void ConvertLayerNorm(ImportContext& ctx, const Node& node) {
+  const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  const int64_t rank = static_cast<int64_t>(x.shape.size());
+  const int64_t axis = NormalizeAxis(ctx, node, IntAttribute(ctx, node, "axis", -1), rank);
+  if (IntAttribute(ctx, node, "stash_type", 1) != 1) {
+    ctx.Fail(node, "has stash_type other than 1 (float statistics), which is not supported");
+  }
+  int64_t normalised = 1;
+  for (int64_t d = axis; d < rank; ++d) normalised *= x.shape[d];
+  const ConstValue& scale = ctx.ConstInput(node, 1);
+  if (scale.is_int() || scale.size() != normalised) {
+    ctx.Fail(node, "has a scale of shape " + ShapeToString(scale.shape) + "; expected " +
+                       std::to_string(normalised) + " float values (the normalised dims)");
+  }
+  std::vector<float> bias(static_cast<size_t>(normalised), 0.0f);
+  if (HasInput(node, 2)) {
+    const ConstValue& b = ctx.ConstInput(node, 2);
+    if (b.is_int() || b.size() != normalised) {
+      ctx.Fail(node, "has a bias of shape " + ShapeToString(b.shape) + "; expected " +
+                         std::to_string(normalised) + " float values");
+    }
+    bias = b.floats;
+  }
+  LayerDef layer = Layer(LayerType::kLayerNorm,
+                         LayerNormParams{axis, FloatAttribute(ctx, node, "epsilon", 1e-5f)});
+  layer.blobs.emplace_back(Shape{normalised}, scale.floats);
+  layer.blobs.emplace_back(Shape{normalised}, std::move(bias));
+  EmitLayer(ctx, node, std::move(layer), {&x});
+}
+
+void ConvertTranspose(ImportContext& ctx, const Node& node) {
+  const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  const int64_t rank = static_cast<int64_t>(x.shape.size());
+  std::vector<int64_t> perm;
+  for (int64_t d = rank - 1; d >= 0; --d) perm.push_back(d);  // the default reverses the dims
+  perm = IntsAttribute(ctx, node, "perm", perm);
+  if (!perm.empty() && perm[0] != 0) {
+    ctx.Fail(node, "moves the batch dimension (perm " + ShapeToString(perm) +
+                       "), which is not supported");
+  }
+  EmitLayer(ctx, node, Layer(LayerType::kTranspose, TransposeParams{std::move(perm)}), {&x});
+}
+
+}  // namespace vprfilter::onnx_import
