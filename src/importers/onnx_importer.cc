@@ -85,8 +85,9 @@ void ReadInput(const onnx::GraphProto& graph, const std::string& path, NetworkDe
   // Images are N x C x H x W; token or feature inputs of other ranks run as a Network.
   const int rank = tensor_type.has_shape() ? tensor_type.shape().dim_size() : 0;
   if (rank < 2 || rank > 12) {
-    throw Error(what + " must have a shape of 2 to 12 dimensions, the batch first (N x C x H x W "
-                       "for images)");
+    throw Error(what +
+                " must have a shape of 2 to 12 dimensions, the batch first (N x C x H x W "
+                "for images)");
   }
   def.input_name = input->name();
   def.input_shape.clear();
