@@ -128,38 +128,56 @@ ConstValue FoldCast(ImportContext& ctx, const Node& node) {
   }
 }
 
-// Numpy-style broadcasting of two known tensors.
+// Numpy-style broadcasting of known tensors: the output shape and, for every output element, the
+// element of each operand it reads (broadcast dimensions read the same element).
+struct Broadcast {
+  Shape shape;
+  std::vector<std::vector<int64_t>> index;  // index[k][i]: operand k's element for output i
+};
+
+Broadcast BroadcastShapes(ImportContext& ctx, const Node& node, const std::vector<Shape>& in) {
+  size_t rank = 0;
+  for (const Shape& s : in) rank = std::max(rank, s.size());
+  std::vector<Shape> aligned;
+  for (const Shape& s : in) {
+    Shape a(rank - s.size(), 1);
+    a.insert(a.end(), s.begin(), s.end());
+    aligned.push_back(std::move(a));
+  }
+  Broadcast b;
+  b.shape.assign(rank, 1);
+  for (size_t d = 0; d < rank; ++d) {
+    for (const Shape& a : aligned) {
+      if (a[d] == b.shape[d] || a[d] == 1) continue;
+      if (b.shape[d] != 1) {
+        std::string shapes;
+        for (const Shape& s : in) shapes += (shapes.empty() ? "" : " and ") + ShapeToString(s);
+        ctx.Fail(node, "cannot broadcast shapes " + shapes);
+      }
+      b.shape[d] = a[d];
+    }
+  }
+  CheckedNumElements(b.shape, OutputWhat(ctx, node));
+  for (const Shape& a : aligned) {
+    Shape stride = Strides(a);
+    for (size_t d = 0; d < rank; ++d) {
+      if (a[d] == 1) stride[d] = 0;
+    }
+    std::vector<int64_t> index;
+    ForEachIndex(b.shape, [&](const std::vector<int64_t>& at) {
+      index.push_back(std::inner_product(at.begin(), at.end(), stride.begin(), int64_t{0}));
+    });
+    b.index.push_back(std::move(index));
+  }
+  return b;
+}
+
 ConstValue FoldArithmetic(ImportContext& ctx, const Node& node) {
   const ConstValue& a = ctx.ConstInput(node, 0);
   const ConstValue& b = ctx.ConstInput(node, 1);
   if (a.kind != b.kind) ctx.Fail(node, "mixes integer and floating-point inputs");
-  const size_t rank = std::max(a.shape.size(), b.shape.size());
-  auto aligned = [rank](const Shape& s) {
-    Shape out(rank - s.size(), 1);
-    out.insert(out.end(), s.begin(), s.end());
-    return out;
-  };
-  const Shape sa = aligned(a.shape), sb = aligned(b.shape);
-  Shape shape(rank);
-  for (size_t d = 0; d < rank; ++d) {
-    if (sa[d] != sb[d] && sa[d] != 1 && sb[d] != 1) {
-      ctx.Fail(node, "cannot broadcast shapes " + ShapeToString(a.shape) + " and " +
-                         ShapeToString(b.shape));
-    }
-    shape[d] = sa[d] == 1 ? sb[d] : sa[d];
-  }
-  CheckedNumElements(shape, OutputWhat(ctx, node));
-  // Broadcast dimensions get stride 0 so the same element is read along them.
-  Shape stride_a = Strides(sa), stride_b = Strides(sb);
-  for (size_t d = 0; d < rank; ++d) {
-    if (sa[d] == 1) stride_a[d] = 0;
-    if (sb[d] == 1) stride_b[d] = 0;
-  }
-  std::vector<int64_t> ia, ib;
-  ForEachIndex(shape, [&](const std::vector<int64_t>& index) {
-    ia.push_back(std::inner_product(index.begin(), index.end(), stride_a.begin(), int64_t{0}));
-    ib.push_back(std::inner_product(index.begin(), index.end(), stride_b.begin(), int64_t{0}));
-  });
+  const Broadcast at = BroadcastShapes(ctx, node, {a.shape, b.shape});
+  const std::vector<int64_t>&ia = at.index[0], &ib = at.index[1];
   const std::string& op = node.op_type();
   if (a.is_int()) {
     std::vector<int64_t> out(ia.size());
@@ -168,14 +186,64 @@ ConstValue FoldArithmetic(ImportContext& ctx, const Node& node) {
       if (op == "Div" && y == 0) ctx.Fail(node, "divides an integer by zero");
       out[i] = op == "Add" ? x + y : op == "Sub" ? x - y : op == "Mul" ? x * y : x / y;
     }
-    return MakeInts(shape, std::move(out));
+    return MakeInts(at.shape, std::move(out));
   }
   std::vector<float> out(ia.size());
   for (size_t i = 0; i < ia.size(); ++i) {
     const float x = a.floats[ia[i]], y = b.floats[ib[i]];
     out[i] = op == "Add" ? x + y : op == "Sub" ? x - y : op == "Mul" ? x * y : x / y;
   }
-  return MakeFloats(shape, std::move(out));
+  return MakeFloats(at.shape, std::move(out));
+}
+
+// Equal of two known tensors: a boolean tensor (kept as int64 0/1).
+ConstValue FoldEqual(ImportContext& ctx, const Node& node) {
+  const ConstValue& a = ctx.ConstInput(node, 0);
+  const ConstValue& b = ctx.ConstInput(node, 1);
+  const Broadcast at = BroadcastShapes(ctx, node, {a.shape, b.shape});
+  std::vector<int64_t> out(at.index[0].size());
+  for (size_t i = 0; i < out.size(); ++i) {
+    out[i] = a.is_int() && b.is_int() ? a.ints[at.index[0][i]] == b.ints[at.index[1][i]]
+                                      : a.AsDouble(at.index[0][i]) == b.AsDouble(at.index[1][i]);
+  }
+  return MakeInts(at.shape, std::move(out));
+}
+
+// Where(condition, x, y): x where the condition holds, else y, all three broadcast.
+ConstValue FoldWhere(ImportContext& ctx, const Node& node) {
+  const ConstValue& c = ctx.ConstInput(node, 0);
+  const ConstValue& x = ctx.ConstInput(node, 1);
+  const ConstValue& y = ctx.ConstInput(node, 2);
+  if (x.kind != y.kind) ctx.Fail(node, "mixes integer and floating-point inputs");
+  const Broadcast at = BroadcastShapes(ctx, node, {c.shape, x.shape, y.shape});
+  const size_t n = at.index[0].size();
+  if (x.is_int()) {
+    std::vector<int64_t> out(n);
+    for (size_t i = 0; i < n; ++i) {
+      out[i] = c.AsInt(at.index[0][i]) != 0 ? x.ints[at.index[1][i]] : y.ints[at.index[2][i]];
+    }
+    return MakeInts(at.shape, std::move(out));
+  }
+  std::vector<float> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    out[i] = c.AsInt(at.index[0][i]) != 0 ? x.floats[at.index[1][i]] : y.floats[at.index[2][i]];
+  }
+  return MakeFloats(at.shape, std::move(out));
+}
+
+// Expand(input, shape): the input broadcast with a tensor of that shape.
+ConstValue FoldExpand(ImportContext& ctx, const Node& node) {
+  const ConstValue& in = ctx.ConstInput(node, 0);
+  const Shape target = IntValues(ctx, node, 1);
+  const Broadcast at = BroadcastShapes(ctx, node, {in.shape, target});
+  if (in.is_int()) {
+    std::vector<int64_t> out;
+    for (int64_t i : at.index[0]) out.push_back(in.ints[i]);
+    return MakeInts(at.shape, std::move(out));
+  }
+  std::vector<float> out;
+  for (int64_t i : at.index[0]) out.push_back(in.floats[i]);
+  return MakeFloats(at.shape, std::move(out));
 }
 
 ConstValue FoldGather(ImportContext& ctx, const Node& node) {
@@ -397,6 +465,9 @@ const std::map<std::string, Folder>& Folders() {
       {"Squeeze", FoldSqueeze},
       {"Unsqueeze", FoldUnsqueeze},
       {"ConstantOfShape", FoldConstantOfShape},
+      {"Equal", FoldEqual},
+      {"Where", FoldWhere},
+      {"Expand", FoldExpand},
   };
   return folders;
 }

@@ -263,9 +263,23 @@ void ConvertConcat(ImportContext& ctx, const onnx::NodeProto& node) {
   if (FindAttribute(node, "axis") == nullptr) ctx.Fail(node, "lacks the required attribute 'axis'");
   std::vector<const ComputeTensor*> inputs;
   for (int i = 0; i < node.input_size(); ++i) {
-    if (ctx.IsConstant(node.input(i))) {
-      ctx.Fail(node, "concatenates a constant ('" + node.input(i) +
-                         "') with image tensors, which is not supported");
+    // A constant (a class token expanded to the export's batch of 1) becomes a layer of its own
+    // that the engine repeats over the batch.
+    if (ctx.IsConstant(node.input(i)) && !ctx.IsCompute(node.input(i))) {
+      const ConstValue& c = ctx.ConstInput(node, i);
+      if (c.is_int() || c.shape.size() < 2 || c.shape[0] != 1) {
+        ctx.Fail(node, "concatenates the constant '" + node.input(i) + "' of shape " +
+                           ShapeToString(c.shape) +
+                           " with computed tensors; only a float constant with a batch "
+                           "dimension of 1 (repeated over the batch) is supported");
+      }
+      LayerDef constant;
+      constant.name = node.input(i);
+      constant.source_type = "Constant";
+      constant.type = LayerType::kConstant;
+      constant.blobs.emplace_back(c.shape, c.floats);
+      ctx.compute[constant.name] = ComputeTensor{constant.name, c.shape};
+      ctx.def->layers.push_back(std::move(constant));
     }
     inputs.push_back(&ctx.ComputeInput(node, i));
   }

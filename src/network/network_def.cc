@@ -253,6 +253,8 @@ const char* LayerTypeName(LayerType type) {
       return "Binary";
     case LayerType::kTranspose:
       return "Transpose";
+    case LayerType::kConstant:
+      return "Constant";
   }
   return "?";
 }
@@ -439,6 +441,13 @@ Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) 
       }
       if (perm[0] != 0) Fail(layer, "moving the batch dimension is not supported");
       return out;
+    }
+    case LayerType::kConstant: {
+      ExpectInputs(layer, in, 0);
+      if (layer.blobs.size() != 1 || layer.blobs[0].rank() < 2 || layer.blobs[0].dim(0) != 1) {
+        Fail(layer, "expects one constant of 2 or more dimensions, the first (the batch) 1");
+      }
+      return layer.blobs[0].shape();
     }
   }
   Fail(layer, "unknown layer type");

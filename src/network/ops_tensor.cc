@@ -3,6 +3,7 @@
 
 #include "plan_builder.h"
 
+#include <algorithm>
 #include <cstdint>
 
 namespace vprfilter::internal {
@@ -77,6 +78,22 @@ int ExecutionPlan::Builder::Transpose(const LayerDef& node, int in, const Dims& 
   AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size()).value_args = {{DNNL_ARG_FROM, view},
                                                                             {DNNL_ARG_TO, out}};
   if (src != in) ReleaseLater(src);
+  return out;
+}
+
+// Written at every run (a class token is a few hundred floats): one copy per batch item.
+int ExecutionPlan::Builder::Constant(const LayerDef& node, const Dims& out_dims) {
+  const int out = NewValue(PlainDesc(out_dims));
+  Step& step =
+      AddCustomStep([values = node.blobs.at(0).values()](std::unordered_map<int, memory>& args) {
+        const memory& dst = args.at(DNNL_ARG_DST);
+        float* to = static_cast<float*>(dst.get_data_handle());
+        const size_t count = dst.get_desc().get_size() / sizeof(float) / values.size();
+        for (size_t i = 0; i < count; ++i) {
+          std::copy(values.begin(), values.end(), to + i * values.size());
+        }
+      });
+  step.value_args = {{DNNL_ARG_DST, out}};
   return out;
 }
 

@@ -77,6 +77,8 @@ int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs
       return BroadcastBinary(node, inputs, out_dims);
     case LayerType::kTranspose:
       return Transpose(node, inputs[0], out_dims);
+    case LayerType::kConstant:
+      return Constant(node, out_dims);
     case LayerType::kDropout:
     case LayerType::kIdentity:
       break;  // removed by BuildExecGraph

@@ -139,6 +139,7 @@ class ExecutionPlan::Builder {
   int Concat(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
   int Softmax(const LayerDef& node, int in, const Dims& out_dims);
   int Transpose(const LayerDef& node, int in, const Dims& out_dims);
+  int Constant(const LayerDef& node, const Dims& out_dims);
   // A view of value `value`'s buffer as `md` (same bytes; plain layouts only).
   int View(int value, const memory::desc& md) { return NewValue(md, plan_.values_[value].buffer); }
   // ops_transformer.cc

@@ -485,6 +485,39 @@ TEST(OnnxImporterTest, ConstantsThatAreNotPerChannelBroadcast) {
   for (int i = 0; i < 8; ++i) EXPECT_FLOAT_EQ(y.data()[i], 1.0f / (i + (i % 2 == 0 ? 1 : 2)));
 }
 
+// cls_token.expand(B, -1, -1) as torch exports it (Equal, Where and Expand on the folded shape),
+// then concatenated with the computed tokens.
+TEST(OnnxImporterTest, AClassTokenIsFoldedAndConcatenated) {
+  ModelBuilder b(17, {1, 4, 3});
+  b.Floats("cls", {1, 1, 3}, {7.0f, 8.0f, 9.0f});
+  auto ints = [&](const std::string& name, const std::vector<int64_t>& values) {
+    auto* t = b.graph()->add_initializer();
+    t->set_name(name);
+    t->set_data_type(onnx::TensorProto::INT64);
+    t->add_dims(static_cast<int64_t>(values.size()));
+    for (int64_t v : values) t->add_int64_data(v);
+  };
+  ints("target", {1, -1, -1});
+  ints("minus_one", {-1});
+  ints("ones", {1, 1, 1});
+  b.Node("Equal", {"target", "minus_one"}, {"is_free"});
+  b.Node("Where", {"is_free", "ones", "target"}, {"expand_shape"});
+  b.Node("Expand", {"cls", "expand_shape"}, {"cls_expanded"});
+  auto& concat = b.Node("Concat", {"cls_expanded", "data"}, {"tokens"});
+  SetInt(concat, "axis", 1);
+  testing::TempDir dir;
+  const NetworkDef def = ImportOnnx(b.Save(dir));
+  ASSERT_EQ(def.layers.size(), 2u);
+  EXPECT_EQ(def.layers[0].type, LayerType::kConstant);
+  EXPECT_EQ(def.layers[0].blobs.at(0).shape(), (Shape{1, 1, 3}));
+  Network net(def);
+  const Tensor out = net.Forward(Tensor({2, 4, 3}, 1.0f), {"tokens"})[0];
+  ASSERT_EQ(out.shape(), (Shape{2, 5, 3}));
+  EXPECT_EQ(out.data()[15], 7.0f);  // the second image's token
+  EXPECT_EQ(out.data()[17], 9.0f);
+  EXPECT_EQ(out.data()[18], 1.0f);
+}
+
 // A transformer block's ops: LayerNormalization (opset 17), MatMul of tokens with constant
 // weights and its bias folded in, attention's product of two computed tensors after a
 // Transpose, Softmax, and an Erf GELU.
@@ -510,10 +543,10 @@ TEST(OnnxImporterTest, TransformerOpsAtOpset17) {
   const NetworkDef def = ImportOnnx(b.Save(dir));
   std::vector<LayerType> types;
   for (const LayerDef& layer : def.layers) types.push_back(layer.type);
-  EXPECT_EQ(types,
-            (std::vector<LayerType>{LayerType::kLayerNorm, LayerType::kMatMul,
-                                    LayerType::kTranspose, LayerType::kMatMul, LayerType::kSoftmax,
-                                    LayerType::kUnary, LayerType::kBinary}));
+  EXPECT_EQ(types, (std::vector<LayerType>{LayerType::kLayerNorm, LayerType::kMatMul,
+                                           LayerType::kTranspose, LayerType::kMatMul,
+                                           LayerType::kSoftmax, LayerType::kUnary,
+                                           LayerType::kChannelAffine}));  // a scalar: per channel
   EXPECT_EQ(def.layers[1].name, "proj_bias");  // the bias folded into the product
   EXPECT_TRUE(std::get<MatMulParams>(def.layers[1].params).has_bias);
   EXPECT_FLOAT_EQ(std::get<LayerNormParams>(def.layers[0].params).epsilon, 1e-6f);

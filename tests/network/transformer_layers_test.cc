@@ -298,6 +298,26 @@ TEST(TransformerLayers, TransposeOfFourDims) {
   ExpectNear(net.Forward(x, {"t"})[0], want, 0.0f);
 }
 
+TEST(TransformerLayers, AConstantIsRepeatedOverTheBatch) {
+  // A class token prepended to the tokens of every image.
+  Rng rng(29);
+  const Tensor token = RandomTensor({1, 1, 6}, rng);
+  Network net(
+      Def({1, 5, 6}, {Layer("cls", LayerType::kConstant, {}, {}, {token}),
+                      Layer("tokens", LayerType::kConcat, {"cls", "data"}, ConcatParams{1})}));
+  const Tensor x = RandomTensor({3, 5, 6}, rng);
+  const Tensor got = net.Forward(x, {"tokens"})[0];
+  ASSERT_EQ(got.shape(), (Shape{3, 6, 6}));
+  for (int64_t b = 0; b < 3; ++b) {
+    for (int64_t c = 0; c < 6; ++c) {
+      EXPECT_EQ(got.data()[b * 36 + c], token.data()[c]);
+      for (int64_t t = 0; t < 5; ++t) {
+        EXPECT_EQ(got.data()[b * 36 + (t + 1) * 6 + c], x.data()[(b * 5 + t) * 6 + c]);
+      }
+    }
+  }
+}
+
 TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
   const auto error = [](NetworkDef def) {
     try {

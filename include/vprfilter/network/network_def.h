@@ -42,6 +42,8 @@ enum class LayerType {
   kBinary,     // element-wise binary op with numpy broadcasting of input 0 with input 1 or, with
                // one input, with blob 0 (a constant); params: BinaryParams
   kTranspose,  // permutation of the dimensions (the batch stays first); params: TransposeParams
+  kConstant,   // no inputs; blob 0 (first dim 1) repeated over the batch: a class token that is
+               // concatenated with computed tokens
 };
 
 const char* LayerTypeName(LayerType type);
