@@ -1,8 +1,8 @@
 // The element-wise layers of a plan: unary functions, binary operations (numpy broadcasting)
 // and sums.
 
+#include <algorithm>
 #include <cmath>
-#include <cstring>
 
 #include "plan_builder.h"
 #include "vprfilter/core/error.h"
