@@ -5,6 +5,7 @@
 // explicit strides rather than specialized loops.
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 #include <map>
 #include <numeric>
@@ -229,6 +230,22 @@ ConstValue FoldWhere(ImportContext& ctx, const Node& node) {
     out[i] = c.AsInt(at.index[0][i]) != 0 ? x.floats[at.index[1][i]] : y.floats[at.index[2][i]];
   }
   return MakeFloats(at.shape, std::move(out));
+}
+
+// Element-wise functions of a known float tensor (GeM's 1 / p, a scale's square root).
+ConstValue FoldUnary(ImportContext& ctx, const Node& node) {
+  ConstValue v = ctx.ConstInput(node, 0);
+  if (v.is_int()) ctx.Fail(node, "expects a floating-point input");
+  const std::string& op = node.op_type();
+  for (float& x : v.floats) {
+    x = op == "Reciprocal" ? 1.0f / x
+        : op == "Sqrt"     ? std::sqrt(x)
+        : op == "Neg"      ? -x
+        : op == "Exp"      ? std::exp(x)
+        : op == "Log"      ? std::log(x)
+                           : std::fabs(x);  // Abs
+  }
+  return v;
 }
 
 // Expand(input, shape): the input broadcast with a tensor of that shape.
@@ -468,6 +485,12 @@ const std::map<std::string, Folder>& Folders() {
       {"Equal", FoldEqual},
       {"Where", FoldWhere},
       {"Expand", FoldExpand},
+      {"Reciprocal", FoldUnary},
+      {"Sqrt", FoldUnary},
+      {"Neg", FoldUnary},
+      {"Exp", FoldUnary},
+      {"Log", FoldUnary},
+      {"Abs", FoldUnary},
   };
   return folders;
 }

@@ -116,6 +116,8 @@ void ConvertBinary(ImportContext& ctx, const onnx::NodeProto& node);  // Add Sub
 void ConvertUnary(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertLayerNorm(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertTranspose(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertReduce(ImportContext& ctx, const onnx::NodeProto& node);  // ReduceMean, ReduceSum, ...
+void ConvertExpand(ImportContext& ctx, const onnx::NodeProto& node);
 
 // Squeeze/Unsqueeze axes: an attribute before opset 13, the optional input 1 from 13 on.
 std::vector<int64_t> SqueezeAxes(const ImportContext& ctx, const onnx::NodeProto& node);

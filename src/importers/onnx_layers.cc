@@ -366,6 +366,12 @@ const std::map<std::string, Converter>& Converters() {
       {"Reciprocal", ConvertUnary},
       {"LayerNormalization", ConvertLayerNorm},
       {"Transpose", ConvertTranspose},
+      {"Expand", ConvertExpand},
+      {"ReduceMean", ConvertReduce},
+      {"ReduceSum", ConvertReduce},
+      {"ReduceMax", ConvertReduce},
+      {"ReduceL2", ConvertReduce},
+      {"ReduceLogSumExp", ConvertReduce},
   };
   return converters;
 }

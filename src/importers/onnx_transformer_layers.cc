@@ -1,7 +1,8 @@
 // Conversion of the ONNX ops of transformers and aggregation heads: MatMul beyond a fully
 // connected layer, LayerNormalization, element-wise functions, element-wise binary ops with
-// numpy broadcasting, and Transpose.
+// numpy broadcasting, Expand, Transpose and the reductions.
 
+#include <algorithm>
 #include <map>
 #include <utility>
 
@@ -132,6 +133,69 @@ void ConvertTranspose(ImportContext& ctx, const Node& node) {
                        "), which is not supported");
   }
   EmitLayer(ctx, node, Layer(LayerType::kTranspose, TransposeParams{std::move(perm)}), {&x});
+}
+
+// ReduceMean/Sum/Max/L2/LogSumExp over `axes` (an attribute; ReduceSum's input 1 from opset 13).
+// No axes means every dimension, the batch included, which the engine cannot reduce.
+void ConvertReduce(ImportContext& ctx, const Node& node) {
+  static const std::map<std::string, ReduceOp> ops = {{"ReduceMean", ReduceOp::kMean},
+                                                      {"ReduceSum", ReduceOp::kSum},
+                                                      {"ReduceMax", ReduceOp::kMax},
+                                                      {"ReduceL2", ReduceOp::kL2},
+                                                      {"ReduceLogSumExp", ReduceOp::kLogSumExp}};
+  const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  std::vector<int64_t> axes;
+  if (node.op_type() == "ReduceSum" && ctx.opset >= 13) {
+    if (HasInput(node, 1)) {
+      const ConstValue& given = ctx.ConstInput(node, 1);
+      for (int64_t i = 0; i < given.size(); ++i) axes.push_back(given.AsInt(i));
+    }
+    if (axes.empty() && IntAttribute(ctx, node, "noop_with_empty_axes", 0) != 0) {
+      EmitLayer(ctx, node, Layer(LayerType::kIdentity, {}), {&x});
+      return;
+    }
+  } else {
+    axes = IntsAttribute(ctx, node, "axes", {});
+  }
+  if (axes.empty()) {
+    ctx.Fail(node, "reduces every dimension, the batch included, which is not supported");
+  }
+  const int64_t rank = static_cast<int64_t>(x.shape.size());
+  for (int64_t& axis : axes) axis = NormalizeAxis(ctx, node, axis, rank);
+  std::sort(axes.begin(), axes.end());
+  if (axes.front() == 0) {
+    ctx.Fail(node, "reduces over the batch dimension, which is not supported");
+  }
+  if (std::adjacent_find(axes.begin(), axes.end()) != axes.end()) {
+    ctx.Fail(node, "names an axis twice");
+  }
+  const bool keep_dims = IntAttribute(ctx, node, "keepdims", 1) != 0;
+  EmitLayer(
+      ctx, node,
+      Layer(LayerType::kReduce, ReduceParams{ops.at(node.op_type()), std::move(axes), keep_dims}),
+      {&x});
+}
+
+// Expand of a computed tensor (`norm.expand_as(x)` in F.normalize) is its broadcast against zeros
+// of the target shape, batch entry 1: x + 0 is x (a -0 becomes +0).
+void ConvertExpand(ImportContext& ctx, const Node& node) {
+  const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  const ConstValue& target = ctx.ConstInput(node, 1);
+  if (!target.is_int() || target.shape.size() != 1) {
+    ctx.Fail(node, "expects a 1-D integer target shape, got " + ShapeToString(target.shape));
+  }
+  Shape zeros = target.ints;
+  if (zeros.size() > x.shape.size()) {
+    ctx.Fail(node, "expands " + ShapeToString(x.shape) + " to more dimensions (" +
+                       ShapeToString(zeros) + "), which is not supported");
+  }
+  if (zeros.size() == x.shape.size() && !zeros.empty()) zeros[0] = 1;  // the batch broadcasts
+  const int64_t count = CheckedNumElements(zeros, ctx.path + ": " + ImportContext::Describe(node));
+  LayerDef layer = Layer(LayerType::kBinary, BinaryParams{BinaryOp::kAdd, false});
+  layer.blobs.emplace_back(
+      zeros.empty() ? Shape{1} : zeros,
+      std::vector<float>(static_cast<size_t>(std::max<int64_t>(count, 1)), 0.0f));
+  EmitLayer(ctx, node, std::move(layer), {&x});
 }
 
 }  // namespace vprfilter::onnx_import

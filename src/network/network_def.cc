@@ -191,6 +191,22 @@ const char* UnaryOpName(UnaryOp op) {
   return "?";
 }
 
+const char* ReduceOpName(ReduceOp op) {
+  switch (op) {
+    case ReduceOp::kMean:
+      return "mean";
+    case ReduceOp::kSum:
+      return "sum";
+    case ReduceOp::kMax:
+      return "max";
+    case ReduceOp::kL2:
+      return "l2";
+    case ReduceOp::kLogSumExp:
+      return "log_sum_exp";
+  }
+  return "?";
+}
+
 const char* BinaryOpName(BinaryOp op) {
   switch (op) {
     case BinaryOp::kAdd:
@@ -255,6 +271,8 @@ const char* LayerTypeName(LayerType type) {
       return "Transpose";
     case LayerType::kConstant:
       return "Constant";
+    case LayerType::kReduce:
+      return "Reduce";
   }
   return "?";
 }
@@ -448,6 +466,28 @@ Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) 
         Fail(layer, "expects one constant of 2 or more dimensions, the first (the batch) 1");
       }
       return layer.blobs[0].shape();
+    }
+    case LayerType::kReduce: {
+      ExpectInputs(layer, in, 1);
+      const auto& p = std::get<ReduceParams>(layer.params);
+      if (p.axes.empty()) Fail(layer, "reduces no dimension");
+      for (size_t i = 0; i < p.axes.size(); ++i) {
+        if (p.axes[i] <= 0 || p.axes[i] >= static_cast<int64_t>(in[0].size()) ||
+            (i > 0 && p.axes[i] <= p.axes[i - 1])) {
+          Fail(layer, "axes must be ascending dims of the input other than the batch (0)");
+        }
+      }
+      Shape out;
+      for (size_t d = 0; d < in[0].size(); ++d) {
+        const bool reduced =
+            std::find(p.axes.begin(), p.axes.end(), static_cast<int64_t>(d)) != p.axes.end();
+        if (!reduced) {
+          out.push_back(in[0][d]);
+        } else if (p.keep_dims) {
+          out.push_back(1);
+        }
+      }
+      return out;
     }
   }
   Fail(layer, "unknown layer type");

@@ -318,6 +318,55 @@ TEST(TransformerLayers, AConstantIsRepeatedOverTheBatch) {
   }
 }
 
+TEST(TransformerLayers, ReductionsOverTheNonBatchDims) {
+  Rng rng(31);
+  const Tensor x = RandomTensor({2, 3, 4}, rng, -2.0f, 2.0f);
+  for (const ReduceOp op :
+       {ReduceOp::kMean, ReduceOp::kSum, ReduceOp::kMax, ReduceOp::kL2, ReduceOp::kLogSumExp}) {
+    for (const std::vector<int64_t>& axes :
+         {std::vector<int64_t>{1}, std::vector<int64_t>{2}, std::vector<int64_t>{1, 2}}) {
+      for (const bool keep : {true, false}) {
+        Network net(Def({1, 3, 4},
+                        {Layer("r", LayerType::kReduce, {"data"}, ReduceParams{op, axes, keep})}));
+        const Tensor got = net.Forward(x, {"r"})[0];
+        const bool over1 = axes.front() == 1, over2 = axes.back() == 2;
+        const int64_t rows = over1 ? 1 : 3, cols = over2 ? 1 : 4;
+        Shape shape = {2};
+        if (keep || !over1) shape.push_back(rows);
+        if (keep || !over2) shape.push_back(cols);
+        SCOPED_TRACE(std::string(ReduceOpName(op)) + " axes " + ShapeToString(axes) +
+                     (keep ? " keepdims" : ""));
+        ASSERT_EQ(got.shape(), shape);
+        for (int64_t b = 0; b < 2; ++b) {
+          for (int64_t i = 0; i < rows; ++i) {
+            for (int64_t j = 0; j < cols; ++j) {
+              std::vector<double> v;
+              for (int64_t r = 0; r < 3; ++r) {
+                for (int64_t c = 0; c < 4; ++c) {
+                  if ((over1 || r == i) && (over2 || c == j))
+                    v.push_back(x.data()[(b * 3 + r) * 4 + c]);
+                }
+              }
+              double want = 0, top = -1e30;
+              for (double e : v) top = std::max(top, e);
+              for (double e : v) {
+                want += op == ReduceOp::kL2          ? e * e
+                        : op == ReduceOp::kLogSumExp ? std::exp(e - top)
+                                                     : e;
+              }
+              if (op == ReduceOp::kMean) want /= static_cast<double>(v.size());
+              if (op == ReduceOp::kMax) want = top;
+              if (op == ReduceOp::kL2) want = std::sqrt(want);
+              if (op == ReduceOp::kLogSumExp) want = top + std::log(want);
+              EXPECT_NEAR(got.data()[(b * rows + i) * cols + j], want, 1e-5);
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
 TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
   const auto error = [](NetworkDef def) {
     try {

@@ -44,6 +44,7 @@ enum class LayerType {
   kTranspose,  // permutation of the dimensions (the batch stays first); params: TransposeParams
   kConstant,   // no inputs; blob 0 (first dim 1) repeated over the batch: a class token that is
                // concatenated with computed tokens
+  kReduce,     // a reduction over some dims (never the batch); params: ReduceParams
 };
 
 const char* LayerTypeName(LayerType type);
@@ -161,14 +162,24 @@ struct BinaryParams {
   bool constant_first = false;
 };
 
+enum class ReduceOp { kMean, kSum, kMax, kL2, kLogSumExp };
+const char* ReduceOpName(ReduceOp op);
+
+struct ReduceParams {
+  ReduceOp op = ReduceOp::kSum;
+  std::vector<int64_t> axes;  // the reduced dims, ascending, none of them 0 (the batch)
+  bool keep_dims = true;      // reduced dims stay as 1s (ONNX keepdims)
+};
+
 struct TransposeParams {
   std::vector<int64_t> perm;  // output dim d is input dim perm[d]; perm[0] must be 0
 };
 
-using LayerParams = std::variant<std::monostate, ConvolutionParams, InnerProductParams, ReLUParams,
-                                 ClipParams, PoolingParams, LRNParams, FlattenParams, ReshapeParams,
-                                 ConcatParams, SoftmaxParams, PadParams, MatMulParams,
-                                 LayerNormParams, UnaryParams, BinaryParams, TransposeParams>;
+using LayerParams =
+    std::variant<std::monostate, ConvolutionParams, InnerProductParams, ReLUParams, ClipParams,
+                 PoolingParams, LRNParams, FlattenParams, ReshapeParams, ConcatParams,
+                 SoftmaxParams, PadParams, MatMulParams, LayerNormParams, UnaryParams, BinaryParams,
+                 TransposeParams, ReduceParams>;
 
 struct LayerDef {
   std::string name;         // the addressable output name
