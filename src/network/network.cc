@@ -107,6 +107,15 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
     if (std::find(zeroing_nodes.begin(), zeroing_nodes.end(), node) != zeroing_nodes.end()) {
       throw Error("layer '" + z.layer + "' is zeroed twice");
     }
+    // Channels are axis 1 of a feature map (N x C x H x W) or a vector (N x C). In a token tensor
+    // (N x T x C) axis 1 is the tokens: zeroing it would remove tokens, not feature maps.
+    const size_t rank = impl_->graph.shapes[node].size();
+    if (rank != 2 && rank != 4) {
+      throw Error("layer '" + z.layer + "' has a rank-" + std::to_string(rank) + " output " +
+                  ShapeToString(impl_->graph.shapes[node]) +
+                  "; channels can be zeroed in N x C x H x W and N x C tensors only (not yet in "
+                  "token tensors)");
+    }
     const int64_t channels = impl_->graph.shapes[node][1];
     std::vector<float> mask(channels, 1.0f);
     for (int64_t c : z.channels) {

@@ -390,6 +390,16 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
       error(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-5f},
                                   {RandomTensor({5}, rng), RandomTensor({5}, rng)})})),
       HasSubstr("expects a scale and a bias of 6 values"));
+  // Axis 1 of a token tensor is the tokens: filtering it would remove tokens, so it is refused.
+  Network tokens(
+      Def({1, 5, 6}, {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
+  try {
+    tokens.Forward(RandomTensor({1, 5, 6}, rng), {"gelu"}, {{"gelu", {0}}});
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("layer 'gelu' has a rank-3 output 1x5x6; channels can be "
+                                    "zeroed in N x C x H x W and N x C tensors only"));
+  }
   // A constant exported for a batch of 2 does not broadcast over a batch of 3.
   Network net(Def({2, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
                                     {RandomTensor({2, 5, 6}, rng)})}));
