@@ -1,5 +1,6 @@
 #include "layer_geometry.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include "vprfilter/core/error.h"
@@ -32,6 +33,12 @@ dnnl::memory::desc PlainDesc(const Dims& dims) {
                 std::to_string(DNNL_MAX_NDIMS) + ")");
   }
   return dnnl::memory::desc(dims, dnnl::memory::data_type::f32, PlainStrides(dims));
+}
+
+Dims PaddedDims(const Dims& dims, size_t rank) {
+  Dims out(rank - std::min(rank, dims.size()), 1);
+  out.insert(out.end(), dims.begin(), dims.end());
+  return out;
 }
 
 Dims PlainStrides(const Dims& dims) {

@@ -18,6 +18,8 @@ dnnl::memory::format_tag PlainTag(size_t rank);
 dnnl::memory::desc PlainDesc(const Dims& dims);
 // The strides of plain C order.
 Dims PlainStrides(const Dims& dims);
+// `dims` with leading 1s up to `rank` (numpy aligns operands at their last dimension).
+Dims PaddedDims(const Dims& dims, size_t rank);
 dnnl::memory::desc AnyDesc(const Dims& dims);
 // A per-image shape (batch 1) with the batch dimension set to `batch`.
 Dims WithBatch(const Shape& shape, int64_t batch);

@@ -118,8 +118,7 @@ float Apply(BinaryOp op, float a, float b) {
 // The strides of an operand of `dims` (padded to the output's rank) read at output positions: 0
 // along the dimensions it is broadcast over.
 Dims BroadcastStrides(const Dims& dims, const Dims& out_dims) {
-  Dims padded(out_dims.size() - dims.size(), 1);
-  padded.insert(padded.end(), dims.begin(), dims.end());
+  const Dims padded = PaddedDims(dims, out_dims.size());
   Dims strides = PlainStrides(padded);
   for (size_t d = 0; d < padded.size(); ++d) {
     if (padded[d] == 1 && out_dims[d] != 1) strides[d] = 0;
@@ -221,10 +220,9 @@ int ExecutionPlan::Builder::BroadcastBinary(const LayerDef& node, const std::vec
   } else {
     b_dims = plan_.values_[b].md.dims();
   }
-  bool first_is_constant = constant && p.constant_first;
+  const bool first_is_constant = constant && p.constant_first;
   // oneDNN's binary primitive: src0 of the output's shape, src1 broadcast.
-  if (!first_is_constant && plan_.values_[a].md.dims() != out_dims && !constant && Commutes(p.op) &&
-      b_dims == out_dims) {
+  if (!constant && plan_.values_[a].md.dims() != out_dims && Commutes(p.op) && b_dims == out_dims) {
     std::swap(a, b);
     b_dims = plan_.values_[b].md.dims();
   }
@@ -233,11 +231,7 @@ int ExecutionPlan::Builder::BroadcastBinary(const LayerDef& node, const std::vec
       plan_.values_[a].md.dims() == out_dims) {
     if (constant) return Binary(alg, a, -1, b_memory);
     const int plain_b = Plain(b);
-    const int b_view = View(plain_b, PlainDesc([&] {
-                              Dims d(rank - b_dims.size(), 1);
-                              d.insert(d.end(), b_dims.begin(), b_dims.end());
-                              return d;
-                            }()));
+    const int b_view = View(plain_b, PlainDesc(PaddedDims(b_dims, rank)));
     const memory::desc md = plan_.values_[a].md;
     dnnl::binary::desc desc(alg, md, plan_.values_[b_view].md, md);
     dnnl::binary::primitive_desc pd(desc, Attr(), plan_.engine_);

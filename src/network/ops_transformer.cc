@@ -7,20 +7,10 @@
 #include "vprfilter/core/error.h"
 
 namespace vprfilter::internal {
-namespace {
-
-// `dims` with leading 1s up to `rank` (numpy aligns operands at their last dimension).
-Dims Padded(const Dims& dims, size_t rank) {
-  Dims out(rank - dims.size(), 1);
-  out.insert(out.end(), dims.begin(), dims.end());
-  return out;
-}
-
-}  // namespace
 
 memory ExecutionPlan::Builder::ConstantMemory(const LayerDef& node, const Tensor& value,
                                               size_t rank, bool batch_aligned) {
-  const Dims dims = Padded(Dims(value.shape().begin(), value.shape().end()), rank);
+  const Dims dims = PaddedDims(Dims(value.shape().begin(), value.shape().end()), rank);
   if (batch_aligned && static_cast<size_t>(value.rank()) == rank && dims[0] != 1 &&
       dims[0] != batch_) {
     throw Error("layer '" + node.name + "' (" + node.source_type + "): its constant of shape " +
@@ -41,25 +31,16 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
   const memory::desc a_md = plan_.values_[a].md;
   const int64_t n = out_dims[rank - 1];
   const bool has_bias = std::get<MatMulParams>(node.params).has_bias;
-  const memory::desc bias_md = has_bias ? PlainDesc(Padded({n}, rank)) : memory::desc();
-  memory weights;
+  const memory::desc bias_md = has_bias ? PlainDesc(PaddedDims({n}, rank)) : memory::desc();
   int b = -1;
   memory::desc b_md;
   if (constant_right) {
+    // A constant right-hand side takes the layout the primitive prefers, reordered once below.
     const Tensor& w = node.blobs.at(0);
-    const Dims w_dims = Padded(Dims(w.shape().begin(), w.shape().end()), rank);
-    memory plain = ConstantMemory(node, w, rank);
-    // A constant right-hand side may take the layout the primitive prefers, reordered once.
-    b_md = AnyDesc(w_dims);
-    dnnl::matmul::desc desc(a_md, b_md, bias_md, PlainDesc(out_dims));
-    dnnl::matmul::primitive_desc pd(desc, Attr(), plan_.engine_);
-    weights = memory(pd.weights_desc(), plan_.engine_);
-    dnnl::reorder(plain, weights).execute(stream_, plain, weights);
-    stream_.wait();
-    b_md = pd.weights_desc();
+    b_md = AnyDesc(PaddedDims(Dims(w.shape().begin(), w.shape().end()), rank));
   } else {
     const int plain_b = Plain(inputs[1]);
-    b_md = PlainDesc(Padded(plan_.values_[plain_b].md.dims(), rank));
+    b_md = PlainDesc(PaddedDims(plan_.values_[plain_b].md.dims(), rank));
     b = View(plain_b, b_md);
     if (plain_b != inputs[1]) ReleaseLater(plain_b);
   }
@@ -69,6 +50,10 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
   Step& step = AddStep(dnnl::matmul(pd), pd.scratchpad_desc().get_size());
   step.value_args = {{DNNL_ARG_SRC, a}, {DNNL_ARG_DST, out}};
   if (constant_right) {
+    memory plain = ConstantMemory(node, node.blobs[0], rank);
+    memory weights(pd.weights_desc(), plan_.engine_);
+    dnnl::reorder(plain, weights).execute(stream_, plain, weights);
+    stream_.wait();
     step.args[DNNL_ARG_WEIGHTS] = weights;
   } else {
     step.value_args.push_back({DNNL_ARG_WEIGHTS, b});
