@@ -11,4 +11,5 @@ target_sources(vprfilter PRIVATE caffe_importer.cc caffe_proto_io.cc caffe_weigh
 # ONNX: parsed with Debian's libonnx-dev generated protobuf classes (onnx_proto, linked at top
 # level, which brings ONNX_ML=1 and ONNX_NAMESPACE=onnx); no onnx checker/shape inference.
 target_sources(vprfilter PRIVATE onnx_importer.cc onnx_values.cc onnx_constant_folding.cc
-                                 onnx_layers.cc onnx_tensor_layers.cc onnx_transformer_layers.cc)
+                                 onnx_layers.cc onnx_tensor_layers.cc onnx_transformer_layers.cc
+                                 onnx_slice_layers.cc onnx_resize.cc)

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <utility>
@@ -334,19 +335,25 @@ ConstValue FoldConcat(ImportContext& ctx, const Node& node) {
   return out;
 }
 
-ConstValue FoldSlice(ImportContext& ctx, const Node& node) {
-  const ConstValue& data = ctx.ConstInput(node, 0);
-  const int64_t rank = static_cast<int64_t>(data.shape.size());
+}  // namespace
+
+SliceWindow ResolveSlice(const ImportContext& ctx, const Node& node, const Shape& shape) {
+  const int64_t rank = static_cast<int64_t>(shape.size());
+  auto ints = [&](int index) {
+    const ConstValue& v = ctx.ConstInput(node, index);
+    if (!v.is_int()) ctx.Fail(node, "expects integer input " + std::to_string(index));
+    return v.ints;
+  };
   std::vector<int64_t> starts, ends, axes, steps;
   if (ctx.opset < 10) {
     starts = IntsAttribute(ctx, node, "starts", {});
     ends = IntsAttribute(ctx, node, "ends", {});
     axes = IntsAttribute(ctx, node, "axes", {});
   } else {
-    starts = IntValues(ctx, node, 1);
-    ends = IntValues(ctx, node, 2);
-    if (HasInput(node, 3)) axes = IntValues(ctx, node, 3);
-    if (HasInput(node, 4)) steps = IntValues(ctx, node, 4);
+    starts = ints(1);
+    ends = ints(2);
+    if (HasInput(node, 3)) axes = ints(3);
+    if (HasInput(node, 4)) steps = ints(4);
   }
   if (axes.empty()) {
     for (size_t i = 0; i < starts.size(); ++i) axes.push_back(static_cast<int64_t>(i));
@@ -356,10 +363,13 @@ ConstValue FoldSlice(ImportContext& ctx, const Node& node) {
       steps.size() != starts.size()) {
     ctx.Fail(node, "has starts, ends, axes and steps of different lengths");
   }
-  Shape begin(rank, 0), step(rank, 1), shape = data.shape;
+  SliceWindow window{Shape(rank, 0), Shape(rank, 1), shape};
+  std::vector<bool> seen(rank, false);
   for (size_t i = 0; i < starts.size(); ++i) {
     const int64_t d = NormalizeAxis(ctx, node, axes[i], rank);
-    const int64_t dim = data.shape[d];
+    if (seen[d]) ctx.Fail(node, "names axis " + std::to_string(d) + " twice");
+    seen[d] = true;
+    const int64_t dim = shape[d];
     if (steps[i] == 0) ctx.Fail(node, "has a zero step");
     // Clamping as in the ONNX reference: [0, dim] going forward, [-1, dim - 1] going backward.
     auto clamp = [&](int64_t v, int64_t lo, int64_t hi) {
@@ -369,20 +379,37 @@ ConstValue FoldSlice(ImportContext& ctx, const Node& node) {
     const bool forward = steps[i] > 0;
     const int64_t s = forward ? clamp(starts[i], 0, dim) : clamp(starts[i], 0, dim - 1);
     const int64_t e = forward ? clamp(ends[i], 0, dim) : clamp(ends[i], -1, dim - 1);
-    const int64_t count =
-        forward ? (e - s + steps[i] - 1) / steps[i] : (s - e + (-steps[i]) - 1) / (-steps[i]);
-    begin[d] = s;
-    step[d] = steps[i];
-    shape[d] = std::max<int64_t>(count, 0);
+    // (span - 1) / step truncates towards zero, so a negative step never needs -step (which
+    // overflows for INT64_MIN).
+    const int64_t span = forward ? e - s : s - e;
+    const int64_t quotient = (span - 1) / steps[i];
+    const int64_t count = span <= 0 ? 0 : 1 + (forward ? quotient : -quotient);
+    if (d == 0 && (s != 0 || steps[i] != 1 || ends[i] < std::numeric_limits<int32_t>::max())) {
+      window.whole_batch = false;
+    }
+    window.begin[d] = s;
+    window.step[d] = steps[i];
+    window.shape[d] = count;
   }
+  return window;
+}
+
+namespace {
+
+ConstValue FoldSlice(ImportContext& ctx, const Node& node) {
+  const ConstValue& data = ctx.ConstInput(node, 0);
+  const int64_t rank = static_cast<int64_t>(data.shape.size());
+  const SliceWindow window = ResolveSlice(ctx, node, data.shape);
   const Shape strides = Strides(data.shape);
   std::vector<int64_t> offsets;
-  ForEachIndex(shape, [&](const std::vector<int64_t>& index) {
+  ForEachIndex(window.shape, [&](const std::vector<int64_t>& index) {
     int64_t offset = 0;
-    for (int64_t d = 0; d < rank; ++d) offset += (begin[d] + index[d] * step[d]) * strides[d];
+    for (int64_t d = 0; d < rank; ++d) {
+      offset += (window.begin[d] + index[d] * window.step[d]) * strides[d];
+    }
     offsets.push_back(offset);
   });
-  return Take(data, std::move(shape), offsets);
+  return Take(data, window.shape, offsets);
 }
 
 ConstValue FoldTranspose(ImportContext& ctx, const Node& node) {
@@ -491,6 +518,7 @@ const std::map<std::string, Folder>& Folders() {
       {"Exp", FoldUnary},
       {"Log", FoldUnary},
       {"Abs", FoldUnary},
+      {"Resize", FoldResize},
   };
   return folders;
 }
@@ -504,7 +532,10 @@ bool TryFoldNode(ImportContext& ctx, const onnx::NodeProto& node) {
     if (!HasInput(node, 0)) return false;
     const std::string& in = node.input(0);
     Shape shape;
-    if (ctx.IsCompute(in)) {
+    if (ctx.batch_moving.count(in)) {
+      const BatchMovingTranspose& t = ctx.batch_moving.at(in);
+      for (int64_t d : t.perm) shape.push_back(t.source.shape[d]);
+    } else if (ctx.IsCompute(in)) {
       shape = ctx.compute.at(in).shape;
     } else if (ctx.IsConstant(in)) {
       shape = ctx.constants.at(in).shape;

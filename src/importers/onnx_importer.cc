@@ -21,7 +21,7 @@ namespace {
 using onnx_import::ImportContext;
 
 constexpr int64_t kMinOpset = 7;
-constexpr int64_t kMaxOpset = 17;
+constexpr int64_t kMaxOpset = 18;
 
 onnx::ModelProto ReadModel(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
@@ -150,9 +150,7 @@ void ImportNode(ImportContext& ctx, const onnx::NodeProto& node,
     }
     return;
   }
-  static const std::unordered_set<std::string> kLoadTimeOnly = {"Gather", "Slice", "Transpose",
-                                                                "ConstantOfShape"};
-  if (reads_image && kLoadTimeOnly.count(node.op_type())) {
+  if (reads_image && (node.op_type() == "ConstantOfShape" || node.op_type() == "Resize")) {
     ctx.Fail(node,
              "is not supported on tensors computed from the image (it is only evaluated "
              "at load time, on constants and shapes)");
@@ -201,6 +199,14 @@ NetworkDef ImportOnnx(const std::string& onnx_path) {
   ctx.unread = ctx.readers;
 
   for (const auto& node : graph.node()) ImportNode(ctx, node, other_inputs, produced);
+  for (const auto& output : graph.output()) {
+    const auto moved = ctx.batch_moving.find(output.name());
+    if (moved != ctx.batch_moving.end()) {
+      throw Error(onnx_path + ": graph output '" + output.name() +
+                  "' is a Transpose that moves the batch dimension (perm " +
+                  ShapeToString(moved->second.perm) + "), which the engine cannot compute");
+    }
+  }
   if (def.layers.empty()) throw Error(onnx_path + ": has no layers computing on the input image");
   return def;
 }

@@ -42,12 +42,22 @@ struct ComputeTensor {
   Shape shape;
 };
 
+// A Transpose that moves the batch dimension, not emitted: only a Gather on its new first axis
+// with a constant scalar index may read it (DINOv2's qkv split, `qkv.permute(2, 0, 3, 1, 4)` and
+// `q, k, v = qkv[0], qkv[1], qkv[2]`), which becomes a slice of the source and a transpose that
+// keeps the batch first.
+struct BatchMovingTranspose {
+  ComputeTensor source;
+  std::vector<int64_t> perm;
+};
+
 struct ImportContext {
   std::string path;   // for messages
   int64_t opset = 0;  // of the default domain
   NetworkDef* def = nullptr;
   std::unordered_map<std::string, ConstValue> constants;
   std::unordered_map<std::string, ComputeTensor> compute;
+  std::unordered_map<std::string, BatchMovingTranspose> batch_moving;
   // How many node inputs and graph outputs read each tensor; an emitted layer is only changed
   // after the fact (a bias folded in) when its output has exactly one reader.
   std::unordered_map<std::string, int> readers;
@@ -60,7 +70,9 @@ struct ImportContext {
   [[noreturn]] void Fail(const onnx::NodeProto& node, const std::string& what) const;
 
   bool IsConstant(const std::string& tensor) const { return constants.count(tensor) > 0; }
-  bool IsCompute(const std::string& tensor) const { return compute.count(tensor) > 0; }
+  bool IsCompute(const std::string& tensor) const {
+    return compute.count(tensor) > 0 || batch_moving.count(tensor) > 0;
+  }
   // Input `index` of `node` as a known value; fails naming the node when it is not known.
   const ConstValue& ConstInput(const onnx::NodeProto& node, int index) const;
   // Input `index` of `node` as an image tensor; fails naming the node when it is not one.
@@ -87,6 +99,8 @@ ConstValue DecodeTensor(const onnx::TensorProto& tensor, const std::string& what
 // Load-time evaluation (onnx_constant_folding.cc). Returns false when the op is not one that can
 // be evaluated or an input is not known; on success the node's outputs are in ctx.constants.
 bool TryFoldNode(ImportContext& ctx, const onnx::NodeProto& node);
+// Resize of a constant (onnx_resize.cc): position embeddings interpolated to the input's grid.
+ConstValue FoldResize(ImportContext& ctx, const onnx::NodeProto& node);
 
 // Conversion of an op computing on image tensors (onnx_layers.cc). Returns false when the op is
 // not supported; on success the layer(s) are appended to ctx.def and the outputs are in
@@ -99,6 +113,23 @@ bool TryConvertNode(ImportContext& ctx, const onnx::NodeProto& node);
 // mask, MaxPool indices) is read, since only the first output is computed.
 void EmitLayer(ImportContext& ctx, const onnx::NodeProto& node, LayerDef layer,
                const std::vector<const ComputeTensor*>& inputs);
+// As EmitLayer for a layer named `name` (a further output of `node`, or a step of its
+// conversion), with no check of the node's other outputs. Returns the new tensor.
+const ComputeTensor& EmitNamedLayer(ImportContext& ctx, const onnx::NodeProto& node,
+                                    const std::string& name, LayerDef layer,
+                                    const std::vector<const ComputeTensor*>& inputs);
+
+// Slice's window on a tensor of `shape` (starts/ends/axes/steps from attributes before opset 10,
+// inputs from 10 on), ONNX's negative indices and clamping resolved: per dim the first index,
+// the step and the output size (0 when empty). Shared by folding and conversion.
+struct SliceWindow {
+  Shape begin, step, shape;
+  // False when the batch dim (0) is named with anything but [0, end) in steps of 1, the end at
+  // least INT32_MAX (what exporters write for "to the end"): a batch-1 export cannot tell a
+  // slice of the batch from the whole batch otherwise.
+  bool whole_batch = true;
+};
+SliceWindow ResolveSlice(const ImportContext& ctx, const onnx::NodeProto& node, const Shape& shape);
 
 // Converters of ops that reshape or combine tensors (onnx_tensor_layers.cc); the others live in
 // onnx_layers.cc, which dispatches to all of them.
@@ -118,6 +149,10 @@ void ConvertLayerNorm(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertTranspose(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertReduce(ImportContext& ctx, const onnx::NodeProto& node);  // ReduceMean, ReduceSum, ...
 void ConvertExpand(ImportContext& ctx, const onnx::NodeProto& node);
+// Slices of computed tensors (onnx_slice_layers.cc).
+void ConvertSlice(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertGather(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertSplit(ImportContext& ctx, const onnx::NodeProto& node);
 
 // Squeeze/Unsqueeze axes: an attribute before opset 13, the optional input 1 from 13 on.
 std::vector<int64_t> SqueezeAxes(const ImportContext& ctx, const onnx::NodeProto& node);

@@ -273,6 +273,9 @@ void ConvertPad(ImportContext& ctx, const Node& node) {
     const ConstValue& pads = ctx.ConstInput(node, 1);
     if (!pads.is_int()) ctx.Fail(node, "expects integer pads");
     p.pads = pads.ints;
+    if (HasInput(node, 3)) {  // opset 18
+      ctx.Fail(node, "has an axes input, which is not supported (pads must cover every dim)");
+    }
     if (HasInput(node, 2)) {
       const ConstValue& value = ctx.ConstInput(node, 2);
       if (value.size() != 1) ctx.Fail(node, "expects a scalar constant_value");
@@ -372,6 +375,9 @@ const std::map<std::string, Converter>& Converters() {
       {"ReduceMax", ConvertReduce},
       {"ReduceL2", ConvertReduce},
       {"ReduceLogSumExp", ConvertReduce},
+      {"Slice", ConvertSlice},
+      {"Gather", ConvertGather},
+      {"Split", ConvertSplit},
   };
   return converters;
 }
@@ -387,7 +393,16 @@ void EmitLayer(ImportContext& ctx, const onnx::NodeProto& node, LayerDef layer,
                          "') read, but only the first output is supported");
     }
   }
-  layer.name = node.output(0);
+  EmitNamedLayer(ctx, node, node.output(0), std::move(layer), inputs);
+}
+
+const ComputeTensor& EmitNamedLayer(ImportContext& ctx, const onnx::NodeProto& node,
+                                    const std::string& name, LayerDef layer,
+                                    const std::vector<const ComputeTensor*>& inputs) {
+  if (ctx.IsCompute(name) || ctx.IsConstant(name)) {
+    ctx.Fail(node, "would write the tensor '" + name + "', which already exists");
+  }
+  layer.name = name;
   layer.source_type = node.op_type();
   std::vector<Shape> shapes;
   for (const ComputeTensor* in : inputs) {
@@ -400,8 +415,8 @@ void EmitLayer(ImportContext& ctx, const onnx::NodeProto& node, LayerDef layer,
   } catch (const Error& e) {
     throw Error(ctx.path + ": " + e.what());
   }
-  ctx.compute[layer.name] = ComputeTensor{layer.name, std::move(shape)};
   ctx.def->layers.push_back(std::move(layer));
+  return ctx.compute[name] = ComputeTensor{name, std::move(shape)};
 }
 
 bool TryConvertNode(ImportContext& ctx, const onnx::NodeProto& node) {

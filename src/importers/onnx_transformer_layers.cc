@@ -128,14 +128,19 @@ void ConvertTranspose(ImportContext& ctx, const Node& node) {
   std::vector<int64_t> perm;
   for (int64_t d = rank - 1; d >= 0; --d) perm.push_back(d);  // the default reverses the dims
   perm = IntsAttribute(ctx, node, "perm", perm);
-  if (!perm.empty() && perm[0] != 0) {
-    ctx.Fail(node, "moves the batch dimension (perm " + ShapeToString(perm) +
-                       "), which is not supported");
+  if (static_cast<int64_t>(perm.size()) != rank) {
+    ctx.Fail(node, "has a perm of " + std::to_string(perm.size()) + " dims for a rank-" +
+                       std::to_string(rank) + " input");
+  }
+  if (!perm.empty() && perm[0] != 0) {  // resolved by the Gathers reading it (ConvertGather)
+    ctx.batch_moving[node.output(0)] = BatchMovingTranspose{x, perm};
+    return;
   }
   EmitLayer(ctx, node, Layer(LayerType::kTranspose, TransposeParams{std::move(perm)}), {&x});
 }
 
-// ReduceMean/Sum/Max/L2/LogSumExp over `axes` (an attribute; ReduceSum's input 1 from opset 13).
+// ReduceMean/Sum/Max/L2/LogSumExp over `axes` (an attribute; an input from opset 13 for
+// ReduceSum and from 18 for the others).
 // No axes means every dimension, the batch included, which the engine cannot reduce.
 void ConvertReduce(ImportContext& ctx, const Node& node) {
   static const std::map<std::string, ReduceOp> ops = {{"ReduceMean", ReduceOp::kMean},
@@ -145,7 +150,7 @@ void ConvertReduce(ImportContext& ctx, const Node& node) {
                                                       {"ReduceLogSumExp", ReduceOp::kLogSumExp}};
   const ComputeTensor& x = ctx.ComputeInput(node, 0);
   std::vector<int64_t> axes;
-  if (node.op_type() == "ReduceSum" && ctx.opset >= 13) {
+  if ((node.op_type() == "ReduceSum" && ctx.opset >= 13) || ctx.opset >= 18) {
     if (HasInput(node, 1)) {
       const ConstValue& given = ctx.ConstInput(node, 1);
       for (int64_t i = 0; i < given.size(); ++i) axes.push_back(given.AsInt(i));

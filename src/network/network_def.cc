@@ -273,6 +273,8 @@ const char* LayerTypeName(LayerType type) {
       return "Constant";
     case LayerType::kReduce:
       return "Reduce";
+    case LayerType::kSlice:
+      return "Slice";
   }
   return "?";
 }
@@ -488,6 +490,42 @@ Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) 
         }
       }
       return out;
+    }
+    case LayerType::kSlice: {
+      ExpectInputs(layer, in, 1);
+      const auto& p = std::get<SliceParams>(layer.params);
+      const size_t n = p.axes.size();
+      if (n == 0 || p.starts.size() != n || p.steps.size() != n || p.counts.size() != n) {
+        Fail(layer, "expects axes, starts, steps and counts of the same, non-zero length");
+      }
+      Shape out = in[0];
+      std::vector<bool> dropped(out.size(), false);
+      for (size_t i = 0; i < n; ++i) {
+        const int64_t axis = p.axes[i];
+        if (axis <= 0 || axis >= static_cast<int64_t>(out.size()) ||
+            (i > 0 && axis <= p.axes[i - 1])) {
+          Fail(layer, "axes must be ascending dims of the input other than the batch (0)");
+        }
+        const int64_t dim = in[0][axis];
+        // The last index read, start + (count - 1) * step, must lie in [0, dim) as the first does.
+        int64_t last = 0;
+        if (p.counts[i] < 1 || p.steps[i] == 0 || p.starts[i] < 0 || p.starts[i] >= dim ||
+            __builtin_mul_overflow(p.counts[i] - 1, p.steps[i], &last) ||
+            __builtin_add_overflow(last, p.starts[i], &last) || last < 0 || last >= dim) {
+          Fail(layer, "slice of dim " + std::to_string(axis) + " (start " +
+                          std::to_string(p.starts[i]) + ", step " + std::to_string(p.steps[i]) +
+                          ", count " + std::to_string(p.counts[i]) +
+                          ") does not fit its size " + std::to_string(dim));
+        }
+        if (p.drop_axes && p.counts[i] != 1) Fail(layer, "drops a sliced dim of size other than 1");
+        out[axis] = p.counts[i];
+        dropped[axis] = p.drop_axes;
+      }
+      Shape kept;
+      for (size_t d = 0; d < out.size(); ++d) {
+        if (!dropped[d]) kept.push_back(out[d]);
+      }
+      return kept;
     }
   }
   Fail(layer, "unknown layer type");

@@ -1,5 +1,5 @@
 // The layers of a plan that move or reduce data: reshape (an alias), concatenation, softmax,
-// transposition, constants and reductions.
+// transposition, constants, reductions and slices.
 
 #include "plan_builder.h"
 
@@ -155,6 +155,60 @@ int ExecutionPlan::Builder::Reduce(const LayerDef& node, int in, const Dims& out
     dnnl::reduction::primitive_desc pd(desc, Attr(), plan_.engine_);
     AddStep(dnnl::reduction(pd), pd.scratchpad_desc().get_size()).value_args = {
         {DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}};
+  }
+  if (src != in) ReleaseLater(src);
+  return out;
+}
+
+// Unit steps: a reorder from oneDNN's sub-memory view. Other steps: a loop copying the runs
+// that stay contiguous (the dims after the last sliced one, and that one too when its step is 1).
+int ExecutionPlan::Builder::Slice(const LayerDef& node, int in, const Dims& out_dims) {
+  const auto& p = std::get<SliceParams>(node.params);
+  const int src = Plain(in);
+  const Dims in_dims = plan_.values_[src].md.dims();
+  Dims window = in_dims, offsets(in_dims.size(), 0);
+  bool unit_steps = true;
+  for (size_t i = 0; i < p.axes.size(); ++i) {
+    window[p.axes[i]] = p.counts[i];
+    offsets[p.axes[i]] = p.starts[i];
+    unit_steps = unit_steps && p.steps[i] == 1;
+  }
+  const int out = NewValue(PlainDesc(out_dims));
+  const int dst = View(out, PlainDesc(window));
+  if (unit_steps) {
+    const memory::desc part = plan_.values_[src].md.submemory_desc(window, offsets);
+    const int view = View(src, part);
+    dnnl::reorder::primitive_desc pd(plan_.engine_, part, plan_.engine_, plan_.values_[dst].md,
+                                     Attr());
+    AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size()).value_args = {
+        {DNNL_ARG_FROM, view}, {DNNL_ARG_TO, dst}};
+  } else {
+    Dims step(in_dims.size(), 1);
+    for (size_t i = 0; i < p.axes.size(); ++i) step[p.axes[i]] = p.steps[i];
+    const size_t last = static_cast<size_t>(p.axes.back());
+    int64_t run = 1;
+    for (size_t d = last + 1; d < in_dims.size(); ++d) run *= in_dims[d];
+    const size_t outer_rank = step[last] == 1 ? last : last + 1;
+    if (step[last] == 1) run *= window[last];
+    Step& s = AddCustomStep([in_dims, window, offsets, step, run,
+                             outer_rank](std::unordered_map<int, memory>& args) {
+      const float* x = static_cast<const float*>(args.at(DNNL_ARG_SRC).get_data_handle());
+      float* y = static_cast<float*>(args.at(DNNL_ARG_DST).get_data_handle());
+      const Dims in_strides = PlainStrides(in_dims);
+      int64_t runs = 1;
+      for (size_t d = 0; d < outer_rank; ++d) runs *= window[d];
+#pragma omp parallel for
+      for (int64_t r = 0; r < runs; ++r) {
+        int64_t rest = r, at = 0;
+        for (size_t d = outer_rank; d-- > 0;) {
+          at += (offsets[d] + (rest % window[d]) * step[d]) * in_strides[d];
+          rest /= window[d];
+        }
+        if (outer_rank < window.size()) at += offsets[outer_rank] * in_strides[outer_rank];
+        std::copy_n(x + at, run, y + r * run);
+      }
+    });
+    s.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}};
   }
   if (src != in) ReleaseLater(src);
   return out;

@@ -81,6 +81,8 @@ int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs
       return Constant(node, out_dims);
     case LayerType::kReduce:
       return Reduce(node, inputs[0], out_dims);
+    case LayerType::kSlice:
+      return Slice(node, inputs[0], out_dims);
     case LayerType::kDropout:
     case LayerType::kIdentity:
       break;  // removed by BuildExecGraph

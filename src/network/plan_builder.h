@@ -141,6 +141,7 @@ class ExecutionPlan::Builder {
   int Transpose(const LayerDef& node, int in, const Dims& out_dims);
   int Constant(const LayerDef& node, const Dims& out_dims);
   int Reduce(const LayerDef& node, int in, const Dims& out_dims);
+  int Slice(const LayerDef& node, int in, const Dims& out_dims);
   // A view of value `value`'s buffer as `md` (same bytes; plain layouts only).
   int View(int value, const memory::desc& md) { return NewValue(md, plan_.values_[value].buffer); }
   // ops_transformer.cc

@@ -384,6 +384,7 @@ Tensor RefLayer(const LayerDef& layer, const std::vector<const Tensor*>& in) {
     case LayerType::kTranspose:
     case LayerType::kConstant:
     case LayerType::kReduce:
+    case LayerType::kSlice:
       break;  // the transformer family has its references in transformer_layers_test.cc
   }
   throw std::invalid_argument("reference: no reference for this layer type");

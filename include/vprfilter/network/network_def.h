@@ -45,6 +45,8 @@ enum class LayerType {
   kConstant,   // no inputs; blob 0 (first dim 1) repeated over the batch: a class token that is
                // concatenated with computed tokens
   kReduce,     // a reduction over some dims (never the batch); params: ReduceParams
+  kSlice,      // a strided window of some dims (never the batch), which may then be dropped;
+               // params: SliceParams
 };
 
 const char* LayerTypeName(LayerType type);
@@ -175,11 +177,21 @@ struct TransposeParams {
   std::vector<int64_t> perm;  // output dim d is input dim perm[d]; perm[0] must be 0
 };
 
+struct SliceParams {
+  // Per sliced dim, concrete (the importer resolves ONNX's negative indices and clamping): the
+  // dim (ascending, none of them 0), its first index, the step (negative walks backwards) and
+  // the output size (at least 1).
+  std::vector<int64_t> axes, starts, steps, counts;
+  // The sliced dims, each of size 1, are removed from the output: ONNX Gather with a scalar
+  // index.
+  bool drop_axes = false;
+};
+
 using LayerParams =
     std::variant<std::monostate, ConvolutionParams, InnerProductParams, ReLUParams, ClipParams,
                  PoolingParams, LRNParams, FlattenParams, ReshapeParams, ConcatParams,
                  SoftmaxParams, PadParams, MatMulParams, LayerNormParams, UnaryParams, BinaryParams,
-                 TransposeParams, ReduceParams>;
+                 TransposeParams, ReduceParams, SliceParams>;
 
 struct LayerDef {
   std::string name;         // the addressable output name
