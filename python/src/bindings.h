@@ -16,5 +16,6 @@ void BindPlaceDatabase(py::module_& m);  // PlaceDatabase
 void BindLocalizer(py::module_& m);      // Localizer
 void BindMatch(py::module_& m);          // match (the batch pipeline)
 void BindSequence(py::module_& m);       // match_sequences
+void BindNetwork(py::module_& m);        // Network, LayerInfo (the raw forward pass)
 
 }  // namespace vprfilter::python

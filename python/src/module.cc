@@ -22,4 +22,5 @@ PYBIND11_MODULE(_vprfilter, m) {
   vprfilter::python::BindLocalizer(m);
   vprfilter::python::BindMatch(m);
   vprfilter::python::BindSequence(m);
+  vprfilter::python::BindNetwork(m);
 }
