@@ -13,21 +13,16 @@
 #
 # Needs the build's onnx_forward_bench (cmake --build build --target onnx_forward_bench) and the
 # models under $VPRFILTER_SHARED (default ../shared). It installs what it needs beyond the build
-# (idempotent apt-get: python3-onnx, and Node.js and npm unless a Node.js with npm is present;
-# NodeSource's nodejs bundles npm and conflicts with Debian's), and ONNX Runtime into BUILD/ort
-# with `npm install --ignore-scripts`.
+# (idempotent apt-get of python3-onnx), and Node.js, npm and ONNX Runtime into BUILD/ort through
+# scripts/install_ort.sh.
 set -euo pipefail
 
-need=()
-/usr/bin/python3 -c "import onnx" 2>/dev/null || need+=(python3-onnx)
-command -v node >/dev/null 2>&1 || need+=(nodejs)
-command -v npm >/dev/null 2>&1 || need+=(npm)
-if [ ${#need[@]} -gt 0 ]; then
+/usr/bin/python3 -c "import onnx" 2>/dev/null || {
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-  echo "ort_compare.sh: installing ${need[*]}"
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${need[@]}"
-fi
+  echo "ort_compare.sh: installing python3-onnx"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends python3-onnx
+}
 
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(dirname "$here")"
@@ -51,11 +46,8 @@ for f in squeezenet_v1.0/squeezenet_v1.0_dc.onnx mobilenet_v2_1.0_224/mobilenet_
 done
 
 ort="$build/ort"
-mkdir -p "$ort"
-cp "$here/ort/package.json" "$here/ort/ort_forward.js" "$ort/"
-if [ ! -d "$ort/node_modules/onnxruntime-node" ]; then
-  (cd "$ort" && npm install --ignore-scripts --no-audit --no-fund >/dev/null)
-fi
+"$repo/scripts/install_ort.sh" "$ort"  # Node.js, npm and ONNX Runtime, when missing
+cp "$here/ort/ort_forward.js" "$ort/"
 # model file | input | layer | C H W
 models=(
   "squeezenet_v1.0/squeezenet_v1.0_dc.onnx|data|fire9/concat|3 227 227"

@@ -74,6 +74,8 @@ if(VPRFILTER_BUILD_TESTS)
   if(VPRFILTER_SANITIZER_PRELOAD)
     set_property(TEST python_example APPEND PROPERTY ENVIRONMENT ${VPRFILTER_SANITIZER_PRELOAD})
   endif()
+  # The engine against ONNX Runtime through this module: ctest ort_match_<family>.
+  add_subdirectory(${PROJECT_SOURCE_DIR}/tests/ort ${CMAKE_BINARY_DIR}/tests/ort)
   # pip install --no-build-isolation --no-index . into a fresh venv, reusing this build folder.
   add_test(NAME python_pip_install
            COMMAND ${PROJECT_SOURCE_DIR}/tests/install/pip_install_test.sh ${PROJECT_SOURCE_DIR}

@@ -23,7 +23,15 @@ packages=(
   libopencv-videoio-dev curl
   # Test-only: ONNX's backend node tests, run by ctest onnx_conformance (docs/onnx_conformance.md).
   libonnx-testdata
+  # Test-only: the ort_match tests (tests/ort/, docs/ort_match.md) export models/export/'s
+  # architectures with PyTorch and run ONNX Runtime on them with Node.js (scripts/install_ort.sh
+  # installs ONNX Runtime itself from npm into the build folder).
+  python3-torch python3-torchvision python3-onnx
 )
+# Node.js and npm, unless a Node.js with npm is present (NodeSource's nodejs bundles npm and
+# conflicts with Debian's npm package).
+command -v node >/dev/null 2>&1 || packages+=(nodejs)
+command -v npm >/dev/null 2>&1 || packages+=(npm)
 
 if [ "${1:-}" = "--sanitizers" ]; then
   packages+=(clang libclang-rt-14-dev llvm)
