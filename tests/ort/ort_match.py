@@ -149,7 +149,7 @@ def match_family(family, args, work):
         except vprfilter.Error as error:
             # Not worth running ORT: nothing of ours to compare with.
             records.append(dict(base, batch=None, output="(import)", status="error",
-                                error=str(error)))
+                                error=str(error).replace(work + os.sep, "")))
             continue
         exposed = os.path.join(work, e["tag"] + ".exposed.onnx")
         run([sys.executable, ADD_OUTPUT, "--keep", e["path"], *names, exposed])
@@ -180,6 +180,29 @@ def table(records):
         batch = "" if r["batch"] is None else r["batch"]
         lines.append(f"| {r['family']} | {r['size']} | {batch} | {r['output']} | {shape} | "
                      f"{errs} | {result} |")
+    return "\n".join(lines)
+
+
+def summary(records):
+    """One row per family and size: outputs within the tolerance, the worst one, or the error."""
+    lines = ["| family | size | batches | outputs within 1e-4 | worst rel err (output) | result |",
+             "|---|---|---|---|---|---|"]
+    groups = {}
+    for r in records:
+        groups.setdefault((r["family"], r["size"]), []).append(r)
+    for (family, size), rs in groups.items():
+        batches = ",".join(str(b) for b in dict.fromkeys(r["batch"] for r in rs) if b is not None)
+        outputs = [r for r in rs if r["output"] != "(import)"]
+        passed = sum(r["status"] == "pass" for r in outputs)
+        measured = [r for r in outputs if "rel_err" in r]
+        worst = max(measured, key=lambda r: r["rel_err"], default=None)
+        worst_text = (f"{worst['rel_err']:.1e} ({worst['output']}, batch {worst['batch']})"
+                      if worst else "")
+        errors = [r for r in rs if "error" in r]
+        result = ("pass" if passed == len(rs) else
+                  "fail" + (f": {errors[0]['output']}: {errors[0]['error']}" if errors else ""))
+        lines.append(f"| {family} | {size} | {batches} | {passed} of {len(outputs)} | "
+                     f"{worst_text} | {result} |")
     return "\n".join(lines)
 
 
@@ -227,11 +250,15 @@ def main():
     start = time.time()
     try:
         for family in families:
-            records += match_family(family, args, os.path.abspath(work))
+            folder = os.path.join(os.path.abspath(work), family)
+            os.makedirs(folder, exist_ok=True)
+            records += match_family(family, args, folder)
+            if not args.work:  # full exports take up to 1.2 GB with their exposed copy
+                shutil.rmtree(folder, ignore_errors=True)
     finally:
         if not args.work:
             shutil.rmtree(work, ignore_errors=True)
-    text = table(records)
+    text = table(records) + "\n\n" + summary(records)
     print(text)
     outputs = [r for r in records if r["output"] != "(import)"]
     imports = len(records) - len(outputs)
