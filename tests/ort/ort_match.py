@@ -166,6 +166,12 @@ def match_family(family, args, work):
     return records
 
 
+def one_line(text, limit=400):
+    """An error message as one table cell: whitespace collapsed, at most `limit` characters."""
+    text = " ".join(text.split()).replace("|", "/")
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def table(records):
     """The per-output table, markdown."""
     lines = ["| family | size | batch | output | shape | max abs err | rel err | result |",
@@ -176,7 +182,7 @@ def table(records):
             errs = f"{r['max_abs_err']:.2e} | {r['rel_err']:.2e}"
         else:
             errs = " | "
-        result = r["status"] if "error" not in r else f"{r['status']}: {r['error']}"
+        result = r["status"] if "error" not in r else f"{r['status']}: {one_line(r['error'])}"
         batch = "" if r["batch"] is None else r["batch"]
         lines.append(f"| {r['family']} | {r['size']} | {batch} | {r['output']} | {shape} | "
                      f"{errs} | {result} |")
@@ -192,7 +198,7 @@ def summary(records):
         groups.setdefault((r["family"], r["size"]), []).append(r)
     for (family, size), rs in groups.items():
         batches = ",".join(str(b) for b in dict.fromkeys(r["batch"] for r in rs) if b is not None)
-        outputs = [r for r in rs if r["output"] != "(import)"]
+        outputs = [r for r in rs if not r["output"].startswith("(")]
         passed = sum(r["status"] == "pass" for r in outputs)
         measured = [r for r in outputs if "rel_err" in r]
         worst = max(measured, key=lambda r: r["rel_err"], default=None)
@@ -200,7 +206,8 @@ def summary(records):
                       if worst else "")
         errors = [r for r in rs if "error" in r]
         result = ("pass" if passed == len(rs) else
-                  "fail" + (f": {errors[0]['output']}: {errors[0]['error']}" if errors else ""))
+                  "fail" + (f": {errors[0]['output']}: {one_line(errors[0]['error'])}"
+                            if errors else ""))
         lines.append(f"| {family} | {size} | {batches} | {passed} of {len(outputs)} | "
                      f"{worst_text} | {result} |")
     return "\n".join(lines)
@@ -252,7 +259,12 @@ def main():
         for family in families:
             folder = os.path.join(os.path.abspath(work), family)
             os.makedirs(folder, exist_ok=True)
-            records += match_family(family, args, folder)
+            try:
+                records += match_family(family, args, folder)
+            except RuntimeError as error:  # an export or ONNX Runtime failed: the next family
+                records.append({"family": family, "variant": args.variant, "size": "",
+                                "batch": None, "output": "(run)", "status": "error",
+                                "error": str(error)})
             if not args.work:  # full exports take up to 1.2 GB with their exposed copy
                 shutil.rmtree(folder, ignore_errors=True)
     finally:
@@ -260,13 +272,13 @@ def main():
             shutil.rmtree(work, ignore_errors=True)
     text = table(records) + "\n\n" + summary(records)
     print(text)
-    outputs = [r for r in records if r["output"] != "(import)"]
+    outputs = [r for r in records if not r["output"].startswith("(")]
     imports = len(records) - len(outputs)
     passed = sum(r["status"] == "pass" for r in outputs)
     verdict = "pass" if records and passed == len(records) else "fail"
     print(f"ort_match: {verdict}: {passed} of {len(outputs)} outputs within {TOLERANCE:g} "
           f"(max |ours - ORT| / max |ORT|)" +
-          (f", {imports} exports failed to import" if imports else "") +
+          (f", {imports} exports failed to import or run" if imports else "") +
           f"; {time.time() - start:.1f} s")
     if args.json:
         with open(args.json, "w") as f:
