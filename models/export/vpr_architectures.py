@@ -33,6 +33,51 @@ class DinoV2Net(nn.Module):
         return l2n(tap(taps, "cls_token", cls))
 
 
+# --- attention with the batch first ------------------------------------------------------------
+
+class BatchFirstAttention(nn.Module):
+    """nn.MultiheadAttention(batch_first=True) in eval mode (no masks), with its own parameters,
+    computed with the batch kept first. PyTorch's module transposes to (L, N, E) and merges the
+    batch with the heads inside, and torch.onnx writes those transposes and reshapes, which
+    vprfilter's importer refuses (it keeps the batch first); this is the same function."""
+
+    def __init__(self, mha):
+        super().__init__()
+        if not (mha.batch_first and mha._qkv_same_embed_dim and mha.in_proj_bias is not None):
+            raise ValueError("only batch_first attention with one in_proj and biases is rewritten")
+        self.embed_dim, self.num_heads = mha.embed_dim, mha.num_heads
+        # Read by nn.TransformerEncoderLayer's fast-path checks.
+        self.batch_first, self._qkv_same_embed_dim = True, True
+        self.in_proj_weight, self.in_proj_bias = mha.in_proj_weight, mha.in_proj_bias
+        self.out_proj = mha.out_proj
+
+    def forward(self, query, key, value, key_padding_mask=None, need_weights=False,
+                attn_mask=None, average_attn_weights=True):
+        if key_padding_mask is not None or attn_mask is not None:
+            raise ValueError("BatchFirstAttention takes no masks")
+        w, b = self.in_proj_weight.chunk(3), self.in_proj_bias.chunk(3)
+
+        def heads(x, i):  # N x L x E -> N x heads x L x E/heads
+            n, length, e = x.shape
+            return F.linear(x, w[i], b[i]).reshape(n, length, self.num_heads,
+                                                   e // self.num_heads).transpose(1, 2)
+
+        q, k, v = heads(query, 0), heads(key, 1), heads(value, 2)
+        scores = (q / math.sqrt(q.shape[-1])) @ k.transpose(-2, -1)
+        out = (scores.softmax(-1) @ v).transpose(1, 2).reshape(query.shape)
+        return self.out_proj(out), None
+
+
+def batch_first_attention(module):
+    """Replaces every nn.MultiheadAttention below `module` by a BatchFirstAttention of it."""
+    for name, child in module.named_children():
+        if isinstance(child, nn.MultiheadAttention):
+            setattr(module, name, BatchFirstAttention(child))
+        else:
+            batch_first_attention(child)
+    return module
+
+
 # --- torchvision vit_b_16 -------------------------------------------------------------------
 
 class TorchvisionViT(nn.Module):
@@ -341,4 +386,4 @@ def build(family, variant, size, seed=1):
     if variant not in ("small", "full"):
         raise ValueError("variant must be small or full")
     torch.manual_seed(seed)
-    return FAMILIES[family][1](variant, tuple(size)).eval()
+    return batch_first_attention(FAMILIES[family][1](variant, tuple(size))).eval()

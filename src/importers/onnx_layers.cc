@@ -419,9 +419,37 @@ const ComputeTensor& EmitNamedLayer(ImportContext& ctx, const onnx::NodeProto& n
   return ctx.compute[name] = ComputeTensor{name, std::move(shape)};
 }
 
+namespace {
+
+// An op on constants only that folding does not evaluate (BoQ's learned queries expanded to the
+// export's batch of 1, then a MatMul, Softmax, LayerNorm of them): its first input becomes a
+// kConstant layer, repeated over the batch, and the op is converted as on any computed tensor.
+void ComputeOnConstants(ImportContext& ctx, const onnx::NodeProto& node) {
+  for (const std::string& input : node.input()) {
+    if (!input.empty() && ctx.IsCompute(input)) return;
+  }
+  const ConstValue& c = ctx.ConstInput(node, 0);
+  if (c.is_int() || c.shape.size() < 2 || c.shape[0] != 1) {
+    ctx.Fail(node, "computes on constants only, which is not evaluated at load time; its input '" +
+                       node.input(0) + "' of shape " + ShapeToString(c.shape) +
+                       " cannot be computed per image either (that needs a float tensor of 2 or "
+                       "more dims, the first 1)");
+  }
+  LayerDef constant;
+  constant.name = node.input(0);
+  constant.source_type = "Constant";
+  constant.type = LayerType::kConstant;
+  constant.blobs.emplace_back(c.shape, c.floats);
+  ctx.compute[constant.name] = ComputeTensor{constant.name, c.shape};
+  ctx.def->layers.push_back(std::move(constant));
+}
+
+}  // namespace
+
 bool TryConvertNode(ImportContext& ctx, const onnx::NodeProto& node) {
   const auto it = Converters().find(node.op_type());
   if (it == Converters().end() || node.output_size() == 0) return false;
+  ComputeOnConstants(ctx, node);
   it->second(ctx, node);
   return true;
 }

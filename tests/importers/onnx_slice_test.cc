@@ -249,5 +249,25 @@ TEST(OnnxSliceTest, ResizeOptionsOutsideTheSupportedSetAreRefused) {
               HasSubstr("node 'smooth' (op 'Resize') has antialias 1, which is not supported"));
 }
 
+// BoQ's learned queries, expanded to the export's batch of 1 and multiplied by a weight: an op
+// on constants that folding does not evaluate is computed per image from a kConstant layer.
+TEST(OnnxSliceTest, AnOpOnConstantsOnlyIsComputedPerImage) {
+  ModelBuilder b(17, {1, 2, 2});
+  b.Floats("queries", {1, 2, 3}, {1, 2, 3, 4, 5, 6});
+  b.Floats("w", {3, 2}, {1, 0, 0, 1, 1, 1});
+  b.Node("MatMul", {"queries", "w"}, {"projected"});
+  b.Node("Add", {"data", "projected"}, {"out"});
+  testing::TempDir dir;
+  const NetworkDef def = ImportOnnx(b.Save(dir));
+  EXPECT_EQ(def.layers.front().type, LayerType::kConstant);
+  Network net(def);
+  const Tensor out = net.Forward(Tensor({3, 2, 2}, 1.0f), {"out"})[0];
+  ASSERT_EQ(out.shape(), (Shape{3, 2, 2}));
+  const std::vector<float> per_image = {1 + 4, 1 + 5, 1 + 10, 1 + 11};  // 1 + queries x w
+  for (int64_t n = 0; n < 3; ++n) {
+    for (int i = 0; i < 4; ++i) EXPECT_FLOAT_EQ(out.data()[n * 4 + i], per_image[i]);
+  }
+}
+
 }  // namespace
 }  // namespace vprfilter
