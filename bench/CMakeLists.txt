@@ -16,6 +16,11 @@ vprfilter_add_bench(describe_bench vprfilter_bench_support)
 
 vprfilter_add_bench(calibration_bench vprfilter_bench_support OpenMP::OpenMP_CXX)
 
+# The exact search on a ViT's token blocks and a ResNet's residual blocks (strategy tail) beside
+# the incremental case; the networks are the calibration tests' (token_test_networks.h).
+vprfilter_add_bench(token_calibration_bench vprfilter OpenMP::OpenMP_CXX)
+target_include_directories(token_calibration_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/calibration)
+
 vprfilter_add_bench(evaluation_bench vprfilter)
 
 vprfilter_add_bench(matching_bench vprfilter)

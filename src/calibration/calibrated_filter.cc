@@ -172,6 +172,10 @@ void WriteCalibratedFilter(const std::string& path, const CalibrationRecord& rec
   FeatureMapFilter filter;
   filter.filter_layer = record.filter_layer;
   filter.removed_channels = record.removed_channels;
+  // RecordCalibrationModes records a search that left the prefix tokens alone.
+  if (record.options.is_object() && record.options.value("filter_prefix_tokens", true) == false) {
+    filter.filter_prefix_tokens = false;
+  }
   ValidateFilter(filter, record.channels);
   json doc = CalibrationToJson(record);
   doc.erase("filter_layer");

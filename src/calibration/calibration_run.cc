@@ -248,6 +248,8 @@ void RecordCalibrationModes(json& options, const FilterSearchOptions& search,
   }
   if (aggregate != AggregationMode::kVote) options["aggregate"] = ToString(aggregate);
   if (cut != CutMode::kOwn) options["cut"] = ToString(cut);
+  // The filter file then says so too (WriteCalibratedFilter), so it is applied the same way.
+  if (!search.filter_prefix_tokens) options["filter_prefix_tokens"] = false;
 }
 
 const char* ToString(AggregationMode mode) {
@@ -275,7 +277,9 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   json recorded = options.options;
   RecordCalibrationModes(recorded, options.search, options.aggregate, options.cut);
   const json run_identity = RunIdentity(recorded, options, WeightsSha256(identity));
-  FilterSearch search(*model.network, options.search);
+  FilterSearchOptions search_options = options.search;
+  if (!search_options.token_layout.IsTokenModel()) search_options.token_layout = model.token_layout;
+  FilterSearch search(*model.network, search_options);
 
   Communicator& comm = CommunicatorOrSingle(options.communicator);
   // Only rank 0 (which writes it) looks at the checkpoint.

@@ -11,7 +11,19 @@
 namespace vprfilter::internal {
 
 void CopyWithZeroedChannels(const Tensor& activations, const std::vector<int64_t>& removed,
-                            int64_t extra, float* out) {
+                            int64_t extra, float* out, int64_t kept_tokens) {
+  if (activations.rank() == 3) {  // tokens n x T x C: the channels are the last axis
+    const int64_t n = activations.dim(0), t = activations.dim(1), c = activations.dim(2);
+    std::memcpy(out, activations.data(), activations.size() * sizeof(float));
+    for (int64_t i = 0; i < n; ++i) {
+      for (int64_t k = kept_tokens; k < t; ++k) {
+        float* token = out + (i * t + k) * c;
+        for (int64_t ch : removed) token[ch] = 0.0f;
+        if (extra >= 0) token[extra] = 0.0f;
+      }
+    }
+    return;
+  }
   const int64_t n = activations.dim(0), c = activations.dim(1);
   const int64_t plane = activations.size() / (n * c);
   std::memcpy(out, activations.data(), activations.size() * sizeof(float));
@@ -36,8 +48,8 @@ std::vector<std::vector<int64_t>> CandidatePasses(const std::vector<int64_t>& ca
 }
 
 void StackedObjectives(SearchObjective objective, const Tensor& extract_output, int64_t images,
-                       int64_t count, std::vector<double>& scores) {
-  const Tensor descriptors = ComputeDescriptors(extract_output);
+                       int64_t count, std::vector<double>& scores, const TokenGrid& grid) {
+  const Tensor descriptors = ComputeDescriptors(extract_output, grid);
   const int64_t length = descriptors.dim(1);
   for (int64_t g = 0; g < count; ++g) {
     scores.push_back(
@@ -63,9 +75,10 @@ class NaiveEvaluator : public CandidateEvaluator {
     }
   }
   ObjectiveTerms EvaluateSelection(const std::vector<int64_t>& removed) override {
-    const Tensor out = context_.network->Forward(context_.images, {context_.extract_layer},
-                                                 {{context_.filter_layer, removed}})[0];
-    const Tensor d = ComputeDescriptors(out);
+    const Tensor out = context_.network->Forward(
+        context_.images, {context_.extract_layer},
+        {{context_.filter_layer, removed, context_.tokens.kept_tokens}})[0];
+    const Tensor d = ComputeDescriptors(out, context_.tokens.grid);
     return TripletObjective(context_.objective, d.data(), d.dim(0), d.dim(1));
   }
 
@@ -83,9 +96,11 @@ class SameLayerEvaluator : public CandidateEvaluator {
  public:
   explicit SameLayerEvaluator(const SetContext& context) : objective_(context.objective) {
     const Tensor out = context.network->Forward(context.images, {context.extract_layer})[0];
-    const Tensor d = ComputeDescriptors(out);
+    const Tensor d = ComputeDescriptors(out, context.tokens.grid);
     rows_ = d.dim(0);
-    channels_ = out.dim(1);
+    // F = E: a token tensor's descriptor is of its patch tokens only, so kept prefix tokens
+    // change nothing and the per-channel sums hold either way.
+    channels_ = ZeroableChannels(out.shape(), context.extract_layer);
     const int64_t per_channel = d.dim(1) / channels_;
     // Pair p: 0 = q-r, p >= 1 = r-n_p.
     auto row = [&](int64_t p, bool first) {
@@ -171,8 +186,11 @@ class TailEvaluator : public StackedEvaluator {
  public:
   TailEvaluator(const NetworkDef& def, const std::string& filter_layer,
                 const std::string& extract_layer, int64_t candidates_per_pass,
-                SearchObjective objective)
-      : extract_layer_(extract_layer), per_pass_(candidates_per_pass), objective_(objective) {
+                SearchObjective objective, const TokenContext& tokens)
+      : extract_layer_(extract_layer),
+        per_pass_(candidates_per_pass),
+        objective_(objective),
+        tokens_(tokens) {
     Shape single = def.input_shape;
     single[0] = 1;
     const std::vector<Shape> shapes = InferShapes(def, single);
@@ -190,20 +208,21 @@ class TailEvaluator : public StackedEvaluator {
       shape[0] = n * static_cast<int64_t>(pass.size());
       Tensor batch(shape);
       for (size_t g = 0; g < pass.size(); ++g) {
-        CopyWithZeroedChannels(activations_, base_, pass[g],
-                               batch.data() + g * activations_.size());
+        CopyWithZeroedChannels(activations_, base_, pass[g], batch.data() + g * activations_.size(),
+                               tokens_.kept_tokens);
       }
       const Tensor out = tail_->Forward(batch, {extract_layer_})[0];
       std::vector<double> pass_scores;
-      StackedObjectives(objective_, out, n, static_cast<int64_t>(pass.size()), pass_scores);
+      StackedObjectives(objective_, out, n, static_cast<int64_t>(pass.size()), pass_scores,
+                        tokens_.grid);
       scores.insert(scores.end(), pass_scores.begin(), pass_scores.end());
     }
     scores.resize(candidates.size());  // drop the padding of the last pass
   }
   ObjectiveTerms EvaluateSelection(const std::vector<int64_t>& removed) override {
     Tensor batch(activations_.shape());
-    CopyWithZeroedChannels(activations_, removed, -1, batch.data());
-    const Tensor d = ComputeDescriptors(tail_->Forward(batch, {extract_layer_})[0]);
+    CopyWithZeroedChannels(activations_, removed, -1, batch.data(), tokens_.kept_tokens);
+    const Tensor d = ComputeDescriptors(tail_->Forward(batch, {extract_layer_})[0], tokens_.grid);
     return TripletObjective(objective_, d.data(), d.dim(0), d.dim(1));
   }
 
@@ -211,6 +230,7 @@ class TailEvaluator : public StackedEvaluator {
   std::string extract_layer_;
   int64_t per_pass_;
   SearchObjective objective_;
+  TokenContext tokens_;
   std::unique_ptr<Network> tail_;
   Tensor activations_;
   std::vector<int64_t> base_;
@@ -226,13 +246,11 @@ std::unique_ptr<CandidateEvaluator> MakeSameLayerEvaluator(const SetContext& con
   return std::make_unique<SameLayerEvaluator>(context);
 }
 
-std::unique_ptr<StackedEvaluator> MakeTailEvaluator(const NetworkDef& def,
-                                                    const std::string& filter_layer,
-                                                    const std::string& extract_layer,
-                                                    int64_t candidates_per_pass,
-                                                    SearchObjective objective) {
+std::unique_ptr<StackedEvaluator> MakeTailEvaluator(
+    const NetworkDef& def, const std::string& filter_layer, const std::string& extract_layer,
+    int64_t candidates_per_pass, SearchObjective objective, const TokenContext& tokens) {
   return std::make_unique<TailEvaluator>(def, filter_layer, extract_layer, candidates_per_pass,
-                                         objective);
+                                         objective, tokens);
 }
 
 }  // namespace vprfilter::internal

@@ -91,6 +91,7 @@ void ValidateLayers(const Network& network, const FilterSearchOptions& options) 
     throw Error("FilterSearchOptions::filter_layer '" + options.filter_layer +
                 "' has no channels to remove");
   }
+  ZeroableChannels(network.OutputShape(options.filter_layer), options.filter_layer);
   // One NaN or Inf weight up to the extraction layer makes every objective NaN, and the search
   // would then pick channels arbitrarily: refused, naming where (layers after it never run).
   const NetworkDef& def = network.def();
@@ -107,6 +108,26 @@ void ValidateLayers(const Network& network, const FilterSearchOptions& options) 
                 "; non-finite weights up to FilterSearchOptions::extract_layer '" +
                 options.extract_layer + "' would make every objective NaN");
   }
+}
+
+// Token tensors: F's kept prefix tokens and E's patch grid (Errors name E and the layout).
+internal::TokenContext TokensOf(const Network& network, const FilterSearchOptions& options) {
+  internal::TokenContext tokens;
+  try {
+    options.token_layout.Check();
+    tokens.grid = DescriptorTokenGrid(network, options.extract_layer, options.token_layout);
+  } catch (const Error& e) {
+    throw Error(std::string("FilterSearchOptions::token_layout: ") + e.what());
+  }
+  if (!options.filter_prefix_tokens) {
+    tokens.kept_tokens = PrefixTokensOf(network.OutputShape(options.filter_layer),
+                                        network.def().input_shape, options.token_layout);
+  }
+  return tokens;
+}
+
+int64_t FilterChannels(const Network& network, const FilterSearchOptions& options) {
+  return ZeroableChannels(network.OutputShape(options.filter_layer), options.filter_layer);
 }
 
 }  // namespace
@@ -132,6 +153,7 @@ struct FilterSearch::Impl {
   FilterSearchOptions options;
   SearchStrategy strategy = SearchStrategy::kSameLayer;
   int64_t channels = 0, iterations = 0;
+  internal::TokenContext tokens;
   std::unique_ptr<internal::StackedEvaluator> stacked;
   std::unique_ptr<internal::GradientScreen> screen;  // SearchMode::kScreened, per set size
 
@@ -153,7 +175,8 @@ FilterSearch::FilterSearch(Network& network, FilterSearchOptions options)
   ValidateLayers(network, options);
   impl_->network = &network;
   impl_->options = options;
-  impl_->channels = network.OutputShape(options.filter_layer)[1];
+  impl_->channels = FilterChannels(network, options);
+  impl_->tokens = TokensOf(network, options);
   impl_->iterations = internal::GreedyIterations(impl_->channels, options);
   // The evaluators' own oneDNN primitives use the network's thread count, as its Forward does.
   const internal::ScopedOmpThreads threads(network.options().num_threads);
@@ -166,16 +189,22 @@ FilterSearch::FilterSearch(Network& network, FilterSearchOptions options)
     return;
   }
   std::string reason;
-  impl_->stacked =
-      internal::MakeIncrementalEvaluator(network.def(), options.filter_layer, options.extract_layer,
-                                         options.candidates_per_pass, options.objective, reason);
+  impl_->stacked = internal::MakeIncrementalEvaluator(
+      network.def(), options.filter_layer, options.extract_layer, options.candidates_per_pass,
+      options.objective, impl_->tokens, reason);
   if (impl_->stacked) {
     impl_->strategy = SearchStrategy::kIncremental;
   } else {
+    // Still exact, only slower: every candidate runs the whole F -> E tail.
+    Warn(options.warning,
+         "calibration: the exact search cannot update the first layer after filter layer '" +
+             options.filter_layer + "' linearly (" + reason +
+             "), so it recomputes every layer from it to '" + options.extract_layer +
+             "' for each candidate (strategy tail)");
     impl_->strategy = SearchStrategy::kTail;
     impl_->stacked =
         internal::MakeTailEvaluator(network.def(), options.filter_layer, options.extract_layer,
-                                    options.candidates_per_pass, options.objective);
+                                    options.candidates_per_pass, options.objective, impl_->tokens);
   }
 }
 
@@ -200,8 +229,9 @@ SetResult FilterSearch::Run(const Tensor& images, const CalibrationSet& set,
     impl_->stacked->StartSet(activations);
     result = internal::GreedySearch(*impl_->stacked, impl_->channels, impl_->options, hooks);
   } else {
-    internal::SetContext context{impl_->network, impl_->options.filter_layer,
-                                 impl_->options.extract_layer, images, impl_->options.objective};
+    internal::SetContext context{
+        impl_->network, impl_->options.filter_layer, impl_->options.extract_layer,
+        images,         impl_->options.objective,    impl_->tokens};
     auto evaluator = internal::MakeSameLayerEvaluator(context);
     result = internal::GreedySearch(*evaluator, impl_->channels, impl_->options, hooks);
   }
@@ -246,7 +276,7 @@ JointSearchResult FilterSearch::RunJoint(const std::vector<Tensor>& images,
     CheckSetImages(batch);
     evaluators.push_back(internal::MakeSameLayerEvaluator(
         {impl_->network, impl_->options.filter_layer, impl_->options.extract_layer, batch,
-         impl_->options.objective}));
+         impl_->options.objective, impl_->tokens}));
   }
   return internal::JointGreedySearch(
       [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; }, impl_->channels,
@@ -282,13 +312,15 @@ std::vector<double> FilterSearch::SetObjectives(const std::vector<int64_t>& remo
         throw Error("the sets' activations of '" + impl_->options.filter_layer +
                     "' differ in shape");
       }
-      internal::CopyWithZeroedChannels(*activations[i], removed, -1, out);
+      internal::CopyWithZeroedChannels(*activations[i], removed, -1, out,
+                                       impl_->tokens.kept_tokens);
       out += activations[i]->size();
     }
     // With F = E the masked activations are E's output.
     const Tensor descriptors = ComputeDescriptors(
         impl_->stacked ? impl_->stacked->Tail().Forward(batch, {impl_->options.extract_layer})[0]
-                       : batch);
+                       : batch,
+        impl_->tokens.grid);
     const int64_t length = descriptors.dim(1);
     int64_t row = 0;
     for (int64_t n : rows) {
@@ -318,13 +350,13 @@ std::vector<double> FilterSearch::ValidationCurve(const SetResult& result,
 SetResult NaiveFilterSearch(Network& network, const FilterSearchOptions& options,
                             const Tensor& images, const CalibrationSet& set) {
   ValidateLayers(network, options);
-  internal::SetContext context{&network, options.filter_layer, options.extract_layer, images,
-                               options.objective};
+  internal::SetContext context{&network, options.filter_layer, options.extract_layer,
+                               images,   options.objective,    TokensOf(network, options)};
   auto evaluator = internal::MakeNaiveEvaluator(context);
   FilterSearchOptions exact = options;  // the reference is the exact search
   exact.search = SearchMode::kExact;
   SetResult result =
-      internal::GreedySearch(*evaluator, network.OutputShape(options.filter_layer)[1], exact, {});
+      internal::GreedySearch(*evaluator, FilterChannels(network, options), exact, {});
   result.set = set;
   return result;
 }
@@ -336,14 +368,15 @@ JointSearchResult NaiveJointSearch(Network& network, const FilterSearchOptions& 
   if (images.size() != sets.size()) throw Error("NaiveJointSearch: one image batch per set");
   std::vector<std::unique_ptr<internal::CandidateEvaluator>> evaluators;
   for (const Tensor& batch : images) {
-    evaluators.push_back(internal::MakeNaiveEvaluator(
-        {&network, options.filter_layer, options.extract_layer, batch, options.objective}));
+    evaluators.push_back(
+        internal::MakeNaiveEvaluator({&network, options.filter_layer, options.extract_layer, batch,
+                                      options.objective, TokensOf(network, options)}));
   }
   FilterSearchOptions exact = options;  // the reference is the exact search
   exact.search = SearchMode::kExact;
   return internal::JointGreedySearch(
       [&](size_t i) -> internal::CandidateEvaluator& { return *evaluators[i]; },
-      network.OutputShape(options.filter_layer)[1], exact, sets, {});
+      FilterChannels(network, options), exact, sets, {});
 }
 
 std::vector<double> NaiveValidationCurve(Network& network, const FilterSearchOptions& options,
@@ -356,8 +389,8 @@ std::vector<double> NaiveValidationCurve(Network& network, const FilterSearchOpt
                                       result.removal_order.begin() + record.num_removed);
     double sum = 0;
     for (const Tensor& images : other_images) {
-      sum += internal::MakeNaiveEvaluator(
-                 {&network, options.filter_layer, options.extract_layer, images, options.objective})
+      sum += internal::MakeNaiveEvaluator({&network, options.filter_layer, options.extract_layer,
+                                           images, options.objective, TokensOf(network, options)})
                  ->EvaluateSelection(prefix)
                  .objective;
     }

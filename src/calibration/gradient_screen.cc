@@ -74,7 +74,11 @@ GradientScreen::GradientScreen(const NetworkDef& def, const std::string& filter_
     : extract_layer_(extract_layer), filter_shape_(filter_shape), objective_(objective) {
   if (filter_shape.size() != 4) {
     throw Error("FilterSearchOptions::search 'screened' needs a filter layer with 4-D output; '" +
-                filter_layer + "' is " + ShapeToString(filter_shape));
+                filter_layer + "' is " + ShapeToString(filter_shape) +
+                (filter_shape.size() == 3
+                     ? " (a token tensor: the backward pass has no transformer layers yet; use "
+                       "search 'exact')"
+                     : ""));
   }
   if (filter_layer != extract_layer) {
     tail_ =

@@ -26,11 +26,13 @@ class IncrementalEvaluator : public StackedEvaluator {
  public:
   IncrementalEvaluator(const NetworkDef& def, const IncrementalPath& path,
                        const std::string& filter_layer, const std::string& extract_layer,
-                       int64_t candidates_per_pass, SearchObjective objective)
+                       int64_t candidates_per_pass, SearchObjective objective,
+                       const TokenGrid& grid)
       : path_(path),
         extract_layer_(extract_layer),
         per_pass_(candidates_per_pass),
-        objective_(objective) {
+        objective_(objective),
+        grid_(grid) {
     Shape single = def.input_shape;
     single[0] = 1;
     const std::vector<Shape> shapes = InferShapes(def, single);
@@ -103,7 +105,7 @@ class IncrementalEvaluator : public StackedEvaluator {
       std::vector<Tensor>& out = outputs_[count];
       rest_->ForwardInto(batch, {extract_layer_}, out);
       std::vector<double> pass_scores;
-      StackedObjectives(objective_, out[0], images_, count, pass_scores);
+      StackedObjectives(objective_, out[0], images_, count, pass_scores, grid_);
       scores.insert(scores.end(), pass_scores.begin(), pass_scores.end());
     }
     scores.resize(candidates.size());
@@ -112,7 +114,7 @@ class IncrementalEvaluator : public StackedEvaluator {
   ObjectiveTerms EvaluateSelection(const std::vector<int64_t>& removed) override {
     Tensor masked(activations_.shape());
     CopyWithZeroedChannels(activations_, removed, -1, masked.data());
-    const Tensor d = ComputeDescriptors(tail_->Forward(masked, {extract_layer_})[0]);
+    const Tensor d = ComputeDescriptors(tail_->Forward(masked, {extract_layer_})[0], grid_);
     return TripletObjective(objective_, d.data(), d.dim(0), d.dim(1));
   }
 
@@ -244,6 +246,7 @@ class IncrementalEvaluator : public StackedEvaluator {
   std::string extract_layer_;
   int64_t per_pass_;
   SearchObjective objective_;
+  TokenGrid grid_;  // E's patch grid when E is a token tensor
   std::unique_ptr<Network> chain_, rest_, tail_;
   Shape conv_shape_;
   int64_t channels_ = 0, images_ = 0, window_ = 1, weights_per_channel_ = 0;
@@ -265,14 +268,15 @@ class IncrementalEvaluator : public StackedEvaluator {
 
 std::unique_ptr<StackedEvaluator> MakeIncrementalEvaluator(
     const NetworkDef& def, const std::string& filter_layer, const std::string& extract_layer,
-    int64_t candidates_per_pass, SearchObjective objective, std::string& reason) {
+    int64_t candidates_per_pass, SearchObjective objective, const TokenContext& tokens,
+    std::string& reason) {
   const IncrementalPath path = FindIncrementalPath(def, filter_layer, extract_layer);
   if (!path.found) {
     reason = path.reason;
     return nullptr;
   }
   return std::make_unique<IncrementalEvaluator>(def, path, filter_layer, extract_layer,
-                                                candidates_per_pass, objective);
+                                                candidates_per_pass, objective, tokens.grid);
 }
 
 }  // namespace vprfilter::internal

@@ -48,6 +48,7 @@ FeatureMapFilter MakeRandomFilter(const FeatureMapFilter& like, const std::strin
   std::mt19937_64 rng(options.seed);
   FeatureMapFilter filter;
   filter.filter_layer = like.filter_layer;
+  filter.filter_prefix_tokens = like.filter_prefix_tokens;  // applied as the calibrated one
   filter.removed_channels = SampleWithoutReplacement(std::move(all), count, rng);
   // Ascending: the draw order means nothing for a control filter, sorted lists are easier to read.
   std::sort(filter.removed_channels.begin(), filter.removed_channels.end());

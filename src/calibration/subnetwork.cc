@@ -82,6 +82,14 @@ IncrementalPath FindIncrementalPath(const NetworkDef& def, const std::string& fi
       path.reason = "'" + tensor + "' is read by " +
                     std::to_string(it == readers.end() ? 0 : it->second.size()) +
                     " layers on the way to the extraction layer";
+      if (it != readers.end()) {  // which, e.g. a residual Add beside a block's first layer
+        std::string names;
+        for (int r : it->second) {
+          names += (names.empty() ? "" : ", ") + def.layers[r].name + " (" +
+                   def.layers[r].source_type + ")";
+        }
+        path.reason += ": " + names;
+      }
       return path;
     }
     const int index = it->second[0];

@@ -13,7 +13,19 @@ bool IsVectorShape(const Shape& s) {
   return s.size() == 2 || (s.size() == 4 && s[2] == 1 && s[3] == 1);
 }
 
-void CheckShape(const Shape& s) {
+void CheckShape(const Shape& s, const TokenGrid& grid) {
+  if (s.size() == 3) {
+    if (grid.empty()) {
+      throw Error("descriptor: layer output of shape " + ShapeToString(s) +
+                  " is a token tensor (N x T x C); describing it needs the model's token_layout");
+    }
+    if (s[1] != grid.prefix_tokens + grid.rows * grid.cols || s[2] <= 0 || s[0] < 0) {
+      throw Error("descriptor: token tensor of shape " + ShapeToString(s) + " does not hold " +
+                  std::to_string(grid.prefix_tokens) + " prefix tokens and a " +
+                  std::to_string(grid.rows) + " x " + std::to_string(grid.cols) + " patch grid");
+    }
+    return;
+  }
   if (s.size() != 2 && s.size() != 4) {
     throw Error("descriptor: layer output of shape " + ShapeToString(s) +
                 " is neither N x C x H x W (conv) nor N x C (fully connected)");
@@ -47,14 +59,69 @@ int64_t RegionArgMax(const float* map, int64_t width, int64_t r0, int64_t r1, in
   return best;
 }
 
-}  // namespace
-
-int64_t DescriptorLength(const Shape& layer_shape) {
-  CheckShape(layer_shape);
-  return IsVectorShape(layer_shape) ? layer_shape[1] : 5 * layer_shape[1];
+// The patch tokens of a token tensor N x T x C as maps N x C x rows x cols (the prefix tokens
+// left out), so that the map code below describes them.
+Tensor TokenMaps(const Tensor& tokens, const TokenGrid& grid) {
+  const int64_t n = tokens.dim(0), t = tokens.dim(1), c = tokens.dim(2);
+  const int64_t patches = grid.rows * grid.cols;
+  Tensor maps({n, c, grid.rows, grid.cols});
+  const float* in = tokens.data();
+  float* out = maps.data();
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t p = 0; p < patches; ++p) {
+      const float* token = in + (i * t + grid.prefix_tokens + p) * c;
+      for (int64_t ch = 0; ch < c; ++ch) out[(i * c + ch) * patches + p] = token[ch];
+    }
+  }
+  return maps;
 }
 
-void ComputeDescriptorsInto(const Tensor& layer_output, float* out) {
+Shape MapShape(const Shape& s, const TokenGrid& grid) {
+  return s.size() == 3 ? Shape{s[0], s[2], grid.rows, grid.cols} : s;
+}
+
+}  // namespace
+
+TokenGrid DescriptorTokenGrid(const Network& network, const std::string& layer,
+                              const TokenLayout& tokens) {
+  const Shape shape = network.OutputShape(layer);  // Error naming an unknown layer
+  if (shape.size() != 3) return {};
+  tokens.Check();
+  const Shape input = network.def().input_shape;
+  if (!tokens.IsTokenModel()) {
+    throw Error("layer '" + layer + "' is a token tensor " + ShapeToString(shape) +
+                " (N x T x C); describing it needs the model's token_layout (prefix_tokens, "
+                "patch_size; docs/model_card.md), which the model has not got");
+  }
+  if (input.size() != 4) {
+    throw Error("layer '" + layer + "' is a token tensor, but the model input " +
+                ShapeToString(input) + " is not N x C x H x W: no patch grid (" +
+                tokens.Describe() + ")");
+  }
+  TokenGrid grid{tokens.prefix_tokens, input[2] / tokens.patch_size, input[3] / tokens.patch_size};
+  if (grid.rows < 1 || grid.cols < 1 || shape[1] - grid.prefix_tokens != grid.rows * grid.cols) {
+    throw Error(
+        "layer '" + layer + "' has " + std::to_string(shape[1]) + " tokens (" +
+        ShapeToString(shape) + "), but the input " + ShapeToString(input) + " with " +
+        tokens.Describe() + " gives " + std::to_string(grid.prefix_tokens) + " prefix tokens + a " +
+        std::to_string(grid.rows) + " x " + std::to_string(grid.cols) +
+        " patch grid = " + std::to_string(grid.prefix_tokens + grid.rows * grid.cols) + " tokens");
+  }
+  return grid;
+}
+
+int64_t DescriptorLength(const Shape& layer_shape, const TokenGrid& grid) {
+  CheckShape(layer_shape, grid);
+  const Shape s = MapShape(layer_shape, grid);
+  return IsVectorShape(s) ? s[1] : 5 * s[1];
+}
+
+void ComputeDescriptorsInto(const Tensor& layer_output, float* out, const TokenGrid& grid) {
+  if (layer_output.rank() == 3) {
+    CheckShape(layer_output.shape(), grid);
+    ComputeDescriptorsInto(TokenMaps(layer_output, grid), out);
+    return;
+  }
   const Shape& s = layer_output.shape();
   const int64_t length = DescriptorLength(s);
   const int64_t n = s[0];
@@ -77,14 +144,30 @@ void ComputeDescriptorsInto(const Tensor& layer_output, float* out) {
   }
 }
 
-Tensor ComputeDescriptors(const Tensor& layer_output) {
-  const int64_t length = DescriptorLength(layer_output.shape());
+Tensor ComputeDescriptors(const Tensor& layer_output, const TokenGrid& grid) {
+  const int64_t length = DescriptorLength(layer_output.shape(), grid);
   Tensor out({layer_output.dim(0), length});
-  ComputeDescriptorsInto(layer_output, out.data());
+  ComputeDescriptorsInto(layer_output, out.data(), grid);
   return out;
 }
 
-Tensor DescriptorGradient(const Tensor& layer_output, const Tensor& descriptor_gradient) {
+Tensor DescriptorGradient(const Tensor& layer_output, const Tensor& descriptor_gradient,
+                          const TokenGrid& grid) {
+  if (layer_output.rank() == 3) {
+    CheckShape(layer_output.shape(), grid);
+    const Tensor maps = DescriptorGradient(TokenMaps(layer_output, grid), descriptor_gradient);
+    // Back from C x rows x cols maps to the patch tokens; the prefix tokens stay zero.
+    const int64_t n = layer_output.dim(0), t = layer_output.dim(1), c = layer_output.dim(2);
+    const int64_t patches = grid.rows * grid.cols;
+    Tensor gradient(layer_output.shape());
+    for (int64_t i = 0; i < n; ++i) {
+      for (int64_t p = 0; p < patches; ++p) {
+        float* token = gradient.data() + (i * t + grid.prefix_tokens + p) * c;
+        for (int64_t ch = 0; ch < c; ++ch) token[ch] = maps.data()[(i * c + ch) * patches + p];
+      }
+    }
+    return gradient;
+  }
   const Shape& s = layer_output.shape();
   const int64_t length = DescriptorLength(s);
   if (descriptor_gradient.shape() != Shape{s[0], length}) {

@@ -51,11 +51,16 @@ std::string ExperimentKey(const std::string& model_key, const PreprocessOptions&
     channels.erase(std::unique(channels.begin(), channels.end()), channels.end());
     filter = fmt::format("{}{}{}:{}", filter, i ? ";" : "", options.zeroings[i].layer,
                          fmt::join(channels, ","));
+    // Only when set, so that the keys of entries written before token filters existed stay.
+    if (options.zeroings[i].kept_tokens > 0) {
+      filter = fmt::format("{}/kept_tokens={}", filter, options.zeroings[i].kept_tokens);
+    }
   }
   std::string key = fmt::format("vprfilter descriptor cache v1\nweights={}\nlayer={}\nfilter={}",
                                 model_key, options.layer, filter);
   key +=
       "\npreprocessing=" + preprocessing.Describe() + "\nlength=" + std::to_string(length) + "\n";
+  if (options.token_layout.IsTokenModel()) key += options.token_layout.Describe() + "\n";
   return key;
 }
 
@@ -168,7 +173,9 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   RefuseSharedDir(dir);
   options.Check();
   if (images.empty()) throw Error("no images to describe");
-  const int64_t length = DescriptorLength(network.OutputShape(options.layer));
+  const int64_t length =
+      DescriptorLength(network.OutputShape(options.layer),
+                       DescriptorTokenGrid(network, options.layer, options.token_layout));
   const std::string key = ExperimentKey(model_key, preprocessing, options, length);
   const fs::path folder = dir / ("v1-" + Sha256OfString(key));
 

@@ -26,14 +26,15 @@ Tensor DescribeImages(Network& network, const PreprocessOptions& preprocessing,
                 std::to_string(preprocessing.height) + " does not match the model input " +
                 std::to_string(input[2]) + "x" + std::to_string(input[1]) + " (W x H)");
   }
-  const int64_t length = DescriptorLength(network.OutputShape(options.layer));
+  const TokenGrid grid = DescriptorTokenGrid(network, options.layer, options.token_layout);
+  const int64_t length = DescriptorLength(network.OutputShape(options.layer), grid);
   Tensor descriptors({static_cast<int64_t>(images.size()), length});
   for (size_t start = 0; start < images.size(); start += options.batch_size) {
     const size_t end = std::min(images.size(), start + options.batch_size);
     const std::vector<std::string> batch(images.begin() + start, images.begin() + end);
     const Tensor pixels = LoadBatch(batch, preprocessing);
     const std::vector<Tensor> out = network.Forward(pixels, {options.layer}, options.zeroings);
-    ComputeDescriptorsInto(out[0], descriptors.data() + start * length);
+    ComputeDescriptorsInto(out[0], descriptors.data() + start * length, grid);
     if (progress) progress(end);
   }
   return descriptors;

@@ -123,7 +123,7 @@ class ExperimentRunner {
     }
     const std::string path = Calibrate(f, e, sets_.size());
     const std::vector<SetResult> all = SetResultsFromJson(ReadJsonObject(path, "filter"));
-    const int64_t channels = model_.network->OutputShape(f).at(1);
+    const int64_t channels = ZeroableChannels(model_.network->OutputShape(f), f);
     for (int64_t n : c_.calibration_counts) {
       const std::vector<SetResult> first(all.begin(), all.begin() + n);
       FeatureMapFilter filter;
@@ -231,8 +231,10 @@ class ExperimentRunner {
     row.filter_layer = filter.filter_layer;
     row.maps_removed = static_cast<int64_t>(filter.removed_channels.size());
     row.calibration_sets = static_cast<int64_t>(sets);
-    DescribeImagesOptions d{e, static_cast<int>(c_.describe_batch), {}};
-    if (!filter.removed_channels.empty()) d.zeroings.push_back(ToChannelZeroing(filter));
+    DescribeImagesOptions d{e, static_cast<int>(c_.describe_batch), {}, model_.token_layout};
+    if (!filter.removed_channels.empty()) {
+      d.zeroings.push_back(ToChannelZeroing(filter, *model_.network, model_.token_layout));
+    }
     const Tensor references = Describe(test_reference_images_, d, "references");
     // With sequence twins the span, which holds every test query, is described once.
     const Tensor span = c_.sequences.empty()
@@ -348,8 +350,9 @@ class ExperimentRunner {
         const Tensor pixels = LoadBatch({test_images_.begin() + start, test_images_.begin() + end},
                                         model_.preprocessing);
         const Tensor plain = model_.network->Forward(pixels, {row.extraction_layer})[0];
-        const Tensor filtered =
-            model_.network->Forward(pixels, {row.extraction_layer}, {ToChannelZeroing(filter)})[0];
+        const Tensor filtered = model_.network->Forward(
+            pixels, {row.extraction_layer},
+            {ToChannelZeroing(filter, *model_.network, model_.token_layout)})[0];
         const int64_t per_image = plain.size() / plain.dim(0);
         for (int64_t i = 0; i < plain.dim(0); ++i) {
           Accumulate(before, plain, i, per_image, map);

@@ -173,7 +173,10 @@ Baselines::Baselines(const ExperimentConfig& config, const ExperimentOptions& op
     try {
       if (b.source == BaselineSource::kModel) {
         models_[i] = LoadModel(b.model, options.network);
-        DescriptorLength(models_[i]->network->OutputShape(b.layer));  // Error naming the layer
+        // Error naming the layer (or its token layout).
+        DescriptorLength(
+            models_[i]->network->OutputShape(b.layer),
+            DescriptorTokenGrid(*models_[i]->network, b.layer, models_[i]->token_layout));
         model_keys_[i] = ModelIdentityKey(IdentifyModel(*models_[i]));
       }
     } catch (const Error& e) {
@@ -216,7 +219,8 @@ Tensor Baselines::DescribeImages(size_t i, const std::vector<std::string>& image
     const std::vector<std::string> mine(images.begin() + block.begin, images.begin() + block.end);
     if (pixels) return DescribePixelFiles(mine, b.pixels, progress, options_.network.num_threads);
     const Model& model = *models_[i];
-    DescribeImagesOptions d{b.layer, static_cast<int>(config_.describe_batch), {}};
+    DescribeImagesOptions d{
+        b.layer, static_cast<int>(config_.describe_batch), {}, model.token_layout};
     return DescribeImagesCached(*model.network, model.preprocessing, mine, d, model_keys_[i],
                                 options_.cache, progress);
   });

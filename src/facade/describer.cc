@@ -131,6 +131,7 @@ struct Describer::Impl {
   std::optional<FeatureMapFilter> filter;
   DescribeImagesOptions describe;
   int64_t dim = 0;
+  TokenGrid grid;  // the extraction layer's patch grid (token layers only)
   // Network plans are not safe for concurrent use: one forward pass at a time.
   mutable std::mutex network_mutex;
   mutable std::once_flag identity_once;
@@ -186,7 +187,7 @@ struct Describer::Impl {
       const size_t end = std::min(images.size(), start + options.batch_size);
       const Tensor pixels = Preprocess(images, start, end);
       model.network->ForwardInto(pixels, {options.layer}, outputs, describe.zeroings);
-      ComputeDescriptorsInto(outputs[0], out + start * dim);
+      ComputeDescriptorsInto(outputs[0], out + start * dim, grid);
       if (progress) progress(end);
     }
   }
@@ -218,21 +219,25 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
                             p.width, p.height, input[2], input[1]));
   }
   const Shape layer_shape = s.model.network->OutputShape(o.layer);  // Error naming the layer
-  s.dim = DescriptorLength(layer_shape);
+  s.grid = DescriptorTokenGrid(*s.model.network, o.layer, s.model.token_layout);
+  s.dim = DescriptorLength(layer_shape, s.grid);
   if (!o.filter_path.empty()) s.filter = ReadFeatureMapFilter(o.filter_path);
   if (o.filter) s.filter = o.filter;
   if (s.filter) {
     const std::string where = o.filter_path.empty() ? "DescriberOptions::filter" : o.filter_path;
     CheckFilterMatchesModel(*s.filter, s.model, FilterModelCheck{o.force, o.warning}, where);
-    ValidateFilter(*s.filter, s.model.network->OutputShape(s.filter->filter_layer).at(1));
+    const std::string& f = s.filter->filter_layer;
+    ValidateFilter(*s.filter, ZeroableChannels(s.model.network->OutputShape(f), f));
     if (s.filter->filter_layer != o.layer &&
         !s.model.network->ComesBefore(s.filter->filter_layer, o.layer)) {
       throw Error("filter " + where + ": filter layer '" + s.filter->filter_layer +
                   "' comes after the extraction layer '" + o.layer + "'");
     }
-    s.describe.zeroings.push_back(ToChannelZeroing(*s.filter));
+    s.describe.zeroings.push_back(
+        ToChannelZeroing(*s.filter, *s.model.network, s.model.token_layout));
   }
   s.describe.layer = o.layer;
+  s.describe.token_layout = s.model.token_layout;
   s.describe.batch_size = o.batch_size;
   if (o.required_identity) {
     const std::string mismatch = IdentityMismatch(RequiredBy(o), *o.required_identity, identity());

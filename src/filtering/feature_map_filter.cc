@@ -14,6 +14,7 @@ using nlohmann::json;
 
 constexpr char kLayerKey[] = "filter_layer";
 constexpr char kChannelsKey[] = "removed_channels";
+constexpr char kPrefixKey[] = "filter_prefix_tokens";
 
 // Shared by reading (where `where` names the file) and ValidateFilter.
 void CheckIndicesUniqueAndNonNegative(const std::vector<int64_t>& channels,
@@ -62,8 +63,17 @@ FeatureMapFilter ReadFeatureMapFilter(const std::string& path) {
   }
   CheckIndicesUniqueAndNonNegative(filter.removed_channels, where);
 
+  if (const auto prefix = doc.find(kPrefixKey); prefix != doc.end()) {
+    if (!prefix->is_boolean()) {
+      throw Error(where + ": \"filter_prefix_tokens\" must be true or false, got " +
+                  prefix->dump());
+    }
+    filter.filter_prefix_tokens = prefix->get<bool>();
+  }
   for (auto it = doc.begin(); it != doc.end(); ++it) {
-    if (it.key() != kLayerKey && it.key() != kChannelsKey) filter.extra[it.key()] = it.value();
+    if (it.key() != kLayerKey && it.key() != kChannelsKey && it.key() != kPrefixKey) {
+      filter.extra[it.key()] = it.value();
+    }
   }
   return filter;
 }
@@ -72,6 +82,7 @@ json FilterToJson(const FeatureMapFilter& filter) {
   json doc = filter.extra.is_object() ? filter.extra : json::object();
   doc[kLayerKey] = filter.filter_layer;
   doc[kChannelsKey] = filter.removed_channels;
+  if (!filter.filter_prefix_tokens) doc[kPrefixKey] = false;
   return doc;
 }
 
@@ -94,7 +105,17 @@ void ValidateFilter(const FeatureMapFilter& filter, int64_t num_channels) {
 }
 
 ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter) {
-  return ChannelZeroing{filter.filter_layer, filter.removed_channels};
+  return ChannelZeroing{filter.filter_layer, filter.removed_channels, 0};
+}
+
+ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter, const Network& network,
+                                const TokenLayout& tokens) {
+  ChannelZeroing z = ToChannelZeroing(filter);
+  if (!filter.filter_prefix_tokens) {
+    z.kept_tokens =
+        PrefixTokensOf(network.OutputShape(filter.filter_layer), network.def().input_shape, tokens);
+  }
+  return z;
 }
 
 }  // namespace vprfilter

@@ -53,6 +53,7 @@ Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
     const ModelCard card = ReadModelCard(source.model);
     model.name = card.name;
     preprocessing = card.preprocessing;
+    model.token_layout = card.token_layout;
     if (card.format == ModelFormat::kCaffe) {
       const std::string weights = ResolveWeights(card, source.weights);
       def = ImportCaffe(card.model_path, weights);
@@ -104,6 +105,14 @@ Model LoadModel(const ModelSource& source, const NetworkOptions& options) {
                 std::to_string(preprocessing.mean.size()) + " and " +
                 std::to_string(preprocessing.std.size()) +
                 " (ModelSource::mean, ModelSource::std or the model card's)");
+  }
+  if (source.token_layout) {
+    try {
+      source.token_layout->Check();
+    } catch (const Error& e) {
+      throw Error(std::string("ModelSource::token_layout: ") + e.what());
+    }
+    model.token_layout = *source.token_layout;
   }
   model.network = std::make_unique<Network>(std::move(def), options);
   model.preprocessing = preprocessing;

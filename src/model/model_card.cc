@@ -174,6 +174,25 @@ PreprocessOptions ReadPreprocessing(const json& object, ModelFormat format,
   return o;
 }
 
+// "token_layout": {"prefix_tokens": P, "patch_size": S}, both required integers (P >= 0, S >= 1).
+TokenLayout ReadTokenLayout(const json& object, const std::string& card_path) {
+  Fields f(object, card_path, "token_layout.");
+  auto integer = [&](const std::string& key, const std::string& what, int64_t min) {
+    const json& v = f.Require(key, what);
+    if (!v.is_number_integer() || v.get<int64_t>() < min || v.get<int64_t>() > 100000) {
+      f.Fail(key, "must be an integer in [" + std::to_string(min) + ", 100000] (" + what +
+                      "), got " + v.dump());
+    }
+    return v.get<int64_t>();
+  };
+  TokenLayout t;
+  t.prefix_tokens =
+      integer("prefix_tokens", "tokens before the patch tokens: class and register tokens", 0);
+  t.patch_size = integer("patch_size", "pixels per side of a patch", 1);
+  f.RejectUnknownKeys();
+  return t;
+}
+
 }  // namespace
 
 bool IsModelCard(const std::string& path) {
@@ -216,6 +235,19 @@ ModelCard ReadModelCard(const std::string& path) {
   const json& pre = f.Require("preprocessing", "an object with at least width and height");
   if (!pre.is_object()) f.Fail("preprocessing", "must be an object, got " + pre.dump());
   card.preprocessing = ReadPreprocessing(pre, card.format, path);
+  if (const json* v = f.Find("token_layout")) {
+    if (!v->is_object()) {
+      f.Fail("token_layout",
+             "must be an object {\"prefix_tokens\": P, \"patch_size\": S}, got " + v->dump());
+    }
+    card.token_layout = ReadTokenLayout(*v, path);
+    const int64_t patch = card.token_layout.patch_size;
+    if (card.preprocessing.width < patch || card.preprocessing.height < patch) {
+      f.Fail("token_layout", "patch_size " + std::to_string(patch) + " is larger than the input " +
+                                 std::to_string(card.preprocessing.width) + "x" +
+                                 std::to_string(card.preprocessing.height));
+    }
+  }
   f.RejectUnknownKeys();
   return card;
 }

@@ -42,6 +42,16 @@ Network::Network(NetworkDef def, NetworkOptions options) : impl_(std::make_uniqu
   impl_->options = options;
 }
 
+int64_t ZeroableChannels(const Shape& shape, const std::string& layer) {
+  // Axis 1 of a token tensor is the tokens: its feature maps are the embedding channels.
+  if (shape.size() == 3) return shape[2];
+  if (shape.size() == 2 || shape.size() == 4) return shape[1];
+  throw Error("layer '" + layer + "' has a rank-" + std::to_string(shape.size()) + " output " +
+              ShapeToString(shape) +
+              "; channels can be zeroed in N x C x H x W, N x C and N x T x C (token) tensors "
+              "only");
+}
+
 Network::~Network() = default;
 Network::Network(Network&&) noexcept = default;
 Network& Network::operator=(Network&&) noexcept = default;
@@ -107,23 +117,24 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
     if (std::find(zeroing_nodes.begin(), zeroing_nodes.end(), node) != zeroing_nodes.end()) {
       throw Error("layer '" + z.layer + "' is zeroed twice");
     }
-    // Channels are axis 1 of a feature map (N x C x H x W) or a vector (N x C). In a token tensor
-    // (N x T x C) axis 1 is the tokens: zeroing it would remove tokens, not feature maps.
-    const size_t rank = impl_->graph.shapes[node].size();
-    if (rank != 2 && rank != 4) {
-      throw Error("layer '" + z.layer + "' has a rank-" + std::to_string(rank) + " output " +
-                  ShapeToString(impl_->graph.shapes[node]) +
-                  "; channels can be zeroed in N x C x H x W and N x C tensors only (not yet in "
-                  "token tensors)");
+    const Shape& shape = impl_->graph.shapes[node];
+    const int64_t channels = ZeroableChannels(shape, z.layer);
+    // A token tensor's mask is T x C (the kept prefix tokens all ones), the others' one per
+    // channel.
+    const int64_t tokens = shape.size() == 3 ? shape[1] : 1;
+    if (z.kept_tokens < 0 || z.kept_tokens > (shape.size() == 3 ? tokens : 0)) {
+      throw Error("ChannelZeroing::kept_tokens of layer '" + z.layer + "' must be " +
+                  (shape.size() == 3 ? "in [0, " + std::to_string(tokens) + "]"
+                                     : std::string("0 (it is not a token tensor)")) +
+                  ", got " + std::to_string(z.kept_tokens));
     }
-    const int64_t channels = impl_->graph.shapes[node][1];
-    std::vector<float> mask(channels, 1.0f);
+    std::vector<float> mask(tokens * channels, 1.0f);
     for (int64_t c : z.channels) {
       if (c < 0 || c >= channels) {
         throw Error("channel " + std::to_string(c) + " is out of range for layer '" + z.layer +
                     "' with " + std::to_string(channels) + " channels");
       }
-      mask[c] = 0.0f;
+      for (int64_t t = z.kept_tokens; t < tokens; ++t) mask[t * channels + c] = 0.0f;
     }
     zeroing_nodes.push_back(node);
     masks.push_back(std::move(mask));

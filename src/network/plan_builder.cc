@@ -187,8 +187,12 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
                                         static_cast<void*>(nullptr));
   }
   for (int z : zeroing_nodes) {
-    plan_.mask_memories_.emplace_back(ChannelDesc(graph_.shapes[z][1], graph_.shapes[z].size()),
-                                      plan_.engine_);
+    // A token tensor (N x T x C) is masked per token and channel (1 x T x C: the prefix tokens may
+    // keep their channels), the others per channel (1 x C x 1 x 1).
+    const Shape& s = graph_.shapes[z];
+    const memory::desc mask =
+        s.size() == 3 ? PlainDesc({1, s[1], s[2]}) : ChannelDesc(s[1], s.size());
+    plan_.mask_memories_.emplace_back(mask, plan_.engine_);
   }
 
   const Dims input_dims = WithBatch(graph_.input_shape, batch_);

@@ -21,3 +21,5 @@ target_sources(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network/
                                             ${PROJECT_SOURCE_DIR}/tests/network/reference_layers.cc)
 target_include_directories(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
 vprfilter_add_test(calibration/non_finite_calibration_test)
+# The exact search on a tiny ViT's token tensors and through a tiny ResNet's residual blocks.
+vprfilter_add_test(calibration/token_search_test)

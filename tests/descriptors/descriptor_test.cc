@@ -192,5 +192,62 @@ TEST(DescriptorGradient, MatchesFiniteDifferencesOnRandomMaps) {
   }
 }
 
+// A token tensor N x T x C is described as the C maps of its patch tokens on the patch grid
+// (token prefix + r * cols + c at row r, column c); the prefix tokens are left out.
+TEST(ComputeDescriptors, TokenTensorsOnThePatchGrid) {
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  const TokenGrid grid{2, 3, 5};
+  const int64_t n = 2, c = 4, t = 2 + 15;
+  Tensor tokens({n, t, c});
+  for (float& v : tokens.values()) v = u(rng);
+  // A prefix token larger than everything: it must not reach the descriptor.
+  tokens.values()[0] = 100.0f;
+  Tensor maps({n, c, 3, 5});
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t p = 0; p < 15; ++p) {
+      for (int64_t ch = 0; ch < c; ++ch) {
+        maps.values()[(i * c + ch) * 15 + p] = tokens.data()[(i * t + 2 + p) * c + ch];
+      }
+    }
+  }
+  EXPECT_EQ(DescriptorLength(tokens.shape(), grid), 5 * c);
+  EXPECT_EQ(ComputeDescriptors(tokens, grid).values(), ComputeDescriptors(maps).values());
+  EXPECT_EQ(ComputeDescriptors(tokens, grid).dim(1), 5 * c);
+  // One patch (a 1 x 1 grid): the raw C values of the patch token, as for an N x C x 1 x 1 map.
+  EXPECT_EQ(DescriptorLength({1, 3, c}, TokenGrid{2, 1, 1}), c);
+
+  // The gradient: the maps' gradient back on the patch tokens, zero on the prefix tokens.
+  Tensor weights({n, 5 * c});
+  for (float& v : weights.values()) v = u(rng);
+  const Tensor g = DescriptorGradient(tokens, weights, grid);
+  const Tensor gm = DescriptorGradient(maps, weights);
+  ASSERT_EQ(g.shape(), tokens.shape());
+  for (int64_t i = 0; i < n; ++i) {
+    for (int64_t k = 0; k < t; ++k) {
+      for (int64_t ch = 0; ch < c; ++ch) {
+        const float want = k < 2 ? 0.0f : gm.data()[(i * c + ch) * 15 + (k - 2)];
+        EXPECT_EQ(g.data()[(i * t + k) * c + ch], want) << i << " " << k << " " << ch;
+      }
+    }
+  }
+
+  // Without a grid, or with one that does not fit T, a token tensor is refused.
+  try {
+    DescriptorLength(tokens.shape());
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("2x17x4 is a token tensor (N x T x C); describing "
+                                               "it needs the model's token_layout"));
+  }
+  try {
+    ComputeDescriptors(tokens, TokenGrid{1, 3, 3});
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), ::testing::HasSubstr("token tensor of shape 2x17x4 does not hold 1 "
+                                               "prefix tokens and a 3 x 3 patch grid"));
+  }
+}
+
 }  // namespace
 }  // namespace vprfilter

@@ -136,5 +136,61 @@ TEST(ToChannelZeroing, CopiesLayerAndChannels) {
   EXPECT_THAT(z.channels, ElementsAre(8, 0, 4));
 }
 
+// A token filter may leave the prefix tokens (class, registers) alone: the file says so with
+// "filter_prefix_tokens": false (absent: true, written only when false), and the zeroing then
+// keeps the model's prefix tokens in a layer that holds them.
+TEST_F(FilterFileTest, FilterPrefixTokensRoundTripsAndReachesTheZeroing) {
+  // 32 x 32 images in 16 x 16 patches: "tokens" holds the 4 patch tokens, "b1" 2 prefix tokens
+  // before them.
+  auto layer = [](const std::string& name, LayerType type, std::vector<std::string> inputs,
+                  LayerParams params, std::vector<Tensor> blobs) {
+    LayerDef l;
+    l.name = name;
+    l.source_type = LayerTypeName(type);
+    l.type = type;
+    l.inputs = std::move(inputs);
+    l.params = std::move(params);
+    l.blobs = std::move(blobs);
+    return l;
+  };
+  ConvolutionParams patch;
+  patch.out_channels = 4;
+  patch.kernel_h = patch.kernel_w = patch.stride_h = patch.stride_w = 16;
+  NetworkDef def;
+  def.input_shape = {1, 3, 32, 32};
+  def.layers = {layer("patch", LayerType::kConvolution, {"data"}, patch,
+                      {Tensor({4, 3, 16, 16}, 0.01f), Tensor({4}, 0.0f)}),
+                layer("flat", LayerType::kReshape, {"patch"}, ReshapeParams{{0, 4, 4}}, {}),
+                layer("tokens", LayerType::kTranspose, {"flat"}, TransposeParams{{0, 2, 1}}, {}),
+                layer("prefix", LayerType::kConstant, {}, {}, {Tensor({1, 2, 4}, 1.0f)}),
+                layer("b1", LayerType::kConcat, {"prefix", "tokens"}, ConcatParams{1}, {})};
+  const Network network(def);
+  const TokenLayout tokens{2, 16};
+
+  const auto all =
+      ReadFeatureMapFilter(Write(R"({"filter_layer": "b1", "removed_channels": [2]})"));
+  EXPECT_TRUE(all.filter_prefix_tokens);
+  EXPECT_FALSE(FilterToJson(all).contains("filter_prefix_tokens"));
+  EXPECT_EQ(ToChannelZeroing(all, network, tokens).kept_tokens, 0);
+
+  auto patches = ReadFeatureMapFilter(
+      Write(R"({"filter_layer": "b1", "removed_channels": [2], "filter_prefix_tokens": false})"));
+  EXPECT_FALSE(patches.filter_prefix_tokens);
+  EXPECT_FALSE(patches.extra.contains("filter_prefix_tokens"));
+  EXPECT_EQ(FilterToJson(patches).at("filter_prefix_tokens"), false);
+  EXPECT_EQ(ToChannelZeroing(patches, network, tokens).kept_tokens, 2);
+  EXPECT_EQ(ToChannelZeroing(patches, network, {}).kept_tokens, 0);  // no token layout
+  EXPECT_EQ(ToChannelZeroing(patches).kept_tokens, 0);
+  patches.filter_layer = "tokens";  // no prefix tokens yet: nothing to keep
+  EXPECT_EQ(ToChannelZeroing(patches, network, tokens).kept_tokens, 0);
+  patches.filter_layer = "b1";
+
+  WriteFeatureMapFilter((dir_ / "out.json").string(), patches);
+  EXPECT_FALSE(ReadFeatureMapFilter((dir_ / "out.json").string()).filter_prefix_tokens);
+  EXPECT_THAT(
+      ErrorOf(R"({"filter_layer": "b1", "removed_channels": [], "filter_prefix_tokens": 0})"),
+      HasSubstr("\"filter_prefix_tokens\" must be true or false, got 0"));
+}
+
 }  // namespace
 }  // namespace vprfilter

@@ -249,6 +249,35 @@ TEST_F(ModelCardTest, BadCardsGiveClearErrors) {
   EXPECT_THROW(ReadModelCard((dir_ / "absent.json").string()), Error);
 }
 
+// "token_layout" is optional (absent: not a token model); both keys are required integers, and
+// unknown keys, wrong types and ranges are errors naming the key.
+TEST_F(ModelCardTest, TokenLayout) {
+  EXPECT_FALSE(ReadModelCard(Write(Card())).token_layout.IsTokenModel());
+  const ModelCard vit =
+      ReadModelCard(Write(Card(R"("token_layout": {"prefix_tokens": 5, "patch_size": 14},)",
+                               R"({"width": 224, "height": 224})")));
+  EXPECT_EQ(vit.token_layout, (TokenLayout{5, 14}));
+  EXPECT_TRUE(vit.token_layout.IsTokenModel());
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": 16,)")),
+              HasSubstr("\"token_layout\" must be an object {\"prefix_tokens\": P, "
+                        "\"patch_size\": S}, got 16"));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"patch_size": 16},)")),
+              HasSubstr("missing \"token_layout.prefix_tokens\""));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"prefix_tokens": 1},)")),
+              HasSubstr("missing \"token_layout.patch_size\""));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"prefix_tokens": -1, "patch_size": 16},)")),
+              HasSubstr("\"token_layout.prefix_tokens\" must be an integer in [0, 100000]"));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"prefix_tokens": 1, "patch_size": 0},)")),
+              HasSubstr("\"token_layout.patch_size\" must be an integer in [1, 100000]"));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"prefix_tokens": 1, "patch_size": 1.5},)")),
+              HasSubstr("\"token_layout.patch_size\" must be an integer"));
+  EXPECT_THAT(
+      ErrorOf(Card(R"("token_layout": {"prefix_tokens": 1, "patch_size": 16, "registers": 4},)")),
+      HasSubstr("unknown key \"token_layout.registers\""));
+  EXPECT_THAT(ErrorOf(Card(R"("token_layout": {"prefix_tokens": 1, "patch_size": 300},)")),
+              HasSubstr("\"token_layout\" patch_size 300 is larger than the input 227x227"));
+}
+
 TEST(IsModelCard, ByExtension) {
   EXPECT_TRUE(IsModelCard("models/hybridnet.json"));
   EXPECT_TRUE(IsModelCard("X.JSON"));

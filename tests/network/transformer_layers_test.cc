@@ -390,15 +390,24 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
       error(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-5f},
                                   {RandomTensor({5}, rng), RandomTensor({5}, rng)})})),
       HasSubstr("expects a scale and a bias of 6 values"));
-  // Axis 1 of a token tensor is the tokens: filtering it would remove tokens, so it is refused.
+  // Channels are zeroed in N x C x H x W, N x C and N x T x C tensors; a rank-5 one is refused.
+  Network volume(Def({1, 2, 3, 4, 5},
+                     {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
+  try {
+    volume.Forward(RandomTensor({1, 2, 3, 4, 5}, rng), {"gelu"}, {{"gelu", {0}}});
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_THAT(e.what(), HasSubstr("layer 'gelu' has a rank-5 output 1x2x3x4x5; channels can be "
+                                    "zeroed in N x C x H x W, N x C and N x T x C"));
+  }
   Network tokens(
       Def({1, 5, 6}, {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
   try {
-    tokens.Forward(RandomTensor({1, 5, 6}, rng), {"gelu"}, {{"gelu", {0}}});
+    tokens.Forward(RandomTensor({1, 5, 6}, rng), {"gelu"}, {{"gelu", {0}, 6}});
     FAIL() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_THAT(e.what(), HasSubstr("layer 'gelu' has a rank-3 output 1x5x6; channels can be "
-                                    "zeroed in N x C x H x W and N x C tensors only"));
+    EXPECT_THAT(e.what(),
+                HasSubstr("ChannelZeroing::kept_tokens of layer 'gelu' must be in [0, 5], got 6"));
   }
   // A constant exported for a batch of 2 does not broadcast over a batch of 3.
   Network net(Def({2, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
@@ -409,6 +418,30 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
   } catch (const Error& e) {
     EXPECT_THAT(e.what(), HasSubstr("exported for a batch of 2 and does not broadcast over a "
                                     "batch of 3"));
+  }
+}
+
+// A token tensor's channels are its last axis: zeroing channel c clears it in every token (or in
+// every token after the kept prefix tokens), and the network continues from the masked tensor.
+TEST(TransformerLayers, ChannelZeroingOfTokensClearsTheLastAxis) {
+  Rng rng(31);
+  const Tensor weights = RandomTensor({6, 4}, rng);
+  Network net(
+      Def({1, 5, 6}, {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf}),
+                      Layer("fc", LayerType::kMatMul, {"gelu"}, MatMulParams{}, {weights})}));
+  for (int64_t batch : {1, 3}) {
+    for (int64_t kept : {0, 1, 2}) {
+      const Tensor x = RandomTensor({batch, 5, 6}, rng);
+      const std::vector<Tensor> out = net.Forward(x, {"gelu", "fc"}, {{"gelu", {4, 1}, kept}});
+      Tensor want = net.Forward(x, {"gelu"})[0];
+      for (int64_t i = 0; i < batch; ++i) {
+        for (int64_t t = kept; t < 5; ++t) {
+          for (int64_t c : {1, 4}) want.values()[(i * 5 + t) * 6 + c] = 0.0f;
+        }
+      }
+      ExpectNear(out[0], want, 0.0f);
+      ExpectNear(out[1], NaiveMatMul(want, weights, false), 1e-5f);
+    }
   }
 }
 

@@ -28,6 +28,7 @@ struct CalibrateFlags {
   std::string aggregate = ToString(CalibrateOptions{}.aggregate);
   std::string cut = ToString(CalibrateOptions{}.cut);
   bool quiet = false;
+  bool keep_prefix_tokens = false;  // FilterSearchOptions::filter_prefix_tokens = false
 };
 
 void RunCalibrate(const CalibrateFlags& f) {
@@ -39,9 +40,12 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.search.search = SearchModeFromString(f.search);
   o.aggregate = AggregationModeFromString(f.aggregate);
   o.cut = CutModeFromString(f.cut);
+  o.search.filter_prefix_tokens = !f.keep_prefix_tokens;
   if (!f.quiet) o.progress = PrintCalibrationProgress;
   o.progress = WithTestHold(std::move(o.progress));
   o.communicator = communicator();
+  // The strategy warning is the same on every rank: rank 0 tells it.
+  if (!o.communicator || o.communicator->rank() == 0) o.search.warning = PrintWarning;
   const ScopedInterruptHandler interrupt;
   o.should_stop = interrupt.should_stop();
   CalibrationRunResult result;
@@ -176,6 +180,10 @@ void RegisterCalibrate(CLI::App& app) {
   AddBoundOption(*c, "--candidates-per-pass", f->options.search.candidates_per_pass,
                  "FilterSearchOptions::candidates_per_pass",
                  "Candidates stacked in one forward pass (memory vs speed)");
+  c->add_flag("--keep-prefix-tokens", f->keep_prefix_tokens,
+              "A token filter layer (a transformer block): leave the class and register tokens "
+              "unfiltered, only the patch tokens lose the removed channels");
+  BindFlag(*c, "--keep-prefix-tokens", "FilterSearchOptions::filter_prefix_tokens");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");
   c->add_option("--out", f->options.out, "Output filter JSON (docs/filter_format.md)")->required();
   c->add_flag("--resume", f->options.resume,

@@ -6,8 +6,10 @@
 #include <vector>
 
 #include "vprfilter/calibration/calibration_types.h"
+#include "vprfilter/core/callbacks.h"
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/network/network.h"
+#include "vprfilter/network/token_layout.h"
 
 namespace vprfilter {
 
@@ -55,6 +57,18 @@ struct FilterSearchOptions {
   // kScreened: candidates evaluated exactly per iteration (all of them when fewer remain; at
   // least batch_size).
   int64_t screen = 16;
+  // The model's token layout (Model::token_layout; RunCalibration takes the model's when this is
+  // empty): a token tensor E (N x T x C) is described over its patch grid, and in a token tensor F
+  // the channels are the last axis.
+  TokenLayout token_layout{};
+  // Token F only: whether the prefix tokens (class, registers) lose the removed channels too
+  // (true, the default, as FeatureMapFilter::filter_prefix_tokens) or keep them.
+  bool filter_prefix_tokens = true;
+  // Told once, when FilterSearch is built, if the exact search cannot update the first layer
+  // after F linearly (strategy tail: F is read by a residual Add or a LayerNorm, ...) and
+  // recomputes the layers from F to E for every candidate instead, with the reason. Empty: not
+  // told.
+  WarningCallback warning{};
 };
 
 // Called after every iteration with (iterations done, iterations in all).

@@ -6,6 +6,7 @@
 
 #include "vprfilter/core/tensor.h"
 #include "vprfilter/network/network.h"
+#include "vprfilter/network/token_layout.h"
 #include "vprfilter/preprocessing/preprocessing.h"
 
 namespace vprfilter {
@@ -15,6 +16,9 @@ struct DescribeImagesOptions {
   std::string layer;                     // extraction layer (required)
   int batch_size = 16;                   // images per forward pass (>= 1)
   std::vector<ChannelZeroing> zeroings;  // the feature-map filter applied, if any
+  // The model's token layout (Model::token_layout): a token-tensor layer is described over its
+  // patch grid (descriptor.h). Not needed for other layers.
+  TokenLayout token_layout{};
 
   // Error naming the field for options DescribeImages rejects (batch_size < 1, no layer).
   void Check() const;

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vprfilter/network/network.h"
+#include "vprfilter/network/token_layout.h"
 
 namespace vprfilter {
 
@@ -20,6 +21,11 @@ struct FeatureMapFilter {
   // Every other top-level key of the file (calibration provenance, votes, ...), kept verbatim so a
   // read-modify-write round trip loses nothing.
   nlohmann::json extra = nlohmann::json::object();
+  // For a token tensor filter layer (N x T x C, channels the last axis): whether the prefix tokens
+  // (class, registers) lose the removed channels too (true, the default: a removed channel is gone
+  // from every token, as a removed map is gone from every position) or keep them. JSON key
+  // "filter_prefix_tokens", written only when false.
+  bool filter_prefix_tokens = true;
 };
 
 // Reads a filter file. Error naming the file and the field if it is not JSON, not an object,
@@ -37,7 +43,11 @@ void WriteFeatureMapFilter(const std::string& path, const FeatureMapFilter& filt
 // count), or is negative or duplicated.
 void ValidateFilter(const FeatureMapFilter& filter, int64_t num_channels);
 
-// The network-side form; an empty removed list is a valid no-op zeroing.
+// The network-side form; an empty removed list is a valid no-op zeroing. With
+// filter_prefix_tokens false and a filter layer holding the prefix tokens of `tokens`
+// (PrefixTokensOf), those tokens keep their channels.
 ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter);
+ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter, const Network& network,
+                                const TokenLayout& tokens);
 
 }  // namespace vprfilter

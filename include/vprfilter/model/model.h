@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "vprfilter/network/network.h"
+#include "vprfilter/network/token_layout.h"
 #include "vprfilter/preprocessing/preprocessing.h"
 
 namespace vprfilter {
@@ -25,6 +26,9 @@ struct ModelSource {
   std::optional<ResizeMethod> resize;
   std::optional<Crop> crop;
   std::optional<bool> fast_decode;  // PreprocessOptions::fast_decode (default false)
+  // How a vision transformer's tokens are laid out; overrides a card's "token_layout" and is the
+  // only way to give one for a bare model file (default: none, not a token model).
+  std::optional<TokenLayout> token_layout{};
 };
 
 struct Model {
@@ -32,6 +36,9 @@ struct Model {
   std::vector<std::string> files;  // model and weights files as loaded
   std::unique_ptr<Network> network;
   PreprocessOptions preprocessing;
+  // The card's "token_layout" or ModelSource::token_layout; TokenLayout{} for a CNN. What the
+  // descriptor (patch grid) and the filter (prefix tokens) of a token layer need.
+  TokenLayout token_layout{};
 };
 
 // Loads the network and resolves its preprocessing. Errors name the file or the ModelSource field

@@ -3,6 +3,7 @@
 #include <string>
 
 #include "vprfilter/network/network_def.h"
+#include "vprfilter/network/token_layout.h"
 #include "vprfilter/preprocessing/preprocessing.h"
 
 namespace vprfilter {
@@ -17,6 +18,9 @@ struct ModelCard {
   std::string weights_path;  // .caffemodel; empty for ONNX and for "weights": null
   std::string weights_hint;  // where to obtain the weights when the user must supply them
   PreprocessOptions preprocessing;
+  // "token_layout" (optional): how a vision transformer's token tensors map onto the patch grid;
+  // absent = not a token model (TokenLayout{}).
+  TokenLayout token_layout{};
   std::string notes;
   std::string card_path;  // the card file itself
 };

@@ -17,11 +17,20 @@ struct NetworkOptions {
 };
 
 // Channels of one layer's output that are set to zero (for all positions) right after that layer
-// is computed, before any consumer reads it. This is how a FeatureMapFilter is applied.
+// is computed, before any consumer reads it. This is how a FeatureMapFilter is applied. The
+// channels are axis 1 of a feature map (N x C x H x W) or a vector (N x C), and the last axis of a
+// token tensor (N x T x C: the embedding channels, zeroed in every token).
 struct ChannelZeroing {
   std::string layer;
   std::vector<int64_t> channels;
+  // Token tensors only: the first kept_tokens tokens (the class and register tokens, when the
+  // filter leaves them alone) keep every channel. 0 (the default) zeroes the channels everywhere.
+  int64_t kept_tokens = 0;
 };
+
+// The channels a ChannelZeroing addresses in a layer output of `shape` (batch included): axis 1
+// of a rank-2 or rank-4 tensor, the last axis of a rank-3 token tensor. Error for other ranks.
+int64_t ZeroableChannels(const Shape& shape, const std::string& layer);
 
 struct LayerInfo {
   std::string name;
