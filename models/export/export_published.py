@@ -12,12 +12,11 @@ Every export has one input `image` (1 x 3 x H x W at the card's H x W; N x 3 x H
 models come from torch.hub (network access; `trust_repo=True`) or from a clone of the authors'
 repository and their checkpoint (--repo, --checkpoint). Before exporting, `prepare` rewrites
 the few pieces of the authors' forward passes that export badly, each into the same computation
-(docs/models.md, "Export pitfalls"):
-DINOv2 position embeddings are interpolated once for the fixed size, SALAD's Sinkhorn
-iterations lose their in-place writes and squeezes and its repeat-and-sum becomes a matrix
-product, BoQ's repeated queries are expanded, NetVLAD's per-cluster loop becomes one product,
-CosPlace's `x[:, :, 0, 0]` becomes a Flatten. `--check` compares the prepared model with the
-original on a random image.
+(docs/models.md, "Export pitfalls"): DINOv2 position embeddings are interpolated once for the
+fixed size, SALAD's Sinkhorn iterations lose their in-place writes and squeezes and its
+repeat-and-sum becomes a matrix product, BoQ's attention keeps the batch first and its queries
+are expanded, NetVLAD's per-cluster loop becomes one product, CosPlace's `x[:, :, 0, 0]` becomes
+a Flatten. `--check` compares the prepared model with the original on a random image.
 
 Written against the authors' code at the commits named in docs/models.md; only the `prepare`
 rewrites and the export were run here, on the authors' module code with random weights (the
@@ -103,16 +102,47 @@ def netvlad_forward(self, x):
     return F.normalize(vlad, p=2, dim=1)
 
 
+def attention(mha, query, key, value):
+    """nn.MultiheadAttention(batch_first=True)(query, key, value)[0] in eval mode (no masks, no
+    dropout), computed with the batch kept first: PyTorch's own implementation transposes to
+    sequence-first, a Transpose of the batch dimension that vprfilter's importer refuses."""
+    b, nq, c = query.shape
+    h = mha.num_heads
+    d = c // h
+    wq, wk, wv = mha.in_proj_weight.chunk(3)
+    bq, bk, bv = mha.in_proj_bias.chunk(3) if mha.in_proj_bias is not None else (None,) * 3
+
+    def heads(x, w, bias):  # B x L x C -> B x heads x L x d
+        return F.linear(x, w, bias).reshape(b, x.shape[1], h, d).transpose(1, 2)
+    q, k, v = heads(query, wq, bq), heads(key, wk, bk), heads(value, wv, bv)
+    a = torch.softmax(torch.matmul(q, k.transpose(-2, -1)) * (d ** -0.5), dim=-1)
+    out = torch.matmul(a, v).transpose(1, 2).reshape(b, nq, c)
+    return mha.out_proj(out)
+
+
+def encoder_layer(layer, x):
+    """nn.TransformerEncoderLayer(batch_first=True)(x) in eval mode, through `attention`."""
+    def ff(y):
+        return layer.linear2(layer.activation(layer.linear1(y)))
+    if layer.norm_first:
+        y = layer.norm1(x)
+        x = x + attention(layer.self_attn, y, y, y)
+        return x + ff(layer.norm2(x))
+    x = layer.norm1(x + attention(layer.self_attn, x, x, x))
+    return layer.norm2(x + ff(x))
+
+
 def boq_block_forward(self, x):
-    """BoQBlock.forward (amaralibey/Bag-of-Queries src/boq.py) with the learnt queries broadcast
-    over the batch by expand instead of repeat (Tile); the same values."""
-    x = self.encoder(x)
+    """BoQBlock.forward (amaralibey/Bag-of-Queries src/boq.py) with its attention layers as
+    `attention` / `encoder_layer` and the learnt queries broadcast over the batch by expand
+    instead of repeat (Tile); the same values. (The attention maps it also returns are not
+    part of the descriptor: None here.)"""
+    x = encoder_layer(self.encoder, x)
     q = self.queries.expand(x.size(0), -1, -1)
-    q = q + self.self_attn(q, q, q)[0]
+    q = q + attention(self.self_attn, q, q, q)
     q = self.norm_q(q)
-    out, attn = self.cross_attn(q, x, x)
-    out = self.norm_out(out)
-    return x, out, attn.detach()
+    out = self.norm_out(attention(self.cross_attn, q, x, x))
+    return x, out, None
 
 
 class First(nn.Module):
@@ -297,8 +327,9 @@ def export(model, names, height, width, out, dynamic_batch=False):
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     # Autograd on (not under no_grad): otherwise nn.TransformerEncoderLayer and
     # nn.MultiheadAttention (BoQ) take fused inference kernels that torch.onnx cannot export.
-    if hasattr(torch.backends, "mha"):  # PyTorch >= 2.1 can also switch them off
-        torch.backends.mha.set_fastpath_enabled(False)
+    fastpath = getattr(getattr(torch.backends, "mha", None), "set_fastpath_enabled", None)
+    if fastpath:  # newer PyTorch can also switch them off
+        fastpath(False)
     with torch.enable_grad():
         torch.onnx.export(model, (example,), out, input_names=[INPUT], output_names=names,
                           dynamic_axes=dynamic, opset_version=17, do_constant_folding=True)
