@@ -14,9 +14,10 @@ repository and their checkpoint (--repo, --checkpoint). Before exporting, `prepa
 the few pieces of the authors' forward passes that export badly, each into the same computation
 (docs/models.md, "Export pitfalls"): DINOv2 position embeddings are interpolated once for the
 fixed size, SALAD's Sinkhorn iterations lose their in-place writes and squeezes and its
-repeat-and-sum becomes a matrix product, BoQ's attention keeps the batch first and its queries
-are expanded, NetVLAD's per-cluster loop becomes one product, CosPlace's `x[:, :, 0, 0]` becomes
-a Flatten. `--check` compares the prepared model with the original on a random image.
+repeat-and-sum becomes a matrix product, BoQ's image-independent queries are computed once and
+its attention keeps the batch first, NetVLAD's per-cluster loop becomes one product,
+CosPlace's `x[:, :, 0, 0]` becomes a Flatten. `--check` compares the prepared model with the
+original on a random image.
 
 Written against the authors' code at the commits named in docs/models.md; only the `prepare`
 rewrites and the export were run here, on the authors' module code with random weights (the
@@ -102,22 +103,28 @@ def netvlad_forward(self, x):
     return F.normalize(vlad, p=2, dim=1)
 
 
+def _heads(mha, x, which):
+    """Projection `which` (0: query, 1: key, 2: value) of nn.MultiheadAttention, split into heads:
+    B x L x C -> B x heads x L x d."""
+    w = mha.in_proj_weight.chunk(3)[which]
+    b = mha.in_proj_bias.chunk(3)[which] if mha.in_proj_bias is not None else None
+    return F.linear(x, w, b).reshape(x.shape[0], x.shape[1], mha.num_heads,
+                                     mha.head_dim).transpose(1, 2)
+
+
+def _merge(mha, heads):
+    """B x heads x L x d -> the output projection of B x L x C."""
+    b, _, length, _ = heads.shape
+    return mha.out_proj(heads.transpose(1, 2).reshape(b, length, mha.embed_dim))
+
+
 def attention(mha, query, key, value):
     """nn.MultiheadAttention(batch_first=True)(query, key, value)[0] in eval mode (no masks, no
     dropout), computed with the batch kept first: PyTorch's own implementation transposes to
     sequence-first, a Transpose of the batch dimension that vprfilter's importer refuses."""
-    b, nq, c = query.shape
-    h = mha.num_heads
-    d = c // h
-    wq, wk, wv = mha.in_proj_weight.chunk(3)
-    bq, bk, bv = mha.in_proj_bias.chunk(3) if mha.in_proj_bias is not None else (None,) * 3
-
-    def heads(x, w, bias):  # B x L x C -> B x heads x L x d
-        return F.linear(x, w, bias).reshape(b, x.shape[1], h, d).transpose(1, 2)
-    q, k, v = heads(query, wq, bq), heads(key, wk, bk), heads(value, wv, bv)
-    a = torch.softmax(torch.matmul(q, k.transpose(-2, -1)) * (d ** -0.5), dim=-1)
-    out = torch.matmul(a, v).transpose(1, 2).reshape(b, nq, c)
-    return mha.out_proj(out)
+    q, k, v = _heads(mha, query, 0), _heads(mha, key, 1), _heads(mha, value, 2)
+    a = torch.softmax(torch.matmul(q, k.transpose(-2, -1)) / math.sqrt(mha.head_dim), dim=-1)
+    return _merge(mha, torch.matmul(a, v))
 
 
 def encoder_layer(layer, x):
@@ -132,17 +139,27 @@ def encoder_layer(layer, x):
     return layer.norm2(x + ff(x))
 
 
+def cache_boq_queries(block):
+    """BoQ's queries do not depend on the image: norm_q(Q + self_attn(Q, Q, Q)) (the authors'
+    comment: 'you can cache their output in eval'), and so their cross-attention projection.
+    Computed once here, scaled by 1/sqrt(d): 1 x heads x queries x d."""
+    with torch.no_grad():
+        q = block.norm_q(block.queries + attention(block.self_attn, block.queries,
+                                                   block.queries, block.queries))
+        block.register_buffer("query_heads", _heads(block.cross_attn, q, 0) /
+                              math.sqrt(block.cross_attn.head_dim))
+
+
 def boq_block_forward(self, x):
-    """BoQBlock.forward (amaralibey/Bag-of-Queries src/boq.py) with its attention layers as
-    `attention` / `encoder_layer` and the learnt queries broadcast over the batch by expand
-    instead of repeat (Tile); the same values. (The attention maps it also returns are not
-    part of the descriptor: None here.)"""
+    """BoQBlock.forward (amaralibey/Bag-of-Queries src/boq.py) with the cached queries
+    (cache_boq_queries), the encoder layer and the cross-attention computed with the batch kept
+    first; the same values. The scores are (K Q^T)^T, so that each product has an input computed
+    from the image first. (The attention maps it also returned are not part of the descriptor.)"""
     x = encoder_layer(self.encoder, x)
-    q = self.queries.expand(x.size(0), -1, -1)
-    q = q + attention(self.self_attn, q, q, q)
-    q = self.norm_q(q)
-    out = self.norm_out(attention(self.cross_attn, q, x, x))
-    return x, out, None
+    k, v = _heads(self.cross_attn, x, 1), _heads(self.cross_attn, x, 2)
+    scores = torch.matmul(k, self.query_heads.transpose(-2, -1)).transpose(-2, -1)
+    out = _merge(self.cross_attn, torch.matmul(torch.softmax(scores, dim=-1), v))
+    return x, self.norm_out(out), None
 
 
 class First(nn.Module):
@@ -300,6 +317,7 @@ def prepare(name, model, height, width):
         if name == "boq_dinov2_322":
             fold_position_embeddings(model.backbone.dino, height, width)
         for block in model.aggregator.boqs:
+            cache_boq_queries(block)
             block.forward = types.MethodType(boq_block_forward, block)
         model = First(model)
     elif name in ("cosplace_resnet50_512", "eigenplaces_resnet50_512"):
