@@ -164,6 +164,8 @@ def export_check(name, out):
     x = torch.rand(2, 3, h, w)
     with torch.no_grad():
         ref = ep.first_output(model(x)).clone()
+    if name == "anyloc_dinov2_vitb14_322":  # the hub ViT's forward: the class token, not L2'd
+        ref = F.normalize(ref, p=2, dim=-1)
     model = ep.prepare(name, model, h, w)
     with torch.no_grad():
         y = ep.first_output(model(x))
