@@ -141,12 +141,12 @@ TEST(CosineObjective, EveryEvaluatorHandlesZeroDescriptors) {
   check(*internal::MakeSameLayerEvaluator(same), "same-layer");
   std::string reason;
   auto incremental = internal::MakeIncrementalEvaluator(network.def(), "relu1", "relu2", 2,
-                                                        SearchObjective::kCosine, reason);
+                                                        SearchObjective::kCosine, {}, reason);
   ASSERT_TRUE(incremental) << reason;
   incremental->StartSet(network.Forward(images, {"relu1"})[0]);
   check(*incremental, "incremental");
   auto tail =
-      internal::MakeTailEvaluator(network.def(), "relu1", "relu2", 3, SearchObjective::kCosine);
+      internal::MakeTailEvaluator(network.def(), "relu1", "relu2", 3, SearchObjective::kCosine, {});
   tail->StartSet(network.Forward(images, {"relu1"})[0]);
   check(*tail, "tail");
 }
