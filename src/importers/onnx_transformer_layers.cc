@@ -43,7 +43,9 @@ void ConvertBatchedMatMul(ImportContext& ctx, const Node& node) {
 bool FoldBiasIntoMatMul(ImportContext& ctx, const Node& node, const ComputeTensor& x,
                         const ConstValue& c) {
   const int index = ctx.def->FindLayer(x.layer);
-  if (index < 0 || x.layer != node.input(0) || ctx.readers[x.layer] != 1 || c.is_int()) {
+  // `bias + x` (DINOv2's exports) as well as `x + bias`.
+  if (index < 0 || (x.layer != node.input(0) && x.layer != node.input(1)) ||
+      ctx.readers[x.layer] != 1 || c.is_int()) {
     return false;
   }
   LayerDef& layer = ctx.def->layers[index];
@@ -76,8 +78,11 @@ void ConvertBinary(ImportContext& ctx, const Node& node) {
   const int xi = ctx.IsCompute(node.input(0)) ? 0 : 1;
   const ComputeTensor& x = ctx.ComputeInput(node, xi);
   const ConstValue& c = ctx.ConstInput(node, 1 - xi);
-  if (op == BinaryOp::kAdd && xi == 0 && FoldBiasIntoMatMul(ctx, node, x, c)) return;
-  LayerDef layer = Layer(LayerType::kBinary, BinaryParams{op, xi == 1});
+  if (op == BinaryOp::kAdd && FoldBiasIntoMatMul(ctx, node, x, c)) return;
+  // The constant of a commutative op goes second: the engine then broadcasts it with oneDNN.
+  const bool commutative = op == BinaryOp::kAdd || op == BinaryOp::kMul ||
+                           op == BinaryOp::kMax || op == BinaryOp::kMin;
+  LayerDef layer = Layer(LayerType::kBinary, BinaryParams{op, xi == 1 && !commutative});
   layer.blobs.push_back(FloatTensor(ctx, node, c, "constant operand"));
   EmitLayer(ctx, node, std::move(layer), {&x});
 }

@@ -1,5 +1,6 @@
 #include "exec_graph.h"
 
+#include <cmath>
 #include <set>
 
 #include "vprfilter/core/error.h"
@@ -54,6 +55,73 @@ bool IsSpatialZeroPad(const LayerDef& pad) {
          p.pads[7] >= 0;
 }
 
+// y = scale * x + shift with one scale and one shift for every element: a one-input kBinary
+// with a single constant, or a kChannelAffine whose channels are all alike (the importer makes
+// scalar Mul / Add / Div one of those). False for anything else.
+bool UniformAffine(const LayerDef& layer, float& scale, float& shift) {
+  if (layer.type == LayerType::kChannelAffine) {
+    const Tensor& a = layer.blobs.at(0);
+    const Tensor& b = layer.blobs.at(1);
+    for (int64_t c = 1; c < a.size(); ++c) {
+      if (a.data()[c] != a.data()[0] || b.data()[c] != b.data()[0]) return false;
+    }
+    scale = a.data()[0];
+    shift = b.data()[0];
+    return true;
+  }
+  if (layer.type != LayerType::kBinary || layer.inputs.size() != 1 || layer.blobs.size() != 1 ||
+      layer.blobs[0].size() != 1 || std::get<BinaryParams>(layer.params).constant_first) {
+    return false;
+  }
+  const float v = layer.blobs[0].data()[0];
+  switch (std::get<BinaryParams>(layer.params).op) {
+    case BinaryOp::kMul:
+      scale = v, shift = 0;
+      return true;
+    case BinaryOp::kDiv:
+      scale = 1 / v, shift = 0;
+      return true;
+    case BinaryOp::kAdd:
+      scale = 1, shift = v;
+      return true;
+    case BinaryOp::kSub:
+      scale = 1, shift = -v;
+      return true;
+    default:
+      return false;
+  }
+}
+
+bool IsUniformAffine(const LayerDef& layer, float scale, float shift) {
+  float a = 0, b = 0;
+  return UniformAffine(layer, a, b) && std::abs(a - scale) <= 1e-6f * std::abs(scale) &&
+         std::abs(b - shift) <= 1e-6f;
+}
+
+// A one-input kBinary multiplication by a vector over the last dim (a ViT's layer scale).
+bool IsLastDimScale(const LayerDef& layer) {
+  if (layer.type != LayerType::kBinary || layer.inputs.size() != 1 || layer.blobs.size() != 1 ||
+      std::get<BinaryParams>(layer.params).op != BinaryOp::kMul) {
+    return false;
+  }
+  const Shape& shape = layer.blobs[0].shape();
+  for (size_t d = 0; d + 1 < shape.size(); ++d) {
+    if (shape[d] != 1) return false;
+  }
+  return !shape.empty();
+}
+
+// producer := producer * scale over its output columns (x W + b) * s = x (W s) + b s.
+void FoldScaleIntoMatMul(LayerDef& producer, const Tensor& scale) {
+  const int64_t n = scale.size();
+  Tensor& weights = producer.blobs.at(0);
+  for (int64_t i = 0; i < weights.size(); ++i) weights.data()[i] *= scale.data()[i % n];
+  if (std::get<MatMulParams>(producer.params).has_bias) {
+    Tensor& bias = producer.blobs.at(1);
+    for (int64_t i = 0; i < n; ++i) bias.data()[i] *= scale.data()[i];
+  }
+}
+
 }  // namespace
 
 int ExecGraph::Resolve(const std::string& name) const {
@@ -63,7 +131,7 @@ int ExecGraph::Resolve(const std::string& name) const {
   }
   if (!it->second.folded_into.empty()) {
     throw Error("tensor '" + name + "' was folded into '" + it->second.folded_into +
-                "' at load time (batch norm / scale / pad folding); ask for '" +
+                "' at load time (batch norm, scale, pad, layer scale or GELU folding); ask for '" +
                 it->second.folded_into + "' instead");
   }
   return it->second.node;
@@ -115,6 +183,62 @@ ExecGraph BuildExecGraph(const NetworkDef& def) {
         position[node.name] = slot;
         rename_folded(old_name, node.name);
         continue;
+      }
+    }
+    // A layer scale after a matrix product with constant weights: folded into the weights.
+    if (IsLastDimScale(node)) {
+      auto it = position.find(node.inputs.at(0));
+      if (it != position.end() && kept[it->second].type == LayerType::kMatMul &&
+          kept[it->second].inputs.size() == 1 && consumer_count[node.inputs[0]] == 1 &&
+          kept[it->second].blobs.at(0).shape().back() == node.blobs[0].size()) {
+        const size_t slot = it->second;
+        LayerDef& producer = kept[slot];
+        const std::string old_name = producer.name;
+        FoldScaleIntoMatMul(producer, node.blobs[0]);
+        producer.name = node.name;
+        position.erase(old_name);
+        position[node.name] = slot;
+        rename_folded(old_name, node.name);
+        continue;
+      }
+    }
+    // The exact GELU as exporters write it, 0.5 * (x * (1 + erf(x / sqrt(2)))): one layer.
+    if (IsUniformAffine(node, 0.5f, 0.0f) && node.inputs.size() == 1) {
+      auto producer = [&](const std::string& name, int inputs) -> LayerDef* {
+        auto it = position.find(name);
+        if (it == position.end() || consumer_count[name] != 1) return nullptr;
+        LayerDef* layer = &kept[it->second];
+        return static_cast<int>(layer->inputs.size()) == inputs ? layer : nullptr;
+      };
+      LayerDef* product = producer(node.inputs.at(0), 2);
+      if (product != nullptr && product->type == LayerType::kBinary &&
+          std::get<BinaryParams>(product->params).op == BinaryOp::kMul) {
+        for (int side = 0; side < 2; ++side) {
+          const std::string& x = product->inputs[1 - side];
+          LayerDef* plus_one = producer(product->inputs[side], 1);
+          if (plus_one == nullptr || !IsUniformAffine(*plus_one, 1.0f, 1.0f)) continue;
+          LayerDef* erf = producer(plus_one->inputs[0], 1);
+          if (erf == nullptr || erf->type != LayerType::kUnary ||
+              std::get<UnaryParams>(erf->params).op != UnaryOp::kErf) {
+            continue;
+          }
+          LayerDef* scaled = producer(erf->inputs[0], 1);
+          if (scaled == nullptr || scaled->inputs[0] != x ||
+              !IsUniformAffine(*scaled, std::sqrt(0.5f), 0.0f)) {
+            continue;
+          }
+          for (LayerDef* gone : {scaled, erf, plus_one, product}) {
+            rename_folded(gone->name, node.name);
+            position.erase(gone->name);
+            gone->type = LayerType::kIdentity;  // marks the slot as removed
+          }
+          node.type = LayerType::kUnary;
+          node.params = UnaryParams{UnaryOp::kGeluErf};
+          node.inputs = {x};
+          node.blobs.clear();
+          node.source_type = "Gelu";
+          break;
+        }
       }
     }
     if (node.type == LayerType::kConvolution) {

@@ -31,8 +31,10 @@ struct ExecGraph {
 };
 
 // Folds batch norm / scale (kChannelAffine) into the preceding convolution or inner product,
-// merges consecutive affines, folds zero Pad into the following convolution and turns
-// Dropout/Identity into aliases.
+// merges consecutive affines, folds zero Pad into the following convolution, a layer scale
+// (multiplication by a last-dim vector) into the preceding matrix product's weights, fuses the
+// exported exact GELU (Div, Erf, Add, Mul, Mul) into one kUnary and turns Dropout/Identity into
+// aliases.
 ExecGraph BuildExecGraph(const NetworkDef& def);
 
 }  // namespace vprfilter::internal

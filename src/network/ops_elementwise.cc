@@ -49,9 +49,6 @@ int ExecutionPlan::Builder::Sum(const std::vector<int>& inputs) {
   return acc;
 }
 
-namespace {
-
-// The oneDNN eltwise algorithm (alpha, beta) computing `op`; false for erf, which oneDNN lacks.
 bool EltwiseOf(UnaryOp op, dnnl::algorithm& alg, float& alpha, float& beta) {
   alpha = 0.0f;
   beta = 0.0f;
@@ -94,6 +91,8 @@ bool EltwiseOf(UnaryOp op, dnnl::algorithm& alg, float& alpha, float& beta) {
   }
   return false;
 }
+
+namespace {
 
 float Apply(BinaryOp op, float a, float b) {
   switch (op) {

@@ -24,12 +24,23 @@ memory ExecutionPlan::Builder::ConstantMemory(const LayerDef& node, const Tensor
 }
 
 int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>& inputs,
-                                   const Dims& out_dims) {
-  const size_t rank = out_dims.size();
+                                   const Dims& out_dims, const dnnl::post_ops& ops) {
   const bool constant_right = inputs.size() == 1;
   const int a = Plain(inputs[0]);
-  const memory::desc a_md = plan_.values_[a].md;
-  const int64_t n = out_dims[rank - 1];
+  memory::desc a_md = plan_.values_[a].md;
+  Dims c_dims = out_dims;
+  // Tokens times one weight matrix: one product of all rows (batch x tokens) instead of a batch
+  // of products, which the GEMM kernels tile better.
+  const bool collapse = constant_right && node.blobs.at(0).rank() == 2 && out_dims.size() > 2;
+  if (collapse) {
+    const Dims dims = a_md.dims();
+    int64_t rows = 1;
+    for (size_t d = 0; d + 1 < dims.size(); ++d) rows *= dims[d];
+    a_md = PlainDesc({rows, dims.back()});
+    c_dims = {rows, out_dims.back()};
+  }
+  const size_t rank = c_dims.size();
+  const int64_t n = c_dims[rank - 1];
   const bool has_bias = std::get<MatMulParams>(node.params).has_bias;
   const memory::desc bias_md = has_bias ? PlainDesc(PaddedDims({n}, rank)) : memory::desc();
   int b = -1;
@@ -44,13 +55,14 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
     b = View(plain_b, b_md);
     if (plain_b != inputs[1]) ReleaseLater(plain_b);
   }
-  dnnl::matmul::desc desc(a_md, b_md, bias_md, PlainDesc(out_dims));
-  dnnl::matmul::primitive_desc pd(desc, Attr(), plan_.engine_);
+  dnnl::matmul::desc desc(a_md, b_md, bias_md, PlainDesc(c_dims));
+  dnnl::matmul::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int out = NewValue(PlainDesc(out_dims));
   Step& step = AddStep(dnnl::matmul(pd), pd.scratchpad_desc().get_size());
-  step.value_args = {{DNNL_ARG_SRC, a}, {DNNL_ARG_DST, out}};
+  step.value_args = {{DNNL_ARG_SRC, collapse ? View(a, a_md) : a},
+                     {DNNL_ARG_DST, collapse ? View(out, PlainDesc(c_dims)) : out}};
   if (constant_right) {
-    memory plain = ConstantMemory(node, node.blobs[0], rank);
+    memory plain = ConstantMemory(node, node.blobs[0], rank, /*batch_aligned=*/!collapse);
     memory weights(pd.weights_desc(), plan_.engine_);
     dnnl::reorder(plain, weights).execute(stream_, plain, weights);
     stream_.wait();

@@ -31,6 +31,13 @@ bool ExecutionPlan::Builder::FusedActivation(const LayerDef& node, dnnl::post_op
     ops.append_eltwise(1.0f, dnnl::algorithm::eltwise_clip, p.min, p.max);
     return true;
   }
+  dnnl::algorithm alg;
+  float alpha, beta;
+  if (node.type == LayerType::kUnary &&
+      EltwiseOf(std::get<UnaryParams>(node.params).op, alg, alpha, beta)) {
+    ops.append_eltwise(1.0f, alg, alpha, beta);  // GELU after a transformer's first MLP product
+    return true;
+  }
   return false;
 }
 
@@ -68,7 +75,7 @@ int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs
     case LayerType::kPad:
       return Pad(node, inputs[0], out_dims);
     case LayerType::kMatMul:
-      return MatMul(node, inputs, out_dims);
+      return MatMul(node, inputs, out_dims, fused);
     case LayerType::kLayerNorm:
       return LayerNorm(node, inputs[0], out_dims);
     case LayerType::kUnary:
@@ -247,11 +254,12 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
       continue;
     }
 
-    // A ReLU/Clip that is the only reader of a convolution/inner product whose own output is not
-    // wanted runs as a post-op of it.
+    // A ReLU/Clip/GELU (any oneDNN eltwise) that is the only reader of a convolution, inner
+    // product or matrix product whose own output is not wanted runs as a post-op of it.
     dnnl::post_ops fused;
     int result_node = i;
-    if ((node.type == LayerType::kConvolution || node.type == LayerType::kInnerProduct) &&
+    if ((node.type == LayerType::kConvolution || node.type == LayerType::kInnerProduct ||
+         node.type == LayerType::kMatMul) &&
         needed_consumers[i].size() == 1 && !outputs.count(i) && !zeroed.count(i)) {
       const int c = needed_consumers[i][0];
       if (FusedActivation(graph_.nodes[c], fused)) {

@@ -27,6 +27,10 @@ inline memory::desc ChannelDesc(int64_t channels, size_t rank) {
   return PlainDesc(dims);
 }
 
+// The oneDNN eltwise algorithm (alpha, beta) computing `op`; false for erf, which oneDNN lacks
+// (ops_elementwise.cc).
+bool EltwiseOf(UnaryOp op, dnnl::algorithm& alg, float& alpha, float& beta);
+
 class ExecutionPlan::Builder {
  public:
   Builder(ExecutionPlan& plan, const ExecGraph& graph, int64_t batch)
@@ -145,7 +149,8 @@ class ExecutionPlan::Builder {
   // A view of value `value`'s buffer as `md` (same bytes; plain layouts only).
   int View(int value, const memory::desc& md) { return NewValue(md, plan_.values_[value].buffer); }
   // ops_transformer.cc
-  int MatMul(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
+  int MatMul(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims,
+             const dnnl::post_ops& ops);
   int LayerNorm(const LayerDef& node, int in, const Dims& out_dims);
   // A constant (a blob) as a plain memory of its shape with leading 1s up to `rank`. As an operand
   // broadcast against a batch (`batch_aligned`), Error naming the layer when it has the full rank
