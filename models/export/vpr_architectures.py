@@ -363,6 +363,12 @@ FAMILIES = {
                      lambda v, s: SaladNet(_vit(v, VIT_B14), *((8, 16, 16, 32) if v == "small"
                                                                else (64, 128, 256, 512))),
                      {"small": (224, 224), "full": (322, 322)}, (322, 322)),
+    "dinov2_vits14_salad": ("SALAD on DINOv2 ViT-S/14 (the calibration and speed case of issue "
+                            "22): 64 clusters x 128 + 256 token = 8448-D",
+                            lambda v, s: SaladNet(_vit(v, VIT_S14), *((8, 16, 16, 32)
+                                                                      if v == "small"
+                                                                      else (64, 128, 256, 512))),
+                            {"small": (224, 224), "full": (322, 322)}, (224, 224)),
     "dinov2_boq": ("BoQ: DINOv2 ViT-B/14, 2 blocks x 64 queries, 384 x 32 = 12288-D",
                    lambda v, s: BoQNet(_vit(v, VIT_B14), *((32, 8, 2, 4, 2) if v == "small"
                                                            else (384, 64, 2, 32, 6))),
