@@ -138,7 +138,10 @@ int ExecGraph::Resolve(const std::string& name) const {
 }
 
 ExecGraph BuildExecGraph(const NetworkDef& def) {
-  InferShapes(def, def.input_shape);  // validates the definition, with messages naming layers
+  // Validates the definition, with messages naming layers; the shapes guard the folds below.
+  const std::vector<Shape> def_shapes = InferShapes(def, def.input_shape);
+  std::map<std::string, Shape> shape_of;
+  for (size_t i = 0; i < def.layers.size(); ++i) shape_of[def.layers[i].name] = def_shapes[i + 1];
 
   // 1. Aliases: Dropout and Identity read through to their input.
   std::map<std::string, std::string> canonical{{def.input_name, def.input_name}};
@@ -190,7 +193,8 @@ ExecGraph BuildExecGraph(const NetworkDef& def) {
       auto it = position.find(node.inputs.at(0));
       if (it != position.end() && kept[it->second].type == LayerType::kMatMul &&
           kept[it->second].inputs.size() == 1 && consumer_count[node.inputs[0]] == 1 &&
-          kept[it->second].blobs.at(0).shape().back() == node.blobs[0].size()) {
+          kept[it->second].blobs.at(0).shape().back() == node.blobs[0].size() &&
+          shape_of.at(node.name) == shape_of.at(node.inputs[0])) {  // no broadcast to more dims
         const size_t slot = it->second;
         LayerDef& producer = kept[slot];
         const std::string old_name = producer.name;
