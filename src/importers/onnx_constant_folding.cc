@@ -281,11 +281,7 @@ ConstValue FoldGather(ImportContext& ctx, const Node& node) {
   std::vector<int64_t> offsets;
   for (int64_t o = 0; o < outer; ++o) {
     for (int64_t index : indices.ints) {
-      const int64_t j = index < 0 ? index + extent : index;
-      if (j < 0 || j >= extent) {
-        ctx.Fail(node, "has index " + std::to_string(index) + " out of range for size " +
-                           std::to_string(extent));
-      }
+      const int64_t j = GatherIndex(ctx, node, index, extent);
       for (int64_t k = 0; k < inner; ++k) offsets.push_back((o * extent + j) * inner + k);
     }
   }

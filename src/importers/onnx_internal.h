@@ -119,6 +119,15 @@ const ComputeTensor& EmitNamedLayer(ImportContext& ctx, const onnx::NodeProto& n
                                     const std::string& name, LayerDef layer,
                                     const std::vector<const ComputeTensor*>& inputs);
 
+// A kConstant layer named `name` holding the float constant `value` (first dim 1), which the
+// engine repeats over the batch; `name` then reads as a computed tensor too.
+void EmitConstantLayer(ImportContext& ctx, const std::string& name, const ConstValue& value);
+
+// Gather's index `index` into a dim of size `dim`, negative ones counted from the end; fails
+// naming the node when out of range. Shared by folding and conversion.
+int64_t GatherIndex(const ImportContext& ctx, const onnx::NodeProto& node, int64_t index,
+                    int64_t dim);
+
 // Slice's window on a tensor of `shape` (starts/ends/axes/steps from attributes before opset 10,
 // inputs from 10 on), ONNX's negative indices and clamping resolved: per dim the first index,
 // the step and the output size (0 when empty). Shared by folding and conversion.

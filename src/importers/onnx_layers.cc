@@ -419,6 +419,26 @@ const ComputeTensor& EmitNamedLayer(ImportContext& ctx, const onnx::NodeProto& n
   return ctx.compute[name] = ComputeTensor{name, std::move(shape)};
 }
 
+void EmitConstantLayer(ImportContext& ctx, const std::string& name, const ConstValue& value) {
+  LayerDef constant;
+  constant.name = name;
+  constant.source_type = "Constant";
+  constant.type = LayerType::kConstant;
+  constant.blobs.emplace_back(value.shape, value.floats);
+  ctx.compute[name] = ComputeTensor{name, value.shape};
+  ctx.def->layers.push_back(std::move(constant));
+}
+
+int64_t GatherIndex(const ImportContext& ctx, const onnx::NodeProto& node, int64_t index,
+                    int64_t dim) {
+  const int64_t j = index < 0 ? index + dim : index;
+  if (j < 0 || j >= dim) {
+    ctx.Fail(node, "has index " + std::to_string(index) + " out of range for size " +
+                       std::to_string(dim));
+  }
+  return j;
+}
+
 namespace {
 
 // An op on constants only that folding does not evaluate (BoQ's learned queries expanded to the
@@ -435,13 +455,7 @@ void ComputeOnConstants(ImportContext& ctx, const onnx::NodeProto& node) {
                        " cannot be computed per image either (that needs a float tensor of 2 or "
                        "more dims, the first 1)");
   }
-  LayerDef constant;
-  constant.name = node.input(0);
-  constant.source_type = "Constant";
-  constant.type = LayerType::kConstant;
-  constant.blobs.emplace_back(c.shape, c.floats);
-  ctx.compute[constant.name] = ComputeTensor{constant.name, c.shape};
-  ctx.def->layers.push_back(std::move(constant));
+  EmitConstantLayer(ctx, node.input(0), c);
 }
 
 }  // namespace

@@ -18,9 +18,9 @@ namespace {
 using Node = onnx::NodeProto;
 
 struct Taps {
-  int64_t per_output = 0;       // taps per output position
-  std::vector<int64_t> index;   // out_len x per_output input positions
-  std::vector<double> weight;   // their weights
+  int64_t per_output = 0;      // taps per output position
+  std::vector<int64_t> index;  // out_len x per_output input positions
+  std::vector<double> weight;  // their weights
 };
 
 // Keys' cubic convolution kernel with coefficient a (-0.75 in PyTorch, -0.5 in TensorFlow).

@@ -21,16 +21,6 @@ LayerDef SliceLayer(SliceParams params) {
   return layer;
 }
 
-// Index `index` of a dim of size `dim`, negative ones counted from the end.
-int64_t GatherIndex(const ImportContext& ctx, const Node& node, int64_t index, int64_t dim) {
-  const int64_t j = index < 0 ? index + dim : index;
-  if (j < 0 || j >= dim) {
-    ctx.Fail(node, "has index " + std::to_string(index) + " out of range for size " +
-                       std::to_string(dim));
-  }
-  return j;
-}
-
 // q, k, v = qkv[0], qkv[1], qkv[2] of qkv = x.permute(perm) with perm[0] != 0: the slice of x's
 // dim perm[0], then the rest of the permutation, which must keep the batch first.
 void GatherFromBatchMoving(ImportContext& ctx, const Node& node, const BatchMovingTranspose& t,
@@ -153,14 +143,15 @@ void ConvertSplit(ImportContext& ctx, const Node& node) {
     }
     const int64_t each = (dim + parts - 1) / parts;
     if (ctx.opset < 18 && dim % parts != 0) {
-      ctx.Fail(node, "splits a dim of " + std::to_string(dim) + " into " +
-                         std::to_string(parts) + " equal parts, which do not divide it");
+      ctx.Fail(node, "splits a dim of " + std::to_string(dim) + " into " + std::to_string(parts) +
+                         " equal parts, which do not divide it");
     }
     for (int64_t i = 0; i < parts; ++i) sizes.push_back(std::min(each, dim - i * each));
   }
   int64_t total = 0;
   for (int64_t s : sizes) {
-    if (s <= 0) ctx.Fail(node, "has a split size " + std::to_string(s) + "; sizes must be positive");
+    if (s <= 0)
+      ctx.Fail(node, "has a split size " + std::to_string(s) + "; sizes must be positive");
     total += s;
   }
   if (static_cast<int64_t>(sizes.size()) != parts || total != dim) {

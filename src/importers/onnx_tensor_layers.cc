@@ -273,13 +273,7 @@ void ConvertConcat(ImportContext& ctx, const onnx::NodeProto& node) {
                            " with computed tensors; only a float constant with a batch "
                            "dimension of 1 (repeated over the batch) is supported");
       }
-      LayerDef constant;
-      constant.name = node.input(i);
-      constant.source_type = "Constant";
-      constant.type = LayerType::kConstant;
-      constant.blobs.emplace_back(c.shape, c.floats);
-      ctx.compute[constant.name] = ComputeTensor{constant.name, c.shape};
-      ctx.def->layers.push_back(std::move(constant));
+      EmitConstantLayer(ctx, node.input(i), c);
     }
     inputs.push_back(&ctx.ComputeInput(node, i));
   }

@@ -80,8 +80,8 @@ void ConvertBinary(ImportContext& ctx, const Node& node) {
   const ConstValue& c = ctx.ConstInput(node, 1 - xi);
   if (op == BinaryOp::kAdd && FoldBiasIntoMatMul(ctx, node, x, c)) return;
   // The constant of a commutative op goes second: the engine then broadcasts it with oneDNN.
-  const bool commutative = op == BinaryOp::kAdd || op == BinaryOp::kMul ||
-                           op == BinaryOp::kMax || op == BinaryOp::kMin;
+  const bool commutative =
+      op == BinaryOp::kAdd || op == BinaryOp::kMul || op == BinaryOp::kMax || op == BinaryOp::kMin;
   LayerDef layer = Layer(LayerType::kBinary, BinaryParams{op, xi == 1 && !commutative});
   layer.blobs.push_back(FloatTensor(ctx, node, c, "constant operand"));
   EmitLayer(ctx, node, std::move(layer), {&x});

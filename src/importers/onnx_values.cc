@@ -176,8 +176,9 @@ const ComputeTensor& ImportContext::ComputeInput(const onnx::NodeProto& node, in
   auto it = compute.find(node.input(index));
   if (it == compute.end() && batch_moving.count(node.input(index))) {
     const BatchMovingTranspose& t = batch_moving.at(node.input(index));
-    Fail(node, "reads '" + node.input(index) + "', the output of a Transpose that moves the batch " +
-                   "dimension (perm " + ShapeToString(t.perm) +
+    Fail(node, "reads '" + node.input(index) +
+                   "', the output of a Transpose that moves the batch " + "dimension (perm " +
+                   ShapeToString(t.perm) +
                    "); only a Gather on its axis 0 with a constant scalar index may read it");
   }
   if (it == compute.end()) {

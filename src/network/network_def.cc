@@ -514,8 +514,8 @@ Shape UncheckedOutputShape(const LayerDef& layer, const std::vector<Shape>& in) 
             __builtin_add_overflow(last, p.starts[i], &last) || last < 0 || last >= dim) {
           Fail(layer, "slice of dim " + std::to_string(axis) + " (start " +
                           std::to_string(p.starts[i]) + ", step " + std::to_string(p.steps[i]) +
-                          ", count " + std::to_string(p.counts[i]) +
-                          ") does not fit its size " + std::to_string(dim));
+                          ", count " + std::to_string(p.counts[i]) + ") does not fit its size " +
+                          std::to_string(dim));
         }
         if (p.drop_axes && p.counts[i] != 1) Fail(layer, "drops a sliced dim of size other than 1");
         out[axis] = p.counts[i];

@@ -180,8 +180,8 @@ int ExecutionPlan::Builder::Slice(const LayerDef& node, int in, const Dims& out_
     const int view = View(src, part);
     dnnl::reorder::primitive_desc pd(plan_.engine_, part, plan_.engine_, plan_.values_[dst].md,
                                      Attr());
-    AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size()).value_args = {
-        {DNNL_ARG_FROM, view}, {DNNL_ARG_TO, dst}};
+    AddStep(dnnl::reorder(pd), pd.scratchpad_desc().get_size()).value_args = {{DNNL_ARG_FROM, view},
+                                                                              {DNNL_ARG_TO, dst}};
   } else {
     Dims step(in_dims.size(), 1);
     for (size_t i = 0; i < p.axes.size(); ++i) step[p.axes[i]] = p.steps[i];
@@ -190,24 +190,24 @@ int ExecutionPlan::Builder::Slice(const LayerDef& node, int in, const Dims& out_
     for (size_t d = last + 1; d < in_dims.size(); ++d) run *= in_dims[d];
     const size_t outer_rank = step[last] == 1 ? last : last + 1;
     if (step[last] == 1) run *= window[last];
-    Step& s = AddCustomStep([in_dims, window, offsets, step, run,
-                             outer_rank](std::unordered_map<int, memory>& args) {
-      const float* x = static_cast<const float*>(args.at(DNNL_ARG_SRC).get_data_handle());
-      float* y = static_cast<float*>(args.at(DNNL_ARG_DST).get_data_handle());
-      const Dims in_strides = PlainStrides(in_dims);
-      int64_t runs = 1;
-      for (size_t d = 0; d < outer_rank; ++d) runs *= window[d];
+    Step& s = AddCustomStep(
+        [in_dims, window, offsets, step, run, outer_rank](std::unordered_map<int, memory>& args) {
+          const float* x = static_cast<const float*>(args.at(DNNL_ARG_SRC).get_data_handle());
+          float* y = static_cast<float*>(args.at(DNNL_ARG_DST).get_data_handle());
+          const Dims in_strides = PlainStrides(in_dims);
+          int64_t runs = 1;
+          for (size_t d = 0; d < outer_rank; ++d) runs *= window[d];
 #pragma omp parallel for
-      for (int64_t r = 0; r < runs; ++r) {
-        int64_t rest = r, at = 0;
-        for (size_t d = outer_rank; d-- > 0;) {
-          at += (offsets[d] + (rest % window[d]) * step[d]) * in_strides[d];
-          rest /= window[d];
-        }
-        if (outer_rank < window.size()) at += offsets[outer_rank] * in_strides[outer_rank];
-        std::copy_n(x + at, run, y + r * run);
-      }
-    });
+          for (int64_t r = 0; r < runs; ++r) {
+            int64_t rest = r, at = 0;
+            for (size_t d = outer_rank; d-- > 0;) {
+              at += (offsets[d] + (rest % window[d]) * step[d]) * in_strides[d];
+              rest /= window[d];
+            }
+            if (outer_rank < window.size()) at += offsets[outer_rank] * in_strides[outer_rank];
+            std::copy_n(x + at, run, y + r * run);
+          }
+        });
     s.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}};
   }
   if (src != in) ReleaseLater(src);

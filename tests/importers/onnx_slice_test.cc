@@ -20,7 +20,7 @@ namespace {
 
 using ::testing::HasSubstr;
 
-constexpr int64_t kToEnd = std::numeric_limits<int64_t>::max();  // what torch writes for "x[1:]"
+constexpr int64_t kToEnd = std::numeric_limits<int64_t>::max();    // what torch writes for "x[1:]"
 constexpr int64_t kToStart = std::numeric_limits<int64_t>::min();  // and for "x[3::-2]"
 
 std::string ImportError(const std::string& path) {
@@ -208,9 +208,7 @@ TEST(OnnxSliceTest, ResizeOfAConstantIsFoldedForEveryMode) {
       {"nearest", "asymmetric", {0, 0, 1, 1}},
       {"linear", "half_pixel", {0, 0.25f, 0.75f, 1}},
       {"linear", "align_corners", {0, 1 / 3.0f, 2 / 3.0f, 1}},
-      {"cubic",
-       "half_pixel",
-       {cubic_at(-0.25), cubic_at(0.25), cubic_at(0.75), cubic_at(1.25)}},
+      {"cubic", "half_pixel", {cubic_at(-0.25), cubic_at(0.25), cubic_at(0.75), cubic_at(1.25)}},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.mode + " " + c.coordinates);
