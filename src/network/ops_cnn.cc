@@ -11,7 +11,7 @@
 namespace vprfilter::internal {
 
 int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims& out_dims,
-                                        const dnnl::post_ops& ops) {
+                                        const dnnl::post_ops& ops, int sum_into) {
   const auto& p = std::get<ConvolutionParams>(node.params);
   const Dims& in_dims = plan_.values_[in].md.dims();
   const bool grouped = p.groups > 1;
@@ -20,14 +20,16 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
   memory::desc bias_md = has_bias ? PlainDesc({p.out_channels}) : memory::desc();
   dnnl::convolution_forward::desc desc(
       dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, AnyDesc(in_dims),
-      AnyDesc(w_dims), bias_md, AnyDesc(out_dims), {p.stride_h, p.stride_w},
-      {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
+      AnyDesc(w_dims), bias_md, sum_into >= 0 ? plan_.values_[sum_into].md : AnyDesc(out_dims),
+      {p.stride_h, p.stride_w}, {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left},
+      {p.pad_bottom, p.pad_right});
   dnnl::convolution_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
   memory weights = WeightsMemory(plan_.engine_, stream_, node.blobs.at(0), w_dims,
                                  grouped ? memory::format_tag::goihw : memory::format_tag::oihw,
                                  pd.weights_desc());
-  const int out = NewValue(pd.dst_desc());
+  // With a sum post-op the result is written over the addend, in its buffer.
+  const int out = sum_into >= 0 ? View(sum_into, pd.dst_desc()) : NewValue(pd.dst_desc());
   Step& step = AddStep(dnnl::convolution_forward(pd), pd.scratchpad_desc().get_size());
   step.args[DNNL_ARG_WEIGHTS] = weights;
   if (has_bias) {

@@ -1,5 +1,5 @@
-// The layers of a plan that move or reduce data: reshape (an alias), concatenation, softmax,
-// transposition, constants, reductions and slices.
+// The layers of a plan that move data: reshape (an alias), concatenation, softmax,
+// transposition, constants and slices.
 
 #include "plan_builder.h"
 
@@ -96,67 +96,6 @@ int ExecutionPlan::Builder::Constant(const LayerDef& node, const Dims& out_dims)
         }
       });
   step.value_args = {{DNNL_ARG_DST, out}};
-  return out;
-}
-
-// oneDNN's reduction keeps the rank (reduced dims become 1); without keep_dims the result is a
-// plain view with those dims dropped. Log-sum-exp, which oneDNN lacks, is a loop shifted by the
-// maximum.
-int ExecutionPlan::Builder::Reduce(const LayerDef& node, int in, const Dims& out_dims) {
-  const auto& p = std::get<ReduceParams>(node.params);
-  const int src = Plain(in);
-  const Dims in_dims = plan_.values_[src].md.dims();
-  Dims kept = in_dims;
-  for (int64_t axis : p.axes) kept[axis] = 1;
-  const int out = NewValue(PlainDesc(out_dims));
-  const int dst = View(out, PlainDesc(kept));
-  if (p.op == ReduceOp::kLogSumExp) {
-    Step& step = AddCustomStep([in_dims, kept](std::unordered_map<int, memory>& args) {
-      const float* x = static_cast<const float*>(args.at(DNNL_ARG_SRC).get_data_handle());
-      float* y = static_cast<float*>(args.at(DNNL_ARG_DST).get_data_handle());
-      const Dims in_strides = PlainStrides(in_dims);
-      int64_t outputs = 1, per_output = 1;
-      for (size_t d = 0; d < kept.size(); ++d) {
-        outputs *= kept[d];
-        per_output *= in_dims[d] / kept[d];
-      }
-      // The input offset of reduced element r of output o: o's coordinates along the kept
-      // dims, r's along the reduced ones.
-      auto offset = [&](int64_t o, int64_t r) {
-        int64_t at = 0;
-        for (size_t d = kept.size(); d-- > 0;) {
-          const int64_t extent = kept[d] == 1 ? in_dims[d] : kept[d];
-          int64_t& rest = kept[d] == 1 ? r : o;
-          at += (rest % extent) * in_strides[d];
-          rest /= extent;
-        }
-        return at;
-      };
-#pragma omp parallel for
-      for (int64_t o = 0; o < outputs; ++o) {
-        float top = -std::numeric_limits<float>::infinity();
-        for (int64_t r = 0; r < per_output; ++r) top = std::max(top, x[offset(o, r)]);
-        double sum = 0;
-        for (int64_t r = 0; r < per_output; ++r) sum += std::exp(x[offset(o, r)] - top);
-        y[o] = std::isinf(top) ? top : top + static_cast<float>(std::log(sum));
-      }
-    });
-    step.value_args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}};
-  } else {
-    dnnl::algorithm alg = dnnl::algorithm::reduction_sum;
-    float lp = 0.0f;
-    if (p.op == ReduceOp::kMean) alg = dnnl::algorithm::reduction_mean;
-    if (p.op == ReduceOp::kMax) alg = dnnl::algorithm::reduction_max;
-    if (p.op == ReduceOp::kL2) {
-      alg = dnnl::algorithm::reduction_norm_lp_sum;
-      lp = 2.0f;
-    }
-    dnnl::reduction::desc desc(alg, plan_.values_[src].md, plan_.values_[dst].md, lp, 0.0f);
-    dnnl::reduction::primitive_desc pd(desc, Attr(), plan_.engine_);
-    AddStep(dnnl::reduction(pd), pd.scratchpad_desc().get_size()).value_args = {
-        {DNNL_ARG_SRC, src}, {DNNL_ARG_DST, dst}};
-  }
-  if (src != in) ReleaseLater(src);
   return out;
 }
 

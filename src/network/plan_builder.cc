@@ -42,12 +42,12 @@ bool ExecutionPlan::Builder::FusedActivation(const LayerDef& node, dnnl::post_op
 }
 
 int ExecutionPlan::Builder::Layer(int node_index, const std::vector<int>& inputs,
-                                  const dnnl::post_ops& fused) {
+                                  const dnnl::post_ops& fused, int sum_into) {
   const LayerDef& node = graph_.nodes[node_index];
   const Dims out_dims = WithBatch(graph_.shapes[node_index], batch_);
   switch (node.type) {
     case LayerType::kConvolution:
-      return Convolution(node, inputs[0], out_dims, fused);
+      return Convolution(node, inputs[0], out_dims, fused, sum_into);
     case LayerType::kInnerProduct:
       return InnerProduct(node, inputs[0], out_dims, fused);
     case LayerType::kPooling:
@@ -258,10 +258,35 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
     // product or matrix product whose own output is not wanted runs as a post-op of it.
     dnnl::post_ops fused;
     int result_node = i;
+    auto only_reader = [&](int of) {
+      return needed_consumers[of].size() == 1 && !outputs.count(of) && !zeroed.count(of)
+                 ? needed_consumers[of][0]
+                 : -1;
+    };
+    // A residual Add reading a convolution (its only reader) and a value computed before, that no
+    // later step reads: the convolution adds into that value's buffer (a sum post-op), and the
+    // Add's own only-reader activation follows as a post-op too.
+    int sum_into = -1;
+    if (node.type == LayerType::kConvolution && !split_input && only_reader(i) >= 0) {
+      const int a = only_reader(i);
+      const LayerDef& add = graph_.nodes[a];
+      if (add.type == LayerType::kAdd && add.inputs.size() == 2) {
+        const int first = graph_.InputNode(add.inputs[0]);
+        const int other = (first == i ? graph_.InputNode(add.inputs[1]) : first) + 1;
+        const int ov = parts_of[other].empty() ? value_of[other] : -1;
+        if (other != i + 1 && ov >= 0 && CanOverwrite(ov) &&
+            plan_.values_[ov].md.dims() == WithBatch(graph_.shapes[i], batch_)) {
+          sum_into = ov;
+          fused.append_sum(1.0f);
+          fused_away[a] = true;
+          result_node = a;
+        }
+      }
+    }
     if ((node.type == LayerType::kConvolution || node.type == LayerType::kInnerProduct ||
          node.type == LayerType::kMatMul) &&
-        needed_consumers[i].size() == 1 && !outputs.count(i) && !zeroed.count(i)) {
-      const int c = needed_consumers[i][0];
+        only_reader(result_node) >= 0) {
+      const int c = only_reader(result_node);
       if (FusedActivation(graph_.nodes[c], fused)) {
         fused_away[c] = true;
         result_node = c;
@@ -269,11 +294,12 @@ void ExecutionPlan::Builder::Build(const std::vector<int>& output_nodes,
     }
     int out = split_input
                   ? SplitConvolution(node, input_parts, WithBatch(graph_.shapes[i], batch_), fused)
-                  : Layer(i, inputs, fused);
+                  : Layer(i, inputs, fused, sum_into);
     AddRefs(out, 1);  // pinned while this node's steps are emitted
     for (int v : pending_release_) Release(v);
     pending_release_.clear();
     for (int v : inputs) Release(v);
+    if (sum_into >= 0) Release(sum_into);  // the Add's read of it
     if (zeroed.count(result_node)) {
       const size_t k = std::find(zeroing_nodes.begin(), zeroing_nodes.end(), result_node) -
                        zeroing_nodes.begin();

@@ -2,7 +2,7 @@
 
 // Internal: the builder of an ExecutionPlan. It walks the graph once (plan_builder.cc), creating
 // oneDNN primitives and assigning values to reusable buffers; each family of layers has its own
-// file (ops_cnn.cc, ops_elementwise.cc, ops_tensor.cc, ops_transformer.cc).
+// file (ops_cnn.cc, ops_elementwise.cc, ops_reduce.cc, ops_tensor.cc, ops_transformer.cc).
 
 #include <algorithm>
 #include <functional>
@@ -113,7 +113,10 @@ class ExecutionPlan::Builder {
 
   // --- layers -------------------------------------------------------------------------------
   // ops_cnn.cc
-  int Convolution(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops);
+  // `sum_into` >= 0: `ops` start with a sum post-op adding value `sum_into`, which the result
+  // overwrites (a residual Add; the caller checks no later step reads it).
+  int Convolution(const LayerDef& node, int in, const Dims& out_dims, const dnnl::post_ops& ops,
+                  int sum_into = -1);
   // A channel-concatenation kept as its parts (value, channels) instead of copied into one
   // tensor: what its readers compute per part.
   struct Part {
@@ -138,7 +141,7 @@ class ExecutionPlan::Builder {
   int Unary(const LayerDef& node, int in);
   // numpy broadcasting of input 0 with input 1 or the constant blob 0 (kBinary).
   int BroadcastBinary(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
-  // ops_tensor.cc
+  // ops_tensor.cc (Reduce: ops_reduce.cc)
   int Reshaped(int in, const Dims& out_dims);
   int Concat(const LayerDef& node, const std::vector<int>& inputs, const Dims& out_dims);
   int Softmax(const LayerDef& node, int in, const Dims& out_dims);
@@ -165,7 +168,8 @@ class ExecutionPlan::Builder {
     return plan_.steps_.back();
   }
   // plan_builder.cc: one layer by its type (the family functions above), and the walk.
-  int Layer(int node_index, const std::vector<int>& inputs, const dnnl::post_ops& fused);
+  int Layer(int node_index, const std::vector<int>& inputs, const dnnl::post_ops& fused,
+            int sum_into = -1);
   static bool FusedActivation(const LayerDef& node, dnnl::post_ops& ops);
 
   ExecutionPlan& plan_;

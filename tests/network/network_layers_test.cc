@@ -601,6 +601,52 @@ TEST(NetworkLayersTest, ConvolutionReLUFusion) {
   }
 }
 
+// Residual Adds the plan runs as a convolution's sum post-op (written over the other addend) and
+// ones it must not: the addend read again later, the addend computed after the convolution (the
+// downsample branch of ResNet's first block), the Add itself requested or filtered, the Add of a
+// value with itself.
+NetworkDef BottleneckNet(int64_t channels) {
+  NetBuilder b({2, channels, 7, 9});
+  b.Conv("stem", "data", 16, 3, 1);
+  b.ReLU("stem_relu", "stem");
+  b.Conv("a1", "stem_relu", 8, 1);
+  b.ReLU("a1_relu", "a1");
+  b.Conv("a2", "a1_relu", 16, 3, 1);
+  b.Layer("add1", LayerType::kAdd, {"a2", "stem_relu"});  // identity shortcut
+  b.ReLU("add1_relu", "add1");
+  b.Conv("b1", "add1_relu", 8, 1);
+  b.ReLU("b1_relu", "b1");
+  b.Conv("b2", "b1_relu", 24, 3, 1, 2);
+  b.Conv("down", "add1_relu", 24, 1, 0, 2);  // computed after b2: the sum goes into it
+  b.Layer("add2", LayerType::kAdd, {"b2", "down"});
+  b.ReLU("add2_relu", "add2");
+  b.Conv("c1", "add2_relu", 24, 1);
+  b.Layer("add3", LayerType::kAdd, {"add2_relu", "c1"});  // addend first, no ReLU after
+  b.Conv("d1", "add3", 24, 1);
+  b.Layer("add4", LayerType::kAdd, {"d1", "add3"});
+  b.Conv("e1", "add3", 24, 1);  // reads add4's addend after add4: no fusion there
+  b.Layer("cat", LayerType::kConcat, {"add4", "e1"}, ConcatParams{1});
+  b.Conv("f1", "cat", 24, 1);
+  b.Layer("add5", LayerType::kAdd, {"f1", "f1"});
+  return b.def();
+}
+
+TEST(NetworkLayersTest, ResidualAddFusedIntoConvolution) {
+  for (int64_t c : kChannelCounts) {
+    SCOPED_TRACE("channels " + std::to_string(c));
+    const NetworkDef def = BottleneckNet(c);
+    Network net(def);
+    for (int64_t batch : {1, 3}) {
+      CheckOutputs(net, def, batch, {"add5"});
+      CheckOutputs(net, def, batch, {"add2_relu", "add4"});
+      CheckOutputs(net, def, batch, {"add1", "add5"});  // add1 requested: its ReLU stays apart
+      CheckOutputs(net, def, batch, {"stem_relu", "a2", "add5"});
+      CheckOutputs(net, def, batch, {"add5"}, {{"add1", {0, 3, 7}}, {"add3", {1, 2}}});
+      CheckOutputs(net, def, batch, {"add5"}, {{"stem_relu", {4}}, {"down", {0, 5}}});
+    }
+  }
+}
+
 TEST(NetworkLayersTest, ActivationNotFusedWhenTheConvolutionHasOtherReaders) {
   NetBuilder b({2, 16, 7, 9});
   b.Conv("conv", "data", 20, 3, 1);

@@ -367,6 +367,67 @@ TEST(TransformerLayers, ReductionsOverTheNonBatchDims) {
   }
 }
 
+// `op` over `axes` of x by definition (keep_dims), in double.
+Tensor NaiveReduce(const Tensor& x, ReduceOp op, const std::vector<int64_t>& axes) {
+  Shape out_shape = x.shape();
+  for (int64_t a : axes) out_shape[a] = 1;
+  const Tensor out_index_of(out_shape);
+  std::vector<std::vector<float>> groups(out_index_of.size());
+  for (int64_t i = 0; i < x.size(); ++i) {
+    int64_t rest = i, o = 0, stride = 1;
+    for (int64_t d = x.rank() - 1; d >= 0; --d) {
+      const int64_t coord = rest % x.dim(d);
+      rest /= x.dim(d);
+      o += (out_shape[d] == 1 ? 0 : coord) * stride;
+      stride *= out_shape[d];
+    }
+    groups[o].push_back(x.data()[i]);
+  }
+  Tensor out(out_shape);
+  for (size_t o = 0; o < groups.size(); ++o) {
+    const std::vector<float>& v = groups[o];
+    double top = -1e300, acc = 0;
+    for (float e : v) top = std::max(top, static_cast<double>(e));
+    for (float e : v) {
+      acc += op == ReduceOp::kL2          ? double(e) * e
+             : op == ReduceOp::kLogSumExp ? std::exp(e - top)
+                                          : e;
+    }
+    double y = acc;
+    if (op == ReduceOp::kMean) y = acc / static_cast<double>(v.size());
+    if (op == ReduceOp::kMax) y = top;
+    if (op == ReduceOp::kL2) y = std::sqrt(acc);
+    if (op == ReduceOp::kLogSumExp) y = top + std::log(acc);
+    out.values()[o] = static_cast<float>(y);
+  }
+  return out;
+}
+
+// 4-D inputs: reduced dims that are not adjacent (moved last by a reorder first), inner runs longer
+// than one tile of the loop (300 > 256 positions), a channels-last input from a convolution.
+TEST(TransformerLayers, ReductionsOverScatteredDimsAndLongRuns) {
+  Rng rng(37);
+  for (const ReduceOp op :
+       {ReduceOp::kMean, ReduceOp::kSum, ReduceOp::kMax, ReduceOp::kL2, ReduceOp::kLogSumExp}) {
+    for (const std::vector<int64_t>& axes :
+         {std::vector<int64_t>{1}, std::vector<int64_t>{1, 3}, std::vector<int64_t>{2},
+          std::vector<int64_t>{1, 2, 3}, std::vector<int64_t>{3}}) {
+      SCOPED_TRACE(std::string(ReduceOpName(op)) + " axes " + ShapeToString(axes));
+      const Tensor x = RandomTensor({2, 3, 5, 60}, rng, -2.0f, 2.0f);
+      Network net(
+          Def({1, 3, 5, 60}, {Layer("r", LayerType::kReduce, {"data"}, ReduceParams{op, axes})}));
+      ExpectNear(net.Forward(x, {"r"})[0], NaiveReduce(x, op, axes), 1e-5f);
+    }
+    testing::NetBuilder b({2, 3, 5, 60});
+    b.Conv("conv", "data", 16, 3, 1);
+    NetworkDef def = b.def();
+    def.layers.push_back(Layer("r", LayerType::kReduce, {"conv"}, ReduceParams{op, {1}}));
+    Network net(def);
+    const auto got = net.Forward(RandomTensor({2, 3, 5, 60}, rng, -1.0f, 1.0f), {"conv", "r"});
+    ExpectNear(got[1], NaiveReduce(got[0], op, {1}), 1e-5f);
+  }
+}
+
 TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
   const auto error = [](NetworkDef def) {
     try {
