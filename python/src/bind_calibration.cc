@@ -197,11 +197,12 @@ void BindCalibration(py::module_& m) {
          uint64_t seed, int64_t batch_size, double cap, const std::string& score, double vote,
          const std::string& objective, const std::string& search, int64_t screen,
          const std::string& aggregate, const std::string& cut, int64_t candidates_per_pass,
-         const std::optional<std::string>& out, const std::optional<std::string>& plots,
-         bool resume, const py::object& progress, const py::object& should_stop, int threads,
-         const py::object& weights, const py::object& size, const py::object& mean,
-         const py::object& channel_order, const py::object& scale, const py::object& std,
-         const py::object& resize, const py::object& crop, bool fast_decode) {
+         bool keep_prefix_tokens, const std::optional<std::string>& out,
+         const std::optional<std::string>& plots, bool resume, const py::object& progress,
+         const py::object& should_stop, int threads, const py::object& weights,
+         const py::object& size, const py::object& mean, const py::object& channel_order,
+         const py::object& scale, const py::object& std, const py::object& resize,
+         const py::object& crop, bool fast_decode) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
         CalibrateOptions o;
         o.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
@@ -220,6 +221,7 @@ void BindCalibration(py::module_& m) {
         o.aggregate = AggregationModeFromString(aggregate);
         o.cut = CutModeFromString(cut);
         o.search.candidates_per_pass = candidates_per_pass;
+        o.search.filter_prefix_tokens = !keep_prefix_tokens;
         o.calib = OrEmpty(calib);
         o.sets_csv = OrEmpty(sets);
         o.pairs_csv = OrEmpty(pairs);
@@ -252,6 +254,7 @@ void BindCalibration(py::module_& m) {
       py::arg("aggregate") = ToString(kDefaults.aggregate),
       py::arg("cut") = ToString(kDefaults.cut),
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
+      py::arg("keep_prefix_tokens") = !kDefaults.search.filter_prefix_tokens,
       py::arg("out") = py::none(), py::arg("plots") = py::none(),
       py::arg("resume") = kDefaults.resume, py::arg("progress") = py::none(),
       py::arg("should_stop") = py::none(), py::arg("threads") = kDefaults.num_threads,

@@ -142,6 +142,15 @@ SetResult JointResultFromJson(const json& doc, const std::string& where) {
   return SetResultFromJson(doc, where, false);
 }
 
+namespace {
+
+// RecordCalibrationModes records a search that left the prefix tokens alone in the options.
+bool PrefixTokensFiltered(const CalibrationRecord& record) {
+  return !record.options.is_object() || record.options.value("filter_prefix_tokens", true);
+}
+
+}  // namespace
+
 json CalibrationToJson(const CalibrationRecord& record) {
   json sets = json::array();
   for (const SetResult& result : record.sets) sets.push_back(SetResultToJson(result));
@@ -159,6 +168,8 @@ json CalibrationToJson(const CalibrationRecord& record) {
                record.tool_version.empty() ? std::string(ToolkitVersion()) : record.tool_version}};
   if (!record.model.files.empty()) doc["model"] = ModelIdentityToJson(record.model);
   if (record.joint) doc["joint"] = JointResultToJson(*record.joint);
+  // As the filter file has it (WriteFeatureMapFilter): the record is that file's JSON.
+  if (!PrefixTokensFiltered(record)) doc["filter_prefix_tokens"] = false;
   return doc;
 }
 
@@ -172,14 +183,12 @@ void WriteCalibratedFilter(const std::string& path, const CalibrationRecord& rec
   FeatureMapFilter filter;
   filter.filter_layer = record.filter_layer;
   filter.removed_channels = record.removed_channels;
-  // RecordCalibrationModes records a search that left the prefix tokens alone.
-  if (record.options.is_object() && record.options.value("filter_prefix_tokens", true) == false) {
-    filter.filter_prefix_tokens = false;
-  }
+  filter.filter_prefix_tokens = PrefixTokensFiltered(record);
   ValidateFilter(filter, record.channels);
   json doc = CalibrationToJson(record);
   doc.erase("filter_layer");
   doc.erase("removed_channels");
+  doc.erase("filter_prefix_tokens");
   filter.extra = std::move(doc);
   WriteFeatureMapFilter(path, filter);
 }
