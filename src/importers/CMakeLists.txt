@@ -12,4 +12,5 @@ target_sources(vprfilter PRIVATE caffe_importer.cc caffe_proto_io.cc caffe_weigh
 # level, which brings ONNX_ML=1 and ONNX_NAMESPACE=onnx); no onnx checker/shape inference.
 target_sources(vprfilter PRIVATE onnx_importer.cc onnx_values.cc onnx_constant_folding.cc
                                  onnx_layers.cc onnx_tensor_layers.cc onnx_transformer_layers.cc
-                                 onnx_slice_layers.cc onnx_resize.cc)
+                                 onnx_slice_layers.cc onnx_resize.cc onnx_einsum.cc
+                                 onnx_tile_range.cc)

@@ -515,6 +515,8 @@ const std::map<std::string, Folder>& Folders() {
       {"Log", FoldUnary},
       {"Abs", FoldUnary},
       {"Resize", FoldResize},
+      {"Tile", FoldTile},
+      {"Range", FoldRange},
   };
   return folders;
 }

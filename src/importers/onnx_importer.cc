@@ -150,7 +150,8 @@ void ImportNode(ImportContext& ctx, const onnx::NodeProto& node,
     }
     return;
   }
-  if (reads_image && (node.op_type() == "ConstantOfShape" || node.op_type() == "Resize")) {
+  if (reads_image && (node.op_type() == "ConstantOfShape" || node.op_type() == "Resize" ||
+                      node.op_type() == "Range")) {
     ctx.Fail(node,
              "is not supported on tensors computed from the image (it is only evaluated "
              "at load time, on constants and shapes)");

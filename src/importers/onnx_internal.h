@@ -162,6 +162,14 @@ void ConvertExpand(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertSlice(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertGather(ImportContext& ctx, const onnx::NodeProto& node);
 void ConvertSplit(ImportContext& ctx, const onnx::NodeProto& node);
+// LpNormalization as a reduction and a division (onnx_transformer_layers.cc).
+void ConvertLpNormalization(ImportContext& ctx, const onnx::NodeProto& node);
+// Einsum of two operands that is a (batched) matrix product (onnx_einsum.cc).
+void ConvertEinsum(ImportContext& ctx, const onnx::NodeProto& node);
+// Tile and Range (onnx_tile_range.cc): folded on constants; Tile of a computed tensor converted.
+ConstValue FoldTile(ImportContext& ctx, const onnx::NodeProto& node);
+ConstValue FoldRange(ImportContext& ctx, const onnx::NodeProto& node);
+void ConvertTile(ImportContext& ctx, const onnx::NodeProto& node);
 
 // Squeeze/Unsqueeze axes: an attribute before opset 13, the optional input 1 from 13 on.
 std::vector<int64_t> SqueezeAxes(const ImportContext& ctx, const onnx::NodeProto& node);

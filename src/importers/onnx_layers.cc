@@ -294,9 +294,10 @@ void ConvertPad(ImportContext& ctx, const Node& node) {
 }
 
 // Opset < 13 softmax coerces the input to 2-D at `axis` (default 1); opset 13 works on one axis
-// (default -1).
+// (default -1). LogSoftmax has the same axis rules.
 void ConvertSoftmax(ImportContext& ctx, const Node& node) {
   SoftmaxParams p;
+  p.log = node.op_type() == "LogSoftmax";
   p.flatten_from_axis = ctx.opset < 13;
   p.axis = IntAttribute(ctx, node, "axis", ctx.opset < 13 ? 1 : -1);
   EmitLayer(ctx, node, Layer(LayerType::kSoftmax, p), {&ctx.ComputeInput(node, 0)});
@@ -340,6 +341,7 @@ const std::map<std::string, Converter>& Converters() {
       {"BatchNormalization", ConvertBatchNorm},
       {"Pad", ConvertPad},
       {"Softmax", ConvertSoftmax},
+      {"LogSoftmax", ConvertSoftmax},
       {"Dropout", ConvertDropout},
       {"Identity", ConvertIdentity},
       {"Cast", ConvertCast},
@@ -378,6 +380,9 @@ const std::map<std::string, Converter>& Converters() {
       {"Slice", ConvertSlice},
       {"Gather", ConvertGather},
       {"Split", ConvertSplit},
+      {"LpNormalization", ConvertLpNormalization},
+      {"Einsum", ConvertEinsum},
+      {"Tile", ConvertTile},
   };
   return converters;
 }

@@ -186,6 +186,31 @@ void ConvertReduce(ImportContext& ctx, const Node& node) {
       {&x});
 }
 
+// LpNormalization: x / ||x||_p over `axis`, p 1 (sum of |x|) or 2 (ReduceL2), as ONNX defines it
+// (no epsilon: a zero vector gives 0 / 0).
+void ConvertLpNormalization(ImportContext& ctx, const Node& node) {
+  const ComputeTensor& x = ctx.ComputeInput(node, 0);
+  const int64_t rank = static_cast<int64_t>(x.shape.size());
+  const int64_t axis = NormalizeAxis(ctx, node, IntAttribute(ctx, node, "axis", -1), rank);
+  const int64_t p = IntAttribute(ctx, node, "p", 2);
+  if (p != 1 && p != 2) {
+    ctx.Fail(node, "has p " + std::to_string(p) + "; only p 1 and 2 are supported");
+  }
+  if (axis == 0) ctx.Fail(node, "normalises over the batch dimension, which is not supported");
+  const std::string base = node.output(0) + "/lp_";
+  const ComputeTensor* magnitude = &x;
+  if (p == 1) {
+    magnitude = &EmitNamedLayer(ctx, node, base + "abs",
+                                Layer(LayerType::kUnary, UnaryParams{UnaryOp::kAbs}), {&x});
+  }
+  const ComputeTensor& norm =
+      EmitNamedLayer(ctx, node, base + "norm",
+                     Layer(LayerType::kReduce,
+                           ReduceParams{p == 1 ? ReduceOp::kSum : ReduceOp::kL2, {axis}, true}),
+                     {magnitude});
+  EmitLayer(ctx, node, Layer(LayerType::kBinary, BinaryParams{BinaryOp::kDiv, false}), {&x, &norm});
+}
+
 // Expand of a computed tensor (`norm.expand_as(x)` in F.normalize) is its broadcast against zeros
 // of the target shape, batch entry 1: x + 0 is x (a -0 becomes +0).
 void ConvertExpand(ImportContext& ctx, const Node& node) {

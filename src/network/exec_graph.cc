@@ -3,6 +3,7 @@
 #include <cmath>
 #include <set>
 
+#include "exec_graph_fusions.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter::internal {
@@ -55,49 +56,6 @@ bool IsSpatialZeroPad(const LayerDef& pad) {
          p.pads[7] >= 0;
 }
 
-// y = scale * x + shift with one scale and one shift for every element: a one-input kBinary
-// with a single constant, or a kChannelAffine whose channels are all alike (the importer makes
-// scalar Mul / Add / Div one of those). False for anything else.
-bool UniformAffine(const LayerDef& layer, float& scale, float& shift) {
-  if (layer.type == LayerType::kChannelAffine) {
-    const Tensor& a = layer.blobs.at(0);
-    const Tensor& b = layer.blobs.at(1);
-    for (int64_t c = 1; c < a.size(); ++c) {
-      if (a.data()[c] != a.data()[0] || b.data()[c] != b.data()[0]) return false;
-    }
-    scale = a.data()[0];
-    shift = b.data()[0];
-    return true;
-  }
-  if (layer.type != LayerType::kBinary || layer.inputs.size() != 1 || layer.blobs.size() != 1 ||
-      layer.blobs[0].size() != 1 || std::get<BinaryParams>(layer.params).constant_first) {
-    return false;
-  }
-  const float v = layer.blobs[0].data()[0];
-  switch (std::get<BinaryParams>(layer.params).op) {
-    case BinaryOp::kMul:
-      scale = v, shift = 0;
-      return true;
-    case BinaryOp::kDiv:
-      scale = 1 / v, shift = 0;
-      return true;
-    case BinaryOp::kAdd:
-      scale = 1, shift = v;
-      return true;
-    case BinaryOp::kSub:
-      scale = 1, shift = -v;
-      return true;
-    default:
-      return false;
-  }
-}
-
-bool IsUniformAffine(const LayerDef& layer, float scale, float shift) {
-  float a = 0, b = 0;
-  return UniformAffine(layer, a, b) && std::abs(a - scale) <= 1e-6f * std::abs(scale) &&
-         std::abs(b - shift) <= 1e-6f;
-}
-
 // A one-input kBinary multiplication by a vector over the last dim (a ViT's layer scale).
 bool IsLastDimScale(const LayerDef& layer) {
   if (layer.type != LayerType::kBinary || layer.inputs.size() != 1 || layer.blobs.size() != 1 ||
@@ -131,7 +89,8 @@ int ExecGraph::Resolve(const std::string& name) const {
   }
   if (!it->second.folded_into.empty()) {
     throw Error("tensor '" + name + "' was folded into '" + it->second.folded_into +
-                "' at load time (batch norm, scale, pad, layer scale or GELU folding); ask for '" +
+                "' at load time (batch norm, scale, pad, layer scale, LayerNorm or GELU folding); "
+                "ask for '" +
                 it->second.folded_into + "' instead");
   }
   return it->second.node;
@@ -140,7 +99,7 @@ int ExecGraph::Resolve(const std::string& name) const {
 ExecGraph BuildExecGraph(const NetworkDef& def) {
   // Validates the definition, with messages naming layers; the shapes guard the folds below.
   const std::vector<Shape> def_shapes = InferShapes(def, def.input_shape);
-  std::map<std::string, Shape> shape_of;
+  std::map<std::string, Shape> shape_of{{def.input_name, def_shapes[0]}};
   for (size_t i = 0; i < def.layers.size(); ++i) shape_of[def.layers[i].name] = def_shapes[i + 1];
 
   // 1. Aliases: Dropout and Identity read through to their input.
@@ -172,7 +131,15 @@ ExecGraph BuildExecGraph(const NetworkDef& def) {
       if (target == from) target = to;
     }
   };
+  FoldState state{kept, position, consumer_count, shape_of, rename_folded};
   for (LayerDef& node : nodes) {
+    // Decomposed LayerNorm and tanh GELU (exec_graph_fusions.cc): several ops become one layer.
+    if (FoldAffineIntoLayerNorm(state, node)) continue;
+    if (FuseLayerNorm(state, node) || FuseGeluTanh(state, node)) {
+      position[node.name] = kept.size();
+      kept.push_back(std::move(node));
+      continue;
+    }
     if (node.type == LayerType::kChannelAffine) {
       auto it = position.find(node.inputs.at(0));
       if (it != position.end() && IsAffineFoldTarget(kept[it->second]) &&

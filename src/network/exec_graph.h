@@ -33,8 +33,9 @@ struct ExecGraph {
 // Folds batch norm / scale (kChannelAffine) into the preceding convolution or inner product,
 // merges consecutive affines, folds zero Pad into the following convolution, a layer scale
 // (multiplication by a last-dim vector) into the preceding matrix product's weights, fuses the
-// exported exact GELU (Div, Erf, Add, Mul, Mul) into one kUnary and turns Dropout/Identity into
-// aliases.
+// exported exact GELU (Div, Erf, Add, Mul, Mul) and tanh GELU into one kUnary, the decomposed
+// LayerNorm (ReduceMean, Sub, Pow, ReduceMean, Add, Sqrt, Div, then Mul and Add by constants)
+// into one kLayerNorm, and turns Dropout/Identity into aliases.
 ExecGraph BuildExecGraph(const NetworkDef& def);
 
 }  // namespace vprfilter::internal

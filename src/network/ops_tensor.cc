@@ -54,13 +54,17 @@ int ExecutionPlan::Builder::Softmax(const LayerDef& node, int in, const Dims& ou
     md = PlainDesc({outer, inner});
     axis = 1;
   }
-  dnnl::softmax_forward::desc desc(dnnl::prop_kind::forward_inference, md, static_cast<int>(axis));
-  dnnl::softmax_forward::primitive_desc pd(desc, Attr(), plan_.engine_);
+  // softmax_v2 computes the log variant in one pass (shifted by the maximum, as ONNX's reference).
+  const dnnl::algorithm alg =
+      p.log ? dnnl::algorithm::softmax_log : dnnl::algorithm::softmax_accurate;
+  dnnl::softmax_v2_forward::desc desc(dnnl::prop_kind::forward_inference, alg, md, md,
+                                      static_cast<int>(axis));
+  dnnl::softmax_v2_forward::primitive_desc pd(desc, Attr(), plan_.engine_);
   const int out = NewValue(PlainDesc(out_dims));
   // The view `md` and the value's layout describe the same bytes.
   const int src_view = NewValue(md, plan_.values_[plain].buffer);
   const int dst_view = NewValue(md, plan_.values_[out].buffer);
-  Step& step = AddStep(dnnl::softmax_forward(pd), pd.scratchpad_desc().get_size());
+  Step& step = AddStep(dnnl::softmax_v2_forward(pd), pd.scratchpad_desc().get_size());
   step.value_args = {{DNNL_ARG_SRC, src_view}, {DNNL_ARG_DST, dst_view}};
   if (plain != in) ReleaseLater(plain);
   return out;

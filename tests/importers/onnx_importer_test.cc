@@ -511,13 +511,16 @@ TEST(OnnxImporterTest, PoolingDilationsAndStorageOrderAreRejected) {
 }
 
 TEST(OnnxImporterTest, SoftmaxDefaultsDependOnOpset) {
-  for (int64_t opset : {11, 13}) {
-    ModelBuilder b(opset);
-    b.Node("Softmax", {"data"}, {"prob"});
-    testing::TempDir dir;
-    const auto p = std::get<SoftmaxParams>(ImportOnnx(b.Save(dir)).layers.at(0).params);
-    EXPECT_EQ(p.axis, opset < 13 ? 1 : -1);
-    EXPECT_EQ(p.flatten_from_axis, opset < 13);
+  for (const char* op : {"Softmax", "LogSoftmax"}) {
+    for (int64_t opset : {11, 13}) {
+      ModelBuilder b(opset);
+      b.Node(op, {"data"}, {"prob"});
+      testing::TempDir dir;
+      const auto p = std::get<SoftmaxParams>(ImportOnnx(b.Save(dir)).layers.at(0).params);
+      EXPECT_EQ(p.axis, opset < 13 ? 1 : -1);
+      EXPECT_EQ(p.flatten_from_axis, opset < 13);
+      EXPECT_EQ(p.log, std::string(op) == "LogSoftmax");
+    }
   }
 }
 

@@ -440,6 +440,18 @@ TEST(NetworkLayersTest, Softmax) {
   Check(b.def(), {"prob", "prob_flat_2d", "sm_c", "sm_flat", "sm_last", "sm_flat2", "sm_input"});
 }
 
+// LogSoftmax: the softmax's layer with `log`, on every axis and with the opset < 13 coercion.
+TEST(NetworkLayersTest, LogSoftmax) {
+  NetBuilder b({2, 20, 7, 9});
+  b.Conv("conv", "data", 20, 3, 1);
+  b.Layer("ls_c", LayerType::kSoftmax, {"conv"}, SoftmaxParams{1, false, true});
+  b.Layer("ls_h", LayerType::kSoftmax, {"conv"}, SoftmaxParams{2, false, true});
+  b.Layer("ls_last", LayerType::kSoftmax, {"conv"}, SoftmaxParams{-1, false, true});
+  b.Layer("ls_flat", LayerType::kSoftmax, {"conv"}, SoftmaxParams{1, true, true});
+  b.Layer("ls_flat2", LayerType::kSoftmax, {"conv"}, SoftmaxParams{2, true, true});
+  Check(b.def(), {"ls_c", "ls_h", "ls_last", "ls_flat", "ls_flat2"});
+}
+
 // --- ChannelAffine and folding -----------------------------------------------------------------
 
 TEST(NetworkLayersTest, ChannelAffineStandalone) {

@@ -288,7 +288,9 @@ Tensor RefSoftmax(const Tensor& x, const SoftmaxParams& p) {
       double sum = 0.0;
       for (int64_t k = 0; k < length; ++k) sum += std::exp(x.data()[at(k)] - max);
       for (int64_t k = 0; k < length; ++k) {
-        y.data()[at(k)] = static_cast<float>(std::exp(x.data()[at(k)] - max) / sum);
+        const double shifted = x.data()[at(k)] - max;
+        y.data()[at(k)] =
+            static_cast<float>(p.log ? shifted - std::log(sum) : std::exp(shifted) / sum);
       }
     }
   }

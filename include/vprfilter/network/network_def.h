@@ -28,7 +28,7 @@ enum class LayerType {
   kAdd,            // element-wise sum of its inputs (same shapes)
   kDropout,        // identity at inference
   kIdentity,       // identity (ONNX Identity)
-  kSoftmax,        // params: SoftmaxParams
+  kSoftmax,        // params: SoftmaxParams (LogSoftmax too)
   kChannelAffine,  // y = scale[c] * x + shift[c]: BatchNorm (inference) and Caffe Scale, already
                    // reduced by the importer; blobs: scale (C), shift (C)
   kPad,            // constant padding; params: PadParams
@@ -119,6 +119,7 @@ struct SoftmaxParams {
   // ONNX opset < 13 flattens dims [axis:] into one before the softmax; Caffe and opset >= 13 do
   // not.
   bool flatten_from_axis = false;
+  bool log = false;  // log(softmax(x)) computed as one primitive (ONNX LogSoftmax)
 };
 
 struct PadParams {
