@@ -2,6 +2,7 @@
 // concatenation of the tensor with itself along each repeated axis (the batch never repeated),
 // Range of anything not known at load time is refused.
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -71,7 +72,9 @@ ConstValue FoldRange(ImportContext& ctx, const Node& node) {
   const double start = in[0]->AsDouble(0), limit = in[1]->AsDouble(0), delta = in[2]->AsDouble(0);
   if (delta == 0) ctx.Fail(node, "has delta 0");
   const double steps = std::ceil((limit - start) / delta);
-  const int64_t n = steps > 0 ? static_cast<int64_t>(steps) : 0;
+  if (!std::isfinite(steps)) ctx.Fail(node, "has bounds that give no finite number of values");
+  // Clamped before the conversion; CheckedNumElements refuses what is too long.
+  const int64_t n = steps > 0 ? static_cast<int64_t>(std::min(steps, 1e18)) : 0;
   CheckedNumElements({n}, ctx.path + ": " + ImportContext::Describe(node) + " output");
   if (ints) {
     std::vector<int64_t> values;

@@ -174,6 +174,15 @@ TEST(OnnxHeadOpsTest, EinsumWithWeights) {
   CheckWeightEinsum("bij , jk", "bij,jk->bik", {1, 3, 4}, {4, 5});            // implicit output
 }
 
+TEST(OnnxHeadOpsTest, EinsumWithTheConstantFirst) {
+  ModelBuilder b(13, {1, 3, 4});
+  const Tensor w = Filled({4, 5}, 0.3f);
+  b.Floats("w", {4, 5}, w.values());
+  SetString(b.Node("Einsum", {"w", "data"}, {"y"}), "equation", "dk,bnd->bnk");
+  const Tensor x = Filled({2, 3, 4});
+  ExpectNear(Forward1(b, x, "y"), RefEinsum("bnd,dk->bnk", x, w));
+}
+
 // Einsum of two computed tensors: x and x + c.
 void CheckTwoTensorEinsum(const std::string& equation, const Shape& x_shape) {
   SCOPED_TRACE(equation);
@@ -308,6 +317,17 @@ TEST(OnnxHeadOpsTest, RangeIsFolded) {
     }
   }
   ExpectNear(Forward1(b, x, "y"), want, 0.0f);
+}
+
+TEST(OnnxHeadOpsTest, RangeWithDeltaZeroIsRefused) {
+  ModelBuilder b(13, {1, 3});
+  b.Ints("start", {}, {0});
+  b.Ints("limit", {}, {3});
+  b.Ints("zero", {}, {0});
+  b.Node("Range", {"start", "limit", "zero"}, {"indices"});
+  SetInt(b.Node("Gather", {"data", "indices"}, {"y"}), "axis", 1);
+  testing::TempDir dir;
+  EXPECT_THAT(ImportError(b.Save(dir)), HasSubstr("node 'indices_node' (op 'Range') has delta 0"));
 }
 
 TEST(OnnxHeadOpsTest, RangeOfAComputedTensorIsRefused) {
