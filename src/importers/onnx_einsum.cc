@@ -247,7 +247,7 @@ void ConvertEinsum(ImportContext& ctx, const Node& node) {
       what + ", which moves or contracts the batch dimension (label " + LabelName(image) +
       "; it must be the first dim of the output and of every computed operand)";
   if (e.output.empty() || e.output[0] != image || (b_computed && lb[0] != image) ||
-      (!batch.empty() && batch[0] != image) || (batch.empty() && b_computed)) {
+      (!batch.empty() && batch[0] != image)) {
     ctx.Fail(node, batch_moves);
   }
   auto product = [&](const Labels& labels) {
