@@ -3,7 +3,9 @@
 // `layer`. Prints one line: "<images per second>". Run by bench/ort_compare.sh, which alternates
 // it with ONNX Runtime.
 //
-//   onnx_forward_bench MODEL.onnx LAYER [batch 16] [threads 2] [repeats 5]
+//   onnx_forward_bench MODEL.onnx LAYER [batch 16] [threads 2] [repeats 5] [precision f32|bf16]
+//
+// precision: NetworkOptions::precision (docs/benchmarks.md, "bf16 mode").
 
 #include <chrono>
 #include <cstdio>
@@ -17,7 +19,8 @@
 int main(int argc, char** argv) {
   if (argc < 3) {
     std::fprintf(stderr,
-                 "usage: onnx_forward_bench MODEL.onnx LAYER [batch] [threads] [repeats]\n");
+                 "usage: onnx_forward_bench MODEL.onnx LAYER [batch] [threads] [repeats] "
+                 "[f32|bf16]\n");
     return 2;
   }
   const std::string layer = argv[2];
@@ -29,6 +32,7 @@ int main(int argc, char** argv) {
     source.model = argv[1];
     vprfilter::NetworkOptions options;
     options.num_threads = threads;
+    if (argc > 6) options.precision = vprfilter::ComputePrecisionFromString(argv[6]);
     const vprfilter::Model model = vprfilter::LoadModel(source, options);
     vprfilter::Shape shape = model.network->input_shape();  // C x H x W of one image
     vprfilter::Tensor input({batch, shape[0], shape[1], shape[2]});

@@ -8,9 +8,10 @@ namespace vprfilter::internal {
 
 ExecutionPlan::ExecutionPlan(const ExecGraph& graph, int64_t batch,
                              const std::vector<int>& output_nodes,
-                             const std::vector<int>& zeroing_nodes, const dnnl::engine& engine)
+                             const std::vector<int>& zeroing_nodes, const dnnl::engine& engine,
+                             ComputePrecision precision)
     : engine_(engine) {
-  Builder(*this, graph, batch).Build(output_nodes, zeroing_nodes);
+  Builder(*this, graph, batch, precision).Build(output_nodes, zeroing_nodes);
 }
 
 void ExecutionPlan::Run(dnnl::stream& stream, const float* input,

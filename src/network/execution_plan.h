@@ -11,15 +11,18 @@
 #include <dnnl.hpp>
 
 #include "exec_graph.h"
+#include "vprfilter/network/network.h"
 
 namespace vprfilter::internal {
 
 class ExecutionPlan {
  public:
   // output_nodes / zeroing_nodes: indices into graph.nodes (-1 = the network input, allowed as an
-  // output only). Only the layers needed for the outputs are computed.
+  // output only). Only the layers needed for the outputs are computed. `precision`: of the
+  // convolutions, inner products and matrix products (their outputs are f32 either way).
   ExecutionPlan(const ExecGraph& graph, int64_t batch, const std::vector<int>& output_nodes,
-                const std::vector<int>& zeroing_nodes, const dnnl::engine& engine);
+                const std::vector<int>& zeroing_nodes, const dnnl::engine& engine,
+                ComputePrecision precision = ComputePrecision::kFloat32);
 
   // input: batch x C x H x W in C order. outputs[k]: room for output k in C order.
   // masks[k]: one 0/1 value per channel of zeroing node k (1 keeps the channel); T x C values

@@ -39,7 +39,29 @@ Network::Network(NetworkDef def, NetworkOptions options) : impl_(std::make_uniqu
   impl_->def_shapes = InferShapes(def, single);
   impl_->graph = internal::BuildExecGraph(def);
   impl_->def = std::move(def);
+  if (options.precision == ComputePrecision::kBFloat16 && !CpuSupportsBFloat16()) {
+    throw Error(
+        "NetworkOptions::precision bf16 needs a CPU with native bf16 products (oneDNN's "
+        "avx512_core_bf16: AVX512_BF16); this one has none, or ONEDNN_MAX_CPU_ISA hides them");
+  }
   impl_->options = options;
+}
+
+const char* ToString(ComputePrecision precision) {
+  return precision == ComputePrecision::kBFloat16 ? "bf16" : "f32";
+}
+
+ComputePrecision ComputePrecisionFromString(const std::string& text) {
+  if (text == "f32") return ComputePrecision::kFloat32;
+  if (text == "bf16") return ComputePrecision::kBFloat16;
+  throw Error("precision '" + text + "': expected f32 or bf16");
+}
+
+bool CpuSupportsBFloat16() {
+  // The ISA values are nested bit sets: every ISA with bf16 contains avx512_core_bf16's bits.
+  const auto isa = static_cast<unsigned>(dnnl::get_effective_cpu_isa());
+  const auto bf16 = static_cast<unsigned>(dnnl::cpu_isa::avx512_core_bf16);
+  return (isa & bf16) == bf16;
 }
 
 int64_t ZeroableChannels(const Shape& shape, const std::string& layer) {
@@ -147,7 +169,8 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
   auto& plan = impl_->plans[key];
   if (!plan) {
     plan = std::make_unique<internal::ExecutionPlan>(impl_->graph, batch, output_nodes,
-                                                     zeroing_nodes, impl_->engine);
+                                                     zeroing_nodes, impl_->engine,
+                                                     impl_->options.precision);
   }
   results.resize(output_nodes.size());
   std::vector<float*> pointers;

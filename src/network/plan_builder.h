@@ -33,8 +33,8 @@ bool EltwiseOf(UnaryOp op, dnnl::algorithm& alg, float& alpha, float& beta);
 
 class ExecutionPlan::Builder {
  public:
-  Builder(ExecutionPlan& plan, const ExecGraph& graph, int64_t batch)
-      : plan_(plan), graph_(graph), batch_(batch), stream_(plan.engine_) {}
+  Builder(ExecutionPlan& plan, const ExecGraph& graph, int64_t batch, ComputePrecision precision)
+      : plan_(plan), graph_(graph), batch_(batch), precision_(precision), stream_(plan.engine_) {}
 
   void Build(const std::vector<int>& output_nodes, const std::vector<int>& zeroing_nodes);
 
@@ -110,6 +110,20 @@ class ExecutionPlan::Builder {
     return out;
   }
   int Plain(int value) { return Reordered(value, PlainDesc(plan_.values_[value].md.dims())); }
+  // The data type of the inputs and weights of products (convolution, inner product, matrix
+  // product); their outputs, biases and every other layer are f32.
+  memory::data_type ProductType() const {
+    return precision_ == ComputePrecision::kBFloat16 ? memory::data_type::bf16
+                                                     : memory::data_type::f32;
+  }
+  // `md` with the product data type (an f32 plain or `any` descriptor when computing in f32).
+  memory::desc ProductDesc(const memory::desc& md) const {
+    if (ProductType() == memory::data_type::f32) return md;
+    if (md.data.format_kind == dnnl_format_kind_any) {
+      return memory::desc(md.dims(), ProductType(), memory::format_tag::any);
+    }
+    return memory::desc(md.dims(), ProductType(), PlainStrides(md.dims()));
+  }
 
   // --- layers -------------------------------------------------------------------------------
   // ops_cnn.cc
@@ -171,6 +185,7 @@ class ExecutionPlan::Builder {
   ExecutionPlan& plan_;
   const ExecGraph& graph_;
   const int64_t batch_;
+  const ComputePrecision precision_;
   dnnl::stream stream_;  // for one-off weight reorders
   std::vector<size_t> buffer_sizes_;
   std::vector<int> buffer_refs_;

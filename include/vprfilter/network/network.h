@@ -9,11 +9,28 @@
 
 namespace vprfilter {
 
+// The arithmetic of the convolutions, inner products and matrix products (the layers that hold
+// nearly all of a network's operations). kBFloat16 rounds their inputs and weights to bfloat16
+// (8 significant bits) and accumulates in f32 on oneDNN's avx512_core_bf16 kernels; their outputs
+// and every other layer stay f32. Opt-in: descriptors differ from kFloat32's by about 1e-2
+// relative (docs/benchmarks.md, "bf16 mode"), and kFloat32 is the reference.
+enum class ComputePrecision { kFloat32, kBFloat16 };
+// "f32" | "bf16".
+const char* ToString(ComputePrecision precision);
+// The inverse; Error naming the text otherwise.
+ComputePrecision ComputePrecisionFromString(const std::string& text);
+// Whether this CPU (as oneDNN sees it, ONEDNN_MAX_CPU_ISA included) has native bf16 products.
+bool CpuSupportsBFloat16();
+
 struct NetworkOptions {
   // Threads used by the forward pass (oneDNN's OpenMP pool) and the calibration search on this
   // network; 0 = the caller's OpenMP default (all cores unless changed). Applied only while the
   // library computes: the caller's omp_get_max_threads() is the same afterwards.
   int num_threads = 0;
+  // Precision of the products (see ComputePrecision). kBFloat16 on a CPU without native bf16
+  // (CpuSupportsBFloat16() false) is an Error naming this field when the Network is created:
+  // oneDNN would emulate it, slower than f32.
+  ComputePrecision precision = ComputePrecision::kFloat32;
 };
 
 // Channels of one layer's output that are set to zero (for all positions) right after that layer
