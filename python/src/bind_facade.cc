@@ -123,7 +123,8 @@ std::shared_ptr<Describer> MakeDescriber(const std::string& model, const std::st
                                          const py::object& size, const py::object& mean,
                                          const py::object& channel_order, const py::object& scale,
                                          const py::object& std, const py::object& resize,
-                                         const py::object& crop, bool fast_decode) {
+                                         const py::object& crop, bool fast_decode,
+                                         const std::string& precision) {
   DescriberOptions options;
   options.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
                                   crop, fast_decode);
@@ -140,6 +141,7 @@ std::shared_ptr<Describer> MakeDescriber(const std::string& model, const std::st
   options.force = force;
   options.batch_size = batch_size;
   options.num_threads = threads;
+  options.precision = ComputePrecisionFromString(precision);
   options.cache.enabled = cache;
   if (cache_dir) options.cache.dir = *cache_dir;
   options.warning = PythonWarning();
@@ -192,7 +194,7 @@ void BindFacade(py::module_& m) {
            py::arg("mean") = py::none(), py::arg("channel_order") = py::none(),
            py::arg("scale") = py::none(), py::arg("std") = py::none(),
            py::arg("resize") = py::none(), py::arg("crop") = py::none(),
-           py::arg("fast_decode") = false)
+           py::arg("fast_decode") = false, py::arg("precision") = ToString(kDefaults.precision))
       .def("describe", &Describe, py::arg("images"), py::kw_only(), py::arg("rgb") = false,
            py::arg("format") = py::none(), py::arg("progress") = py::none(),
            "N x D float32 descriptors of a list of image files or of a uint8 array N x H x W x 3 "

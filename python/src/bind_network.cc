@@ -27,7 +27,8 @@ namespace vprfilter::python {
 namespace {
 
 std::unique_ptr<Network> MakeNetwork(const py::object& model, int num_threads,
-                                     const py::object& weights, const py::object& size) {
+                                     const py::object& weights, const py::object& size,
+                                     const std::string& precision) {
   const std::optional<std::string> path = PathArgument(model);
   if (!path) throw py::type_error("model: expected a path (.json card, .onnx or .prototxt)");
   if (num_threads < 0) {
@@ -38,8 +39,10 @@ std::unique_ptr<Network> MakeNetwork(const py::object& model, int num_threads,
   const py::none none;
   const ModelSource source =
       MakeModelSource(*path, weights, size, none, none, none, none, none, none, false);
+  const NetworkOptions options{.num_threads = num_threads,
+                               .precision = ComputePrecisionFromString(precision)};
   py::gil_scoped_release release;
-  return std::move(LoadModel(source, NetworkOptions{.num_threads = num_threads}).network);
+  return std::move(LoadModel(source, options).network);
 }
 
 // "N x 3 x 224 x 224".
@@ -189,7 +192,10 @@ void BindNetwork(py::module_& m) {
                       "weights=) run on preprocessed float32 batches, any layer read out, as "
                       "ONNX Runtime's InferenceSession.run.")
       .def(py::init(&MakeNetwork), py::arg("model"), py::kw_only(), py::arg("num_threads") = 0,
-           py::arg("weights") = py::none(), py::arg("size") = py::none())
+           py::arg("weights") = py::none(), py::arg("size") = py::none(),
+           py::arg("precision") = ToString(NetworkOptions{}.precision),
+           "precision: 'f32' (the reference) or 'bf16' (bfloat16 convolutions and matrix "
+           "products on a CPU with AVX512_BF16; NetworkOptions::precision)")
       .def("forward", &Forward, py::arg("feeds"), py::kw_only(), py::arg("outputs") = py::none(),
            py::arg("filter") = py::none(),
            "A dict layer name -> float32 array (batch first) for feeds {input_name: float32 "
@@ -209,6 +215,8 @@ void BindNetwork(py::module_& m) {
                              "returns when outputs=None")
       .def_property_readonly("num_threads",
                              [](const Network& n) { return n.options().num_threads; })
+      .def_property_readonly("precision",
+                             [](const Network& n) { return ToString(n.options().precision); })
       .def("__repr__", [](const Network& n) {
         return "Network(name='" + n.def().name + "', input='" + n.input_name() + "' " +
                BatchShapeText(n.input_shape()) + ", " + std::to_string(n.Layers().size()) +

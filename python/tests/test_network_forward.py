@@ -187,3 +187,22 @@ def test_filter_zeroes_the_channels(caffe_net, tmp_path):
 def test_forward_releases_the_gil(caffe_net, assert_releases_the_gil):
     feeds = {"data": batch(8)}
     assert_releases_the_gil(lambda: caffe_net.forward(feeds, outputs=["relu2"]))
+
+
+def test_bf16_precision_is_close_to_f32(caffe_net, tiny_data):
+    """precision='bf16' (NetworkOptions::precision): within 2e-2 of f32 relative to the largest
+    magnitude, and not identical (bf16 products ran). Skipped on a CPU without AVX512_BF16."""
+    try:
+        net = vprfilter.Network(tiny_data["prototxt"], weights=tiny_data["weights"],
+                                precision="bf16")
+    except vprfilter.Error as e:
+        assert "NetworkOptions::precision bf16" in str(e)
+        pytest.skip("this CPU has no native bf16 products")
+    assert net.precision == "bf16" and caffe_net.precision == "f32"
+    x = batch(2)
+    want = caffe_net.forward({"data": x}, outputs=["relu2"])["relu2"]
+    got = net.forward({"data": x}, outputs=["relu2"])["relu2"]
+    assert np.abs(got - want).max() <= 2e-2 * np.abs(want).max()
+    assert not np.array_equal(got, want)
+    with pytest.raises(vprfilter.Error, match="precision 'fp16': expected f32 or bf16"):
+        vprfilter.Network(tiny_data["prototxt"], weights=tiny_data["weights"], precision="fp16")

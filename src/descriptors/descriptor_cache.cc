@@ -42,7 +42,8 @@ std::string Sha256OfString(const std::string& text) {
 
 // Everything but the image that determines a descriptor.
 std::string ExperimentKey(const std::string& model_key, const PreprocessOptions& preprocessing,
-                          const DescribeImagesOptions& options, int64_t length) {
+                          const DescribeImagesOptions& options, int64_t length,
+                          ComputePrecision precision) {
   // (fmt instead of string appends: GCC 12 warns falsely (-Wrestrict) on the appends.)
   std::string filter;
   for (size_t i = 0; i < options.zeroings.size(); ++i) {
@@ -61,6 +62,8 @@ std::string ExperimentKey(const std::string& model_key, const PreprocessOptions&
   key +=
       "\npreprocessing=" + preprocessing.Describe() + "\nlength=" + std::to_string(length) + "\n";
   if (options.token_layout.IsTokenModel()) key += options.token_layout.Describe() + "\n";
+  // bf16 descriptors differ from f32 ones; f32 keys stay those written before precision existed.
+  if (precision != ComputePrecision::kFloat32) key += fmt::format("precision={}\n", ToString(precision));
   return key;
 }
 
@@ -176,7 +179,7 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   const int64_t length =
       DescriptorLength(network.OutputShape(options.layer),
                        DescriptorTokenGrid(network, options.layer, options.token_layout));
-  const std::string key = ExperimentKey(model_key, preprocessing, options, length);
+  const std::string key = ExperimentKey(model_key, preprocessing, options, length, network.options().precision);
   const fs::path folder = dir / ("v1-" + Sha256OfString(key));
 
   Tensor descriptors({static_cast<int64_t>(images.size()), length});

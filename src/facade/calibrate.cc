@@ -95,7 +95,7 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   CalibrationRunOptions run;
   run.sets =
       BuildSets(o, static_cast<int64_t>(queries.size()), static_cast<int64_t>(references.size()));
-  Model model = LoadModel(o.model, NetworkOptions{o.num_threads});
+  Model model = LoadModel(o.model, NetworkOptions{o.num_threads, o.precision});
   run.search = o.search;
   run.query_images = queries;
   run.reference_images = references;

@@ -62,6 +62,9 @@ std::string DescriptorIdentity::Difference(const DescriptorIdentity& other) cons
     return fmt::format("filter: {} vs {}", text(*this), text(other));
   }
   if (dim != other.dim) return fmt::format("descriptor length: {} vs {}", dim, other.dim);
+  if (precision != other.precision) {
+    return fmt::format("precision: {} vs {}", ToString(precision), ToString(other.precision));
+  }
   return "";
 }
 
@@ -80,14 +83,17 @@ std::string IdentityMismatch(const std::string& what, const DescriptorIdentity& 
 }
 
 nlohmann::json DescriptorIdentityToJson(const DescriptorIdentity& i) {
-  return {{"descriptor", ToString(i.descriptor)},
-          {"model_name", i.model_name},
-          {"model_key", i.model_key},
-          {"preprocessing", i.preprocessing},
-          {"layer", i.layer},
-          {"filter_layer", i.filter_layer},
-          {"removed_channels", i.removed_channels},
-          {"dim", i.dim}};
+  nlohmann::json doc = {{"descriptor", ToString(i.descriptor)},
+                        {"model_name", i.model_name},
+                        {"model_key", i.model_key},
+                        {"preprocessing", i.preprocessing},
+                        {"layer", i.layer},
+                        {"filter_layer", i.filter_layer},
+                        {"removed_channels", i.removed_channels},
+                        {"dim", i.dim}};
+  // Only when not f32: files of f32 descriptors stay as they were before precision existed.
+  if (i.precision != ComputePrecision::kFloat32) doc["precision"] = ToString(i.precision);
+  return doc;
 }
 
 DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const std::string& where) {
@@ -105,6 +111,9 @@ DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const s
     i.filter_layer = doc.at("filter_layer").get<std::string>();
     i.removed_channels = doc.at("removed_channels").get<std::vector<int64_t>>();
     i.dim = doc.at("dim").get<int64_t>();
+    if (doc.contains("precision")) {
+      i.precision = ComputePrecisionFromString(doc.at("precision").get<std::string>());
+    }
   } catch (const nlohmann::json::exception& e) {
     throw Error(where + ": malformed descriptor identity (" + e.what() + ")");
   } catch (const Error& e) {
@@ -152,6 +161,7 @@ struct Describer::Impl {
         std::sort(identity.removed_channels.begin(), identity.removed_channels.end());
       }
       identity.dim = dim;
+      identity.precision = options.precision;
     });
   }
 
@@ -198,7 +208,7 @@ Describer::Describer(DescriberOptions options) : impl_(std::make_unique<Impl>())
   Impl& s = *impl_;
   s.options = std::move(options);
   const DescriberOptions& o = s.options;
-  s.model = LoadModel(o.model, NetworkOptions{o.num_threads});
+  s.model = LoadModel(o.model, NetworkOptions{o.num_threads, o.precision});
   if (o.required_identity) {
     // The model first: with another model the layer or filter checks below would fail first,
     // with a message that does not say what is wrong.
@@ -354,6 +364,9 @@ nlohmann::json Describer::ToJson() const {
                         {"batch_size", s.options.batch_size}};
   // Only when set, so that the files written before the option existed read back unchanged.
   if (p.fast_decode) doc["preprocessing"]["fast_decode"] = true;
+  if (s.options.precision != ComputePrecision::kFloat32) {
+    doc["precision"] = ToString(s.options.precision);
+  }
   return doc;
 }
 
@@ -377,6 +390,10 @@ DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std
     o.model.scale = p.at("scale").get<float>();
     o.model.std = p.at("std").get<std::vector<float>>();
     if (p.contains("fast_decode")) o.model.fast_decode = p.at("fast_decode").get<bool>();
+    // A database of bf16 descriptors is described in bf16 again (Localizer::Open).
+    if (doc.contains("precision")) {
+      o.precision = ComputePrecisionFromString(doc.at("precision").get<std::string>());
+    }
     const nlohmann::json& filter = doc.at("filter");
     if (!filter.is_null()) {
       FeatureMapFilter f;

@@ -182,6 +182,34 @@ TEST(DescriberTest, ReopensFromItsJson) {
             std::string::npos);
 }
 
+TEST(DescriberTest, Bf16IsAnotherIdentityRecordedAndCachedApart) {
+  if (!CpuSupportsBFloat16()) GTEST_SKIP() << "this CPU has no native bf16 products";
+  FacadeFixture fx;
+  DescriberOptions o = fx.Options();
+  o.cache.enabled = true;
+  o.cache.dir = (fx.dir / "cache").string();
+  const Describer f32(o);
+  o.precision = ComputePrecision::kBFloat16;
+  const Describer bf16(o);
+  EXPECT_EQ(f32.identity().Difference(bf16.identity()), "precision: f32 vs bf16");
+  EXPECT_FALSE(f32.ToJson().contains("precision"));
+  EXPECT_FALSE(DescriptorIdentityToJson(f32.identity()).contains("precision"));
+  ASSERT_EQ(bf16.ToJson()["precision"], "bf16");
+  EXPECT_EQ(Describer(Describer::OptionsFromJson(bf16.ToJson(), "test")).identity().Difference(
+                bf16.identity()),
+            "");
+  EXPECT_EQ(DescriptorIdentityFromJson(DescriptorIdentityToJson(bf16.identity()), "test")
+                .Difference(bf16.identity()),
+            "");
+  // The f32 descriptors cached first are not what the bf16 describer returns.
+  const Tensor a = f32.DescribeFiles(fx.images), b = bf16.DescribeFiles(fx.images);
+  ASSERT_EQ(a.shape(), b.shape());
+  bool differs = false;
+  for (int64_t i = 0; i < a.size(); ++i) differs |= a.data()[i] != b.data()[i];
+  EXPECT_TRUE(differs);
+  ExpectBitwiseEqual(bf16.DescribeFiles(fx.images), b);  // now from the cache
+}
+
 TEST(DescriberTest, ConcurrentCallsGiveTheSameDescriptors) {
   FacadeFixture fx;
   const Describer describer(fx.Options());

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -10,6 +12,7 @@
 
 #include "test_support.h"
 #include "vprfilter/core/npy.h"
+#include "vprfilter/network/network.h"
 
 namespace vprfilter {
 namespace {
@@ -99,6 +102,30 @@ TEST_F(CliTest, DescribeWritesNpyInNaturalOrderWithProgress) {
             0);
   const Tensor d10 = ReadNpy(one);
   for (int k = 0; k < 30; ++k) EXPECT_NEAR(d.data()[2 * 30 + k], d10.data()[k], 1e-5);
+}
+
+TEST_F(CliTest, PrecisionBf16DescribesCloseToF32) {
+  const Result bad = RunCli("describe " + Model() + " --layer relu2 --images " + images_.string() +
+                            " --out " + out_ + " --precision fp16");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("--precision"), std::string::npos) << bad.output;
+  if (!CpuSupportsBFloat16()) GTEST_SKIP() << "this CPU has no native bf16 products";
+  const std::string bf16 = (tmp_ / "bf16.npy").string();
+  for (const auto& [precision, out] : {std::pair{"f32", out_}, std::pair{"bf16", bf16}}) {
+    const Result r = RunCli("describe " + Model() + " --layer relu2 --images " + images_.string() +
+                            " --out " + out + " --no-cache --quiet --precision " + precision);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  const Tensor a = ReadNpy(out_), b = ReadNpy(bf16);
+  ASSERT_EQ(a.shape(), b.shape());
+  // Within 2e-2 of the largest f32 value (bf16 keeps 8 significant bits), and not identical.
+  float scale = 0, worst = 0;
+  for (int64_t i = 0; i < a.size(); ++i) {
+    scale = std::max(scale, std::abs(a.data()[i]));
+    worst = std::max(worst, std::abs(a.data()[i] - b.data()[i]));
+  }
+  EXPECT_LE(worst, 2e-2f * scale);
+  EXPECT_GT(worst, 0.0f);
 }
 
 TEST_F(CliTest, FilterZeroesChannels) {

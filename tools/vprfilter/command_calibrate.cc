@@ -35,6 +35,7 @@ void RunCalibrate(const CalibrateFlags& f) {
   CalibrateOptions o = f.options;
   o.model = f.model.ToSource();
   o.num_threads = f.model.threads;
+  o.precision = ComputePrecisionFromString(f.model.precision);
   o.search.score = ParseScoreMode(f.score);
   o.search.objective = SearchObjectiveFromString(f.objective);
   o.search.search = SearchModeFromString(f.search);

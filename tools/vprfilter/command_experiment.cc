@@ -8,6 +8,7 @@
 
 #include "commands.h"
 #include "interrupt.h"
+#include "model_options.h"
 #include "option_binding.h"
 #include "parallel_cli.h"
 #include "progress_output.h"
@@ -21,6 +22,7 @@ namespace {
 struct ExperimentFlags {
   std::string config;
   ExperimentOptions options;  // --out, --cache-dir, --threads write into it
+  std::string precision = ToString(NetworkOptions{}.precision);
   bool no_cache = false, quiet = false;
 };
 
@@ -49,6 +51,7 @@ void PrintTable(const ExperimentTable& table) {
 void RunExperimentCommand(const ExperimentFlags& f) {
   const ExperimentConfig config = ReadExperimentConfig(f.config);
   ExperimentOptions options = f.options;
+  options.network.precision = ComputePrecisionFromString(f.precision);
   options.cache.enabled = !f.no_cache;
   options.cache.warning = PrintWarning;
   options.communicator = communicator();
@@ -117,6 +120,7 @@ void RegisterExperiment(CLI::App& app) {
   c->add_flag("--no-cache", f->no_cache, "Neither read nor write the descriptor cache");
   AddBoundOption(*c, "--threads", f->options.network.num_threads, "NetworkOptions::num_threads",
                  "Threads for the forward pass (0: all cores)");
+  AddPrecisionFlag(*c, f->precision);
   c->add_flag("--quiet", f->quiet, "No progress output");
   c->callback([f]() { RunExperimentCommand(*f); });
 }

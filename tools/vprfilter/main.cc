@@ -125,6 +125,8 @@ int main(int argc, char** argv) {
            {"--resize", "PreprocessOptions::resize"},
            {"--crop", "PreprocessOptions::crop"},
            {"--threads", "NetworkOptions::num_threads"},
+           {"--precision", "NetworkOptions::precision"},
+           {"--precision", "DescriberOptions::precision"},
            {"--force", "FilterModelCheck::force"},
            {"--cache-dir", "DescriptorCacheOptions::dir"},
            {"--layer", "DescribeImagesOptions::layer"},

@@ -64,6 +64,18 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
                    "the network input: faster, slightly different pixels");
   command.add_option("--threads", flags.threads,
                      "Threads for the forward pass (default: all cores)");
+  AddPrecisionFlag(command, flags.precision);
+}
+
+void AddPrecisionFlag(CLI::App& command, std::string& value) {
+  command
+      .add_option("--precision", value,
+                  "Arithmetic of the convolutions and matrix products: f32 (the reference) or "
+                  "bf16 (needs AVX512_BF16; faster, descriptors about 1e-2 off; "
+                  "docs/benchmarks.md)")
+      ->check(CLI::IsMember({ToString(ComputePrecision::kFloat32),
+                             ToString(ComputePrecision::kBFloat16)}))
+      ->capture_default_str();
 }
 
 void AddDescriberFlags(CLI::App& command, DescriberFlags& flags, bool layer_required,
@@ -128,6 +140,7 @@ DescriberOptions DescriberFlags::ToOptions() const {
   DescriberOptions o = options;
   o.model = model.ToSource();
   o.num_threads = model.threads;
+  o.precision = ComputePrecisionFromString(model.precision);
   o.cache.dir = cache_dir;
   o.cache.enabled = !no_cache;
   o.cache.warning = PrintWarning;

@@ -19,6 +19,7 @@ struct ModelFlags {
   CLI::Option* scale_option = nullptr;  // to tell a given --scale from the default
   bool bgr = false, rgb = false, fast_decode = false;
   int threads = 0;
+  std::string precision = ToString(NetworkOptions{}.precision);  // NetworkOptions::precision
 
   // Turns the flags into a ModelSource; Error naming the flag for malformed values.
   ModelSource ToSource() const;
@@ -27,6 +28,8 @@ struct ModelFlags {
 // `model_required`: false where --model is not needed for every run (--descriptor
 // seqslam-pixels); the library then reports a missing model.
 void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required = true);
+// --precision f32|bf16 (NetworkOptions::precision) writing into `value`.
+void AddPrecisionFlag(CLI::App& command, std::string& value);
 
 // The flags of every command that describes images: model, --layer, --filter, --force, --batch,
 // the cache, --threads; bound to a DescriberOptions whose defaults they show.

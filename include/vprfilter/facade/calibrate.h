@@ -19,6 +19,8 @@ namespace vprfilter {
 struct CalibrateOptions {
   ModelSource model;          // the network and its preprocessing (required)
   int num_threads = 0;        // forward-pass threads for this call; 0 = all cores
+  // NetworkOptions::precision of every forward pass of the search (f32, the reference, or bf16).
+  ComputePrecision precision = ComputePrecision::kFloat32;
   std::string query_dir;      // query image folder: the changed condition (required)
   std::string reference_dir;  // reference image folder: the database (required)
   // F, E, maps removed per iteration, cap, score mode, candidates per pass (F and E required).

@@ -41,6 +41,8 @@ struct DescriptorIdentity {
   std::string filter_layer;               // empty: no filter
   std::vector<int64_t> removed_channels;  // ascending
   int64_t dim = 0;                        // descriptor length
+  // NetworkOptions::precision of the forward pass (bf16 descriptors differ from f32 ones).
+  ComputePrecision precision = ComputePrecision::kFloat32;
 
   // "" when equal, else a sentence naming the first differing field and both values.
   std::string Difference(const DescriptorIdentity& other) const;
@@ -74,6 +76,9 @@ struct DescriberOptions {
   int batch_size = 16;
   // Threads of the forward pass, applied to this Describer's own calls only. 0 = all cores.
   int num_threads = 0;
+  // NetworkOptions::precision of the forward pass. bf16 descriptors are another identity
+  // (DescriptorIdentity::precision): databases and the cache keep them apart from f32 ones.
+  ComputePrecision precision = ComputePrecision::kFloat32;
   // Descriptor cache for DescribeFiles (see descriptors/descriptor_cache.h).
   DescriptorCacheOptions cache;
   // Receives warnings (filter used with `force`, ignored cache entries).
