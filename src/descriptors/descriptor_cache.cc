@@ -63,7 +63,8 @@ std::string ExperimentKey(const std::string& model_key, const PreprocessOptions&
       "\npreprocessing=" + preprocessing.Describe() + "\nlength=" + std::to_string(length) + "\n";
   if (options.token_layout.IsTokenModel()) key += options.token_layout.Describe() + "\n";
   // bf16 descriptors differ from f32 ones; f32 keys stay those written before precision existed.
-  if (precision != ComputePrecision::kFloat32) key += fmt::format("precision={}\n", ToString(precision));
+  if (precision != ComputePrecision::kFloat32)
+    key += fmt::format("precision={}\n", ToString(precision));
   return key;
 }
 
@@ -179,7 +180,8 @@ Tensor DescribeImagesCached(Network& network, const PreprocessOptions& preproces
   const int64_t length =
       DescriptorLength(network.OutputShape(options.layer),
                        DescriptorTokenGrid(network, options.layer, options.token_layout));
-  const std::string key = ExperimentKey(model_key, preprocessing, options, length, network.options().precision);
+  const std::string key =
+      ExperimentKey(model_key, preprocessing, options, length, network.options().precision);
   const fs::path folder = dir / ("v1-" + Sha256OfString(key));
 
   Tensor descriptors({static_cast<int64_t>(images.size()), length});

@@ -168,9 +168,8 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
   auto key = std::make_tuple(batch, output_nodes, zeroing_nodes);
   auto& plan = impl_->plans[key];
   if (!plan) {
-    plan = std::make_unique<internal::ExecutionPlan>(impl_->graph, batch, output_nodes,
-                                                     zeroing_nodes, impl_->engine,
-                                                     impl_->options.precision);
+    plan = std::make_unique<internal::ExecutionPlan>(
+        impl_->graph, batch, output_nodes, zeroing_nodes, impl_->engine, impl_->options.precision);
   }
   results.resize(output_nodes.size());
   std::vector<float*> pointers;

@@ -19,8 +19,8 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
   const bool has_bias = p.has_bias && node.blobs.size() > 1;
   memory::desc bias_md = has_bias ? PlainDesc({p.out_channels}) : memory::desc();
   dnnl::convolution_forward::desc desc(
-      dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, ProductDesc(AnyDesc(in_dims)),
-      ProductDesc(AnyDesc(w_dims)), bias_md, AnyDesc(out_dims), {p.stride_h, p.stride_w},
+      dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, ProductAny(in_dims),
+      ProductAny(w_dims), bias_md, AnyDesc(out_dims), {p.stride_h, p.stride_w},
       {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
   dnnl::convolution_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
@@ -72,9 +72,10 @@ int ExecutionPlan::Builder::SplitConvolution(const LayerDef& node, const std::ve
     const bool bias = has_bias && k == 0;
     const memory::desc bias_md = bias ? PlainDesc({p.out_channels}) : memory::desc();
     dnnl::convolution_forward::desc desc(
-        dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, ProductDesc(AnyDesc(in_dims)),
-        ProductDesc(AnyDesc(w_dims)), bias_md, k == 0 ? AnyDesc(out_dims) : dst_md, {p.stride_h, p.stride_w},
-        {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
+        dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
+        ProductAny(in_dims), ProductAny(w_dims), bias_md, k == 0 ? AnyDesc(out_dims) : dst_md,
+        {p.stride_h, p.stride_w}, {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left},
+        {p.pad_bottom, p.pad_right});
     dnnl::convolution_forward::primitive_desc pd(desc, Attr(part_ops), plan_.engine_);
     if (k == 0) {
       dst_md = pd.dst_desc();
@@ -108,9 +109,8 @@ int ExecutionPlan::Builder::InnerProduct(const LayerDef& node, int in, const Dim
   w_dims[0] = w.dim(0);
   const bool has_bias = std::get<InnerProductParams>(node.params).has_bias && node.blobs.size() > 1;
   memory::desc bias_md = has_bias ? PlainDesc({w.dim(0)}) : memory::desc();
-  dnnl::inner_product_forward::desc desc(dnnl::prop_kind::forward_inference,
-                                         ProductDesc(AnyDesc(in_dims)),
-                                         ProductDesc(AnyDesc(w_dims)), bias_md, AnyDesc(out_dims));
+  dnnl::inner_product_forward::desc desc(dnnl::prop_kind::forward_inference, ProductAny(in_dims),
+                                         ProductAny(w_dims), bias_md, AnyDesc(out_dims));
   dnnl::inner_product_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
   memory weights =

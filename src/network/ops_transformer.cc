@@ -26,11 +26,10 @@ memory ExecutionPlan::Builder::ConstantMemory(const LayerDef& node, const Tensor
 int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>& inputs,
                                    const Dims& out_dims, const dnnl::post_ops& ops) {
   const bool constant_right = inputs.size() == 1;
-  const int a = Plain(inputs[0]);
-  // In bf16 the activations are converted once here; the plain f32 value stays for other readers.
-  const int a_src = Reordered(a, ProductDesc(plan_.values_[a].md));
-  if (a_src != a) ReleaseLater(a_src);
-  memory::desc a_md = plan_.values_[a_src].md;
+  // The activations in plain layout and, in bf16, converted by the same reorder (the f32 value
+  // stays for its other readers).
+  const int a = Reordered(inputs[0], ProductDesc(PlainDesc(plan_.values_[inputs[0]].md.dims())));
+  memory::desc a_md = plan_.values_[a].md;
   Dims c_dims = out_dims;
   // Tokens times one weight matrix: one product of all rows (batch x tokens) instead of a batch
   // of products, which the GEMM kernels tile better.
@@ -51,20 +50,19 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
   if (constant_right) {
     // A constant right-hand side takes the layout the primitive prefers, reordered once below.
     const Tensor& w = node.blobs.at(0);
-    b_md = ProductDesc(AnyDesc(PaddedDims(Dims(w.shape().begin(), w.shape().end()), rank)));
+    b_md = ProductAny(PaddedDims(Dims(w.shape().begin(), w.shape().end()), rank));
   } else {
-    const int plain_b = Plain(inputs[1]);
-    const int b_src = Reordered(plain_b, ProductDesc(plan_.values_[plain_b].md));
+    const int plain_b =
+        Reordered(inputs[1], ProductDesc(PlainDesc(plan_.values_[inputs[1]].md.dims())));
     b_md = ProductDesc(PlainDesc(PaddedDims(plan_.values_[plain_b].md.dims(), rank)));
-    b = View(b_src, b_md);
+    b = View(plain_b, b_md);
     if (plain_b != inputs[1]) ReleaseLater(plain_b);
-    if (b_src != plain_b) ReleaseLater(b_src);
   }
   dnnl::matmul::desc desc(a_md, b_md, bias_md, PlainDesc(c_dims));
   dnnl::matmul::primitive_desc pd(desc, Attr(ops), plan_.engine_);
   const int out = NewValue(PlainDesc(out_dims));
   Step& step = AddStep(dnnl::matmul(pd), pd.scratchpad_desc().get_size());
-  step.value_args = {{DNNL_ARG_SRC, collapse ? View(a_src, a_md) : a_src},
+  step.value_args = {{DNNL_ARG_SRC, collapse ? View(a, a_md) : a},
                      {DNNL_ARG_DST, collapse ? View(out, PlainDesc(c_dims)) : out}};
   if (constant_right) {
     memory plain = ConstantMemory(node, node.blobs[0], rank, /*batch_aligned=*/!collapse);

@@ -124,6 +124,8 @@ class ExecutionPlan::Builder {
     }
     return memory::desc(md.dims(), ProductType(), PlainStrides(md.dims()));
   }
+  // The `any` layout of a product's input or weights.
+  memory::desc ProductAny(const Dims& dims) const { return ProductDesc(AnyDesc(dims)); }
 
   // --- layers -------------------------------------------------------------------------------
   // ops_cnn.cc

@@ -195,8 +195,9 @@ TEST(DescriberTest, Bf16IsAnotherIdentityRecordedAndCachedApart) {
   EXPECT_FALSE(f32.ToJson().contains("precision"));
   EXPECT_FALSE(DescriptorIdentityToJson(f32.identity()).contains("precision"));
   ASSERT_EQ(bf16.ToJson()["precision"], "bf16");
-  EXPECT_EQ(Describer(Describer::OptionsFromJson(bf16.ToJson(), "test")).identity().Difference(
-                bf16.identity()),
+  EXPECT_EQ(Describer(Describer::OptionsFromJson(bf16.ToJson(), "test"))
+                .identity()
+                .Difference(bf16.identity()),
             "");
   EXPECT_EQ(DescriptorIdentityFromJson(DescriptorIdentityToJson(bf16.identity()), "test")
                 .Difference(bf16.identity()),

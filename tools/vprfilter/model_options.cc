@@ -73,8 +73,8 @@ void AddPrecisionFlag(CLI::App& command, std::string& value) {
                   "Arithmetic of the convolutions and matrix products: f32 (the reference) or "
                   "bf16 (needs AVX512_BF16; faster, descriptors about 1e-2 off; "
                   "docs/benchmarks.md)")
-      ->check(CLI::IsMember({ToString(ComputePrecision::kFloat32),
-                             ToString(ComputePrecision::kBFloat16)}))
+      ->check(CLI::IsMember(
+          {ToString(ComputePrecision::kFloat32), ToString(ComputePrecision::kBFloat16)}))
       ->capture_default_str();
 }
 

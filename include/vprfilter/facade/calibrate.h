@@ -17,9 +17,11 @@
 namespace vprfilter {
 
 struct CalibrateOptions {
-  ModelSource model;          // the network and its preprocessing (required)
-  int num_threads = 0;        // forward-pass threads for this call; 0 = all cores
-  // NetworkOptions::precision of every forward pass of the search (f32, the reference, or bf16).
+  ModelSource model;    // the network and its preprocessing (required)
+  int num_threads = 0;  // forward-pass threads for this call; 0 = all cores
+  // NetworkOptions::precision of the loaded network: the forward passes to the filter layer (and
+  // to the extraction layer when they are the same). The exact search's evaluation of candidates
+  // beyond the filter layer builds its own sub-networks (src/calibration), which stay f32.
   ComputePrecision precision = ComputePrecision::kFloat32;
   std::string query_dir;      // query image folder: the changed condition (required)
   std::string reference_dir;  // reference image folder: the database (required)
