@@ -204,5 +204,10 @@ def test_bf16_precision_is_close_to_f32(caffe_net, tiny_data):
     got = net.forward({"data": x}, outputs=["relu2"])["relu2"]
     assert np.abs(got - want).max() <= 2e-2 * np.abs(want).max()
     assert not np.array_equal(got, want)
+    # A Describer in bf16 has another identity than the f32 one (databases keep them apart).
+    kwargs = dict(layer="relu2", weights=tiny_data["weights"], cache=False)
+    d16 = vprfilter.Describer(tiny_data["prototxt"], precision="bf16", **kwargs)
+    assert d16.identity["precision"] == "bf16" and d16.to_dict()["precision"] == "bf16"
+    assert "precision" not in vprfilter.Describer(tiny_data["prototxt"], **kwargs).identity
     with pytest.raises(vprfilter.Error, match="precision 'fp16': expected f32 or bf16"):
         vprfilter.Network(tiny_data["prototxt"], weights=tiny_data["weights"], precision="fp16")
