@@ -116,7 +116,7 @@ class ExecutionPlan::Builder {
     return precision_ == ComputePrecision::kBFloat16 ? memory::data_type::bf16
                                                      : memory::data_type::f32;
   }
-  // `md` with the product data type (an f32 plain or `any` descriptor when computing in f32).
+  // `md` (a plain or `any` f32 descriptor) with the product data type: `md` itself in f32.
   memory::desc ProductDesc(const memory::desc& md) const {
     if (ProductType() == memory::data_type::f32) return md;
     if (md.data.format_kind == dnnl_format_kind_any) {

@@ -12,8 +12,8 @@ namespace vprfilter {
 // The arithmetic of the convolutions, inner products and matrix products (the layers that hold
 // nearly all of a network's operations). kBFloat16 rounds their inputs and weights to bfloat16
 // (8 significant bits) and accumulates in f32 on oneDNN's avx512_core_bf16 kernels; their outputs
-// and every other layer stay f32. Opt-in: descriptors differ from kFloat32's by about 1e-2
-// relative (docs/benchmarks.md, "bf16 mode"), and kFloat32 is the reference.
+// and every other layer stay f32. Opt-in: 1.6x faster on ViT-B/14 and ResNet-50, descriptors at
+// cosine 0.995 to 0.99999 of kFloat32's (docs/benchmarks.md, "bf16 mode"); kFloat32 is the default.
 enum class ComputePrecision { kFloat32, kBFloat16 };
 // "f32" | "bf16".
 const char* ToString(ComputePrecision precision);
