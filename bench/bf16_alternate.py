@@ -56,7 +56,8 @@ def main():
         a = out["f32"].reshape(batch, -1).astype(np.float64)
         b = out["bf16"].reshape(batch, -1).astype(np.float64)
         rel = (np.abs(b - a).max(axis=1) / np.abs(a).max(axis=1)).max()
-        cos = (np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))).min()
+        norms = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        cos = (np.sum(a * b, axis=1) / norms).min()
         best = {p: batch / min(t) for p, t in times.items()}
         ratio = statistics.median(f / h for f, h in zip(times["f32"], times["bf16"]))
         print(f"| {os.path.basename(path)} | {batch} | {best['f32']:.2f} | {best['bf16']:.2f} | "
