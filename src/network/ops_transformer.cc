@@ -26,7 +26,9 @@ memory ExecutionPlan::Builder::ConstantMemory(const LayerDef& node, const Tensor
 int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>& inputs,
                                    const Dims& out_dims, const dnnl::post_ops& ops) {
   const bool constant_right = inputs.size() == 1;
-  const int a = Plain(inputs[0]);
+  // The activations in plain layout and, in bf16, converted by the same reorder (the f32 value
+  // stays for its other readers).
+  const int a = Reordered(inputs[0], ProductDesc(PlainDesc(plan_.values_[inputs[0]].md.dims())));
   memory::desc a_md = plan_.values_[a].md;
   Dims c_dims = out_dims;
   // Tokens times one weight matrix: one product of all rows (batch x tokens) instead of a batch
@@ -36,7 +38,7 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
     const Dims dims = a_md.dims();
     int64_t rows = 1;
     for (size_t d = 0; d + 1 < dims.size(); ++d) rows *= dims[d];
-    a_md = PlainDesc({rows, dims.back()});
+    a_md = ProductDesc(PlainDesc({rows, dims.back()}));
     c_dims = {rows, out_dims.back()};
   }
   const size_t rank = c_dims.size();
@@ -48,10 +50,11 @@ int ExecutionPlan::Builder::MatMul(const LayerDef& node, const std::vector<int>&
   if (constant_right) {
     // A constant right-hand side takes the layout the primitive prefers, reordered once below.
     const Tensor& w = node.blobs.at(0);
-    b_md = AnyDesc(PaddedDims(Dims(w.shape().begin(), w.shape().end()), rank));
+    b_md = ProductAny(PaddedDims(Dims(w.shape().begin(), w.shape().end()), rank));
   } else {
-    const int plain_b = Plain(inputs[1]);
-    b_md = PlainDesc(PaddedDims(plan_.values_[plain_b].md.dims(), rank));
+    const int plain_b =
+        Reordered(inputs[1], ProductDesc(PlainDesc(plan_.values_[inputs[1]].md.dims())));
+    b_md = ProductDesc(PlainDesc(PaddedDims(plan_.values_[plain_b].md.dims(), rank)));
     b = View(plain_b, b_md);
     if (plain_b != inputs[1]) ReleaseLater(plain_b);
   }

@@ -10,3 +10,5 @@ target_sources(input_gradient_test PRIVATE reference_gradients.cc reference_laye
 vprfilter_add_test(network/network_limits_test)
 vprfilter_add_test(network/transformer_layers_test)
 target_sources(transformer_layers_test PRIVATE reference_layers.cc)
+vprfilter_add_test(network/bf16_precision_test)
+target_sources(bf16_precision_test PRIVATE reference_layers.cc)
