@@ -17,9 +17,9 @@ vprfilter_add_bench(describe_bench vprfilter_bench_support)
 vprfilter_add_bench(calibration_bench vprfilter_bench_support OpenMP::OpenMP_CXX)
 
 # The exact search on a ViT's token blocks and a ResNet's residual blocks (strategy tail) beside
-# the incremental case; the networks are the calibration tests' (token_test_networks.h).
+# the incremental case; the networks are the calibration tests' (tests/network/transformer_test_nets.h).
 vprfilter_add_bench(token_calibration_bench vprfilter OpenMP::OpenMP_CXX)
-target_include_directories(token_calibration_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/calibration)
+target_include_directories(token_calibration_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
 
 vprfilter_add_bench(evaluation_bench vprfilter)
 

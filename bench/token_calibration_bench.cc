@@ -1,7 +1,7 @@
 // What the exact search costs where the linear first-layer update does not apply (a ViT's token
 // blocks, a ResNet's residual blocks: strategy tail, F -> E recomputed per candidate) against where
 // it does (strategy incremental), with the naive reference (the whole network per candidate) in
-// the same run. Random weights (the networks of tests/calibration/token_test_networks.h at bench
+// the same run. Random weights (the networks of tests/network/transformer_test_nets.h at bench
 // sizes), random images, one calibration set of 7 images, batch size 4.
 //
 //   token_calibration_bench [--vit-image 224] [--patch 14] [--vit-channels 64]
@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "bench_util.h"
-#include "token_test_networks.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/calibration/filter_search.h"
 #include "vprfilter/network/network.h"
 
@@ -34,7 +34,7 @@ struct Options {
 };
 
 Tensor RandomImages(int64_t size, uint32_t seed) {
-  testing::NetBuilder b(seed);
+  testing::TokenNetBuilder b(seed);
   return b.Random({7, 3, size, size}, 1.0f);
 }
 

@@ -163,7 +163,7 @@ struct FilterSearch::Impl {
     if (!screen || screen->filter_shape() != activations.shape()) {
       screen = std::make_unique<internal::GradientScreen>(
           network->def(), options.filter_layer, options.extract_layer, activations.shape(),
-          options.objective, network->options().num_threads);
+          options.objective, network->options().num_threads, tokens);
     }
     screen->StartSet(activations);
     return screen.get();

@@ -47,6 +47,22 @@ double AddDistanceGradient(SearchObjective kind, const float* a, const float* b,
   return d;
 }
 
+// dJ/dm_c of a token tensor x (n x T x C): sum over images and the filtered tokens (from
+// kept_tokens on) of x_c * dJ/dx_c.
+std::vector<double> TokenMaskGradient(const Tensor& x, const Tensor& gradient,
+                                      int64_t kept_tokens) {
+  const int64_t images = x.dim(0), tokens = x.dim(1), channels = x.dim(2);
+  std::vector<double> sums(channels, 0.0);
+  for (int64_t n = 0; n < images; ++n) {
+    for (int64_t t = kept_tokens; t < tokens; ++t) {
+      const float* a = x.data() + (n * tokens + t) * channels;
+      const float* g = gradient.data() + (n * tokens + t) * channels;
+      for (int64_t c = 0; c < channels; ++c) sums[c] += static_cast<double>(a[c]) * g[c];
+    }
+  }
+  return sums;
+}
+
 }  // namespace
 
 ObjectiveTerms TripletObjectiveGradient(SearchObjective kind, const float* descriptors,
@@ -70,20 +86,24 @@ ObjectiveTerms TripletObjectiveGradient(SearchObjective kind, const float* descr
 
 GradientScreen::GradientScreen(const NetworkDef& def, const std::string& filter_layer,
                                const std::string& extract_layer, const Shape& filter_shape,
-                               SearchObjective objective, int num_threads)
-    : extract_layer_(extract_layer), filter_shape_(filter_shape), objective_(objective) {
-  if (filter_shape.size() != 4) {
-    throw Error("FilterSearchOptions::search 'screened' needs a filter layer with 4-D output; '" +
-                filter_layer + "' is " + ShapeToString(filter_shape) +
-                (filter_shape.size() == 3
-                     ? " (a token tensor: the backward pass has no transformer layers yet; use "
-                       "search 'exact')"
-                     : ""));
+                               SearchObjective objective, int num_threads,
+                               const TokenContext& tokens)
+    : extract_layer_(extract_layer),
+      filter_shape_(filter_shape),
+      objective_(objective),
+      tokens_(tokens) {
+  if (filter_shape.size() != 4 && filter_shape.size() != 3) {
+    throw Error(
+        "FilterSearchOptions::search 'screened' needs a filter layer with a 4-D output "
+        "or a token tensor (N x T x C); '" +
+        filter_layer + "' is " + ShapeToString(filter_shape));
   }
   if (filter_layer != extract_layer) {
-    tail_ =
-        std::make_unique<InputGradient>(Subnetwork(def, filter_layer, filter_shape, extract_layer),
-                                        extract_layer, filter_shape[0], num_threads);
+    // The sub-network declared for one image (a constant such as a class token has batch 1).
+    Shape single = filter_shape;
+    single[0] = 1;
+    tail_ = std::make_unique<InputGradient>(Subnetwork(def, filter_layer, single, extract_layer),
+                                            extract_layer, filter_shape[0], num_threads);
   }
 }
 
@@ -97,19 +117,25 @@ void GradientScreen::StartSet(const Tensor& filter_activations) {
 
 std::vector<double> GradientScreen::Estimate(const std::vector<int64_t>& removed) {
   Tensor x(filter_shape_);
-  CopyWithZeroedChannels(activations_, removed, -1, x.data());
+  CopyWithZeroedChannels(activations_, removed, -1, x.data(), tokens_.kept_tokens);
   const Tensor y = tail_ ? tail_->Forward(x) : x;
-  const Tensor descriptors = ComputeDescriptors(y);
+  const Tensor descriptors = ComputeDescriptors(y, tokens_.grid);
   Tensor descriptor_gradient(descriptors.shape());
   const ObjectiveTerms terms =
       TripletObjectiveGradient(objective_, descriptors.data(), descriptors.dim(0),
                                descriptors.dim(1), descriptor_gradient.data());
-  const Tensor y_gradient = DescriptorGradient(y, descriptor_gradient);
+  const Tensor y_gradient = DescriptorGradient(y, descriptor_gradient, tokens_.grid);
   const Tensor x_gradient = tail_ ? tail_->Backward(y_gradient) : y_gradient;
+  std::vector<double> estimates;
+  if (filter_shape_.size() == 3) {
+    estimates = TokenMaskGradient(x, x_gradient, tokens_.kept_tokens);
+    for (double& e : estimates) e = terms.objective - e;
+    return estimates;
+  }
   // dJ/dm_c = sum over images and positions of X_c * dJ/dX_c.
   const int64_t images = filter_shape_[0], channels = filter_shape_[1];
   const int64_t positions = filter_shape_[2] * filter_shape_[3];
-  std::vector<double> estimates(channels, terms.objective);
+  estimates.assign(channels, terms.objective);
   for (int64_t c = 0; c < channels; ++c) {
     double sum = 0;
     for (int64_t n = 0; n < images; ++n) {

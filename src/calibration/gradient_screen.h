@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "candidate_evaluators.h"
 #include "greedy_search.h"
 #include "vprfilter/network/input_gradient.h"
 #include "vprfilter/network/network_def.h"
@@ -22,13 +23,16 @@ ObjectiveTerms TripletObjectiveGradient(SearchObjective kind, const float* descr
 // With X the filter layer's output under R (channels of R zeroed) and m a per-channel mask on X,
 // removing channel j sets m_j from 1 to 0, so to first order
 //   J(R + {j}) ~ J(R) - dJ/dm_j = J(R) - sum over images and positions of X_j * dJ/dX_j,
-// dJ/dX by one forward and one backward pass through the layers from F to E.
+// dJ/dX by one forward and one backward pass through the layers from F to E. For a token F
+// (n x T x C) the positions are the tokens whose channels are filtered (all but the first
+// tokens.kept_tokens).
 class GradientScreen : public CandidateScreen {
  public:
-  // filter_shape: F's output for one set's images (batch included).
+  // filter_shape: F's output for one set's images (batch included); tokens: F's kept prefix
+  // tokens and E's patch grid.
   GradientScreen(const NetworkDef& def, const std::string& filter_layer,
                  const std::string& extract_layer, const Shape& filter_shape,
-                 SearchObjective objective, int num_threads);
+                 SearchObjective objective, int num_threads, const TokenContext& tokens = {});
 
   // F's activations of the set the next estimates are for (filter_shape()).
   void StartSet(const Tensor& filter_activations);
@@ -40,6 +44,7 @@ class GradientScreen : public CandidateScreen {
   std::string extract_layer_;
   Shape filter_shape_;
   SearchObjective objective_;
+  TokenContext tokens_;
   std::unique_ptr<InputGradient> tail_;  // null when F = E
   Tensor activations_;
 };

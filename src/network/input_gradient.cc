@@ -9,6 +9,7 @@
 
 #include "core/omp_threads.h"
 #include "exec_graph.h"
+#include "input_gradient_layers.h"
 #include "layer_geometry.h"
 #include "vprfilter/core/error.h"
 
@@ -21,17 +22,27 @@ using internal::Dims;
 using internal::PlainDesc;
 using internal::WithBatch;
 
-// Every activation and gradient is kept channels-last: oneDNN's forward and backward kernels take
-// it directly, so the pass needs no reorders between layers.
-memory::desc ActivationDesc(const Dims& dims) {
-  return memory::desc(dims, memory::data_type::f32, memory::format_tag::nhwc);
-}
+using Op = internal::GradientOp;
 
-struct Op {
-  dnnl::primitive primitive;  // empty if `custom` is set
-  std::unordered_map<int, memory> args;
-  std::function<void()> custom;  // host loops for what oneDNN has no primitive for
-};
+// The layers whose oneDNN primitives take channels-last tensors: a network of these alone keeps
+// every activation and gradient channels-last, so the pass needs no reorders between layers. Any
+// other layer (the transformer and head family) works on the plain layout, and then so does the
+// whole pass.
+bool ChannelsLastLayer(LayerType type) {
+  switch (type) {
+    case LayerType::kConvolution:
+    case LayerType::kReLU:
+    case LayerType::kClip:
+    case LayerType::kPooling:
+    case LayerType::kLRN:
+    case LayerType::kConcat:
+    case LayerType::kAdd:
+    case LayerType::kChannelAffine:
+      return true;
+    default:
+      return false;
+  }
+}
 
 // Adds `from` to `to` (same size, same layout).
 std::function<void()> Accumulate(const memory& from, const memory& to) {
@@ -59,6 +70,12 @@ struct InputGradient::Impl {
   std::vector<Op> forward, backward;
   int output_value = 0;
   bool has_forward = false;
+  bool channels_last = true;  // else every tensor is in the plain layout
+
+  memory::desc ActivationDesc(const Dims& dims) const {
+    return channels_last ? memory::desc(dims, memory::data_type::f32, memory::format_tag::nhwc)
+                         : PlainDesc(dims);
+  }
 
   void Build(const internal::ExecGraph& graph, int output_node);
   // Appends the layer's forward op; returns its backward ops.
@@ -84,15 +101,17 @@ void InputGradient::Impl::Run(std::vector<Op>& ops) {
 memory InputGradient::Impl::GradientTarget(int u, std::vector<Op>& pending) {
   if (contributions[u] == 1) return diffs[u];
   memory term(diffs[u].get_desc(), engine);
-  pending.push_back(Op{{}, {}, Accumulate(term, diffs[u])});
+  pending.push_back(Op{{}, {}, Accumulate(term, diffs[u]), {}});
   return term;
 }
 
 std::vector<Op> InputGradient::Impl::AddLayer(const LayerDef& node, const std::vector<int>& in,
                                               int out) {
   const Dims out_dims = values[out].get_desc().dims();
-  const Dims in_dims = values[in[0]].get_desc().dims();
-  const memory::desc src_md = values[in[0]].get_desc(), dst_md = values[out].get_desc();
+  // A constant has no input.
+  const memory::desc src_md = in.empty() ? memory::desc() : values[in[0]].get_desc();
+  const memory::desc dst_md = values[out].get_desc();
+  const Dims in_dims = src_md.dims();
   std::vector<Op> group;    // this layer's backward ops
   std::vector<Op> pending;  // accumulations after this layer's backward op
   Op fwd, bwd;
@@ -206,13 +225,9 @@ std::vector<Op> InputGradient::Impl::AddLayer(const LayerDef& node, const std::v
     case LayerType::kConcat: {
       int64_t axis = std::get<ConcatParams>(node.params).axis;
       if (axis < 0) axis += static_cast<int64_t>(out_dims.size());
-      if (axis != 1) {
-        throw Error("InputGradient: layer '" + node.name + "' concatenates along axis " +
-                    std::to_string(axis) + "; only the channel axis has a gradient here");
-      }
       std::vector<memory::desc> srcs;
       for (int u : in) srcs.push_back(values[u].get_desc());
-      dnnl::concat::primitive_desc pd(dst_md, 1, srcs, engine);
+      dnnl::concat::primitive_desc pd(dst_md, static_cast<int>(axis), srcs, engine);
       fwd.primitive = dnnl::concat(pd);
       for (size_t i = 0; i < in.size(); ++i) {
         fwd.args[DNNL_ARG_MULTIPLE_SRC + static_cast<int>(i)] = values[in[i]];
@@ -220,18 +235,17 @@ std::vector<Op> InputGradient::Impl::AddLayer(const LayerDef& node, const std::v
       fwd.args[DNNL_ARG_DST] = values[out];
       forward.push_back(std::move(fwd));
       // Each input's gradient is its slice of the output's gradient.
-      int64_t offset = 0;
+      Dims offsets(out_dims.size(), 0);
       for (int u : in) {
         const Dims part = values[u].get_desc().dims();
-        const memory::desc slice = dst_md.submemory_desc(part, {0, offset, 0, 0});
-        offset += part[1];
+        const memory::desc slice = dst_md.submemory_desc(part, offsets);
+        offsets[axis] += part[axis];
         const memory from(slice, engine, diffs[out].get_data_handle());
         const memory to = GradientTarget(u, pending);
         group.push_back(
-            Op{dnnl::reorder(from, to), {{DNNL_ARG_FROM, from}, {DNNL_ARG_TO, to}}, {}});
-        group.insert(group.end(), pending.begin(), pending.end());
-        pending.clear();
+            Op{dnnl::reorder(from, to), {{DNNL_ARG_FROM, from}, {DNNL_ARG_TO, to}}, {}, {}});
       }
+      group.insert(group.end(), pending.begin(), pending.end());
       return group;
     }
     case LayerType::kAdd: {
@@ -247,45 +261,53 @@ std::vector<Op> InputGradient::Impl::AddLayer(const LayerDef& node, const std::v
       // Every input's gradient is the output's.
       for (int u : in) {
         const memory to = GradientTarget(u, pending);
-        group.push_back(Op{
-            dnnl::reorder(diffs[out], to), {{DNNL_ARG_FROM, diffs[out]}, {DNNL_ARG_TO, to}}, {}});
-        group.insert(group.end(), pending.begin(), pending.end());
-        pending.clear();
+        group.push_back(Op{dnnl::reorder(diffs[out], to),
+                           {{DNNL_ARG_FROM, diffs[out]}, {DNNL_ARG_TO, to}},
+                           {},
+                           {}});
       }
+      group.insert(group.end(), pending.begin(), pending.end());
       return group;
     }
     case LayerType::kChannelAffine: {
       const Tensor scale = node.blobs.at(0), shift = node.blobs.at(1);
       const int64_t channels = out_dims[1];
-      const int64_t positions = out_dims[0] * out_dims[2] * out_dims[3];
+      const int64_t spatial = internal::PlainStrides(out_dims)[1];  // positions per channel map
+      const int64_t count = out_dims[0] * channels * spatial;
       const memory x = values[in[0]], y = values[out], dy = diffs[out];
       const memory dx = GradientTarget(in[0], pending);
+      // Channels-last: channel i % C; plain: (i / positions) % C.
+      const int64_t run = channels_last ? 1 : spatial;
       fwd.custom = [=] {
         const float* a = static_cast<const float*>(x.get_data_handle());
         float* b = static_cast<float*>(y.get_data_handle());
 #pragma omp parallel for schedule(static)
-        for (int64_t i = 0; i < positions; ++i) {
-          for (int64_t c = 0; c < channels; ++c) {
-            b[i * channels + c] = scale.data()[c] * a[i * channels + c] + shift.data()[c];
-          }
+        for (int64_t i = 0; i < count; ++i) {
+          const int64_t c = (i / run) % channels;
+          b[i] = scale.data()[c] * a[i] + shift.data()[c];
         }
       };
       bwd.custom = [=] {
         const float* a = static_cast<const float*>(dy.get_data_handle());
         float* b = static_cast<float*>(dx.get_data_handle());
 #pragma omp parallel for schedule(static)
-        for (int64_t i = 0; i < positions; ++i) {
-          for (int64_t c = 0; c < channels; ++c) {
-            b[i * channels + c] = scale.data()[c] * a[i * channels + c];
-          }
-        }
+        for (int64_t i = 0; i < count; ++i) b[i] = scale.data()[(i / run) % channels] * a[i];
       };
       break;
     }
-    default:
-      throw Error("InputGradient: layer '" + node.name + "' of type '" + node.source_type +
-                  "' has no gradient here (convolution, ReLU, Clip, pooling, LRN, concat, add "
-                  "and channel affine layers do)");
+    default: {
+      internal::GradientLayerIo io;
+      for (int u : in) io.in.push_back(values[u]);
+      io.out = values[out];
+      io.out_diff = diffs[out];
+      io.in_diff = [&](size_t i) { return GradientTarget(in.at(i), pending); };
+      if (!internal::AddTransformerGradientLayer(engine, node, io, forward, group)) {
+        throw Error("InputGradient: layer '" + node.name + "' of kind " + LayerTypeName(node.type) +
+                    " ('" + node.source_type + "') has no gradient here");
+      }
+      group.insert(group.end(), pending.begin(), pending.end());
+      return group;
+    }
   }
   forward.push_back(std::move(fwd));
   group.push_back(std::move(bwd));
@@ -309,14 +331,16 @@ void InputGradient::Impl::Build(const internal::ExecGraph& graph, int output_nod
   values.resize(count);
   diffs.resize(count);
   contributions.assign(count, 0);
+  channels_last = input_shape.size() == 4;
+  for (size_t v = 1; v < count; ++v) {
+    if (needed[v] &&
+        (!ChannelsLastLayer(graph.nodes[v - 1].type) || graph.shapes[v - 1].size() != 4)) {
+      channels_last = false;
+    }
+  }
   for (size_t v = 0; v < count; ++v) {
     if (!needed[v]) continue;
     const Shape shape = v == 0 ? input_shape : graph.shapes[v - 1];
-    if (shape.size() != 4) {
-      throw Error("InputGradient: '" + (v == 0 ? graph.input_name : graph.nodes[v - 1].name) +
-                  "' is a " + std::to_string(shape.size()) +
-                  "-D tensor; the gradient pass handles 4-D tensors only");
-    }
     const memory::desc md = ActivationDesc(WithBatch(shape, batch));
     values[v] = memory(md, engine);
     diffs[v] = memory(md, engine);
@@ -339,10 +363,6 @@ InputGradient::InputGradient(const NetworkDef& def, const std::string& output, i
                              int num_threads)
     : impl_(std::make_unique<Impl>()) {
   if (batch < 1) throw Error("InputGradient(batch) must be >= 1, got " + std::to_string(batch));
-  if (def.input_shape.size() != 4) {
-    throw Error("InputGradient: the input '" + def.input_name + "' must be 4-D, got " +
-                ShapeToString(def.input_shape));
-  }
   const internal::ScopedOmpThreads threads(num_threads);
   const internal::ExecGraph graph = internal::BuildExecGraph(def);
   const int output_node = graph.Resolve(output);

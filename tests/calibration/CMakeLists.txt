@@ -23,3 +23,4 @@ target_include_directories(screened_search_test PRIVATE ${PROJECT_SOURCE_DIR}/te
 vprfilter_add_test(calibration/non_finite_calibration_test)
 # The exact search on a tiny ViT's token tensors and through a tiny ResNet's residual blocks.
 vprfilter_add_test(calibration/token_search_test)
+target_include_directories(token_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)

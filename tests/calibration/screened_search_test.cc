@@ -17,6 +17,7 @@
 #include "reference_layers.h"
 #include "search_test_networks.h"
 #include "test_support.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/calibration/filter_search.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/descriptors/descriptor.h"
@@ -121,6 +122,77 @@ TEST(GradientScreen, EstimatesAreTheFirstOrderTermsOfANaiveReference) {
       EXPECT_GT(norm, 0) << what;
       EXPECT_LE(std::sqrt(error / norm), 1e-4) << what;
     }
+  }
+}
+
+// The same estimates on token tensors, against central finite differences of J in the mask:
+// channel c of the filtered tokens scaled by 1 +- h, the layers from F to E run by the engine
+// (the finite differences of the ReLU network cross kinks: its case is against the naive
+// reference gradients).
+struct TokenScreenCase {
+  bool vit;
+  std::string filter, extract;
+  int64_t kept_tokens;
+};
+
+TEST(GradientScreen, EstimatesOnTokensAndResidualsAreFirstOrderTermsOfTheObjective) {
+  const std::vector<TokenScreenCase> cases = {{true, "block1", "block2", 0},
+                                              {true, "block1", "block2", 2},
+                                              {true, "embed", "cls", 2},
+                                              {true, "embed", "cls", 0},
+                                              {false, "stem2", "head", 0}};
+  for (const TokenScreenCase& c : cases) {
+    Network network(c.vit ? testing::TinyVit(3) : testing::TinyResNet(3));
+    const Tensor images = RandomImages(7, c.vit ? testing::kVitImage : 20, 8);
+    const Tensor activations = network.Forward(images, {c.filter})[0];
+    const internal::TokenContext tokens{
+        c.kept_tokens,
+        c.vit ? DescriptorTokenGrid(network, c.extract, testing::TinyVitLayout()) : TokenGrid{}};
+    const SearchObjective kind = SearchObjective::kEuclidean;
+    internal::GradientScreen screen(network.def(), c.filter, c.extract, activations.shape(), kind,
+                                    0, tokens);
+    screen.StartSet(activations);
+    const std::vector<double> estimates = screen.Estimate({});
+    if (!c.vit) {
+      const Tensor d = ComputeDescriptors(network.Forward(images, {c.extract})[0]);
+      const double j = internal::TripletObjective(kind, d.data(), d.dim(0), d.dim(1)).objective;
+      const std::vector<double> naive =
+          NaiveMaskGradient(network, c.filter, c.extract, activations, kind);
+      double error = 0, norm = 0;
+      for (size_t i = 0; i < naive.size(); ++i) {
+        error += (j - estimates[i] - naive[i]) * (j - estimates[i] - naive[i]);
+        norm += naive[i] * naive[i];
+      }
+      EXPECT_GT(norm, 0);
+      EXPECT_LE(std::sqrt(error / norm), 1e-4) << c.filter << " -> " << c.extract;
+      continue;
+    }
+    Network tail(internal::Subnetwork(network.def(), c.filter, activations.shape(), c.extract));
+    auto objective = [&](int64_t channel, float scale) {
+      Tensor x = activations;
+      const int64_t n = x.dim(0), rows = x.dim(1), channels = x.dim(2);
+      for (int64_t i = 0; i < n; ++i) {
+        for (int64_t r = c.kept_tokens; r < rows; ++r)
+          x.data()[(i * rows + r) * channels + channel] *= scale;
+      }
+      const Tensor d = ComputeDescriptors(tail.Forward(x, {c.extract})[0], tokens.grid);
+      return internal::TripletObjective(kind, d.data(), d.dim(0), d.dim(1));
+    };
+    const double j = objective(0, 1.0f).objective;
+    double error = 0, norm = 0;
+    const float h = 1e-2f;
+    for (size_t ch = 0; ch < estimates.size(); ++ch) {
+      const auto id = static_cast<int64_t>(ch);
+      const double fd = (objective(id, 1 + h).objective - objective(id, 1 - h).objective) /
+                        (2.0 * static_cast<double>(h));
+      const double ours = j - estimates[ch];  // estimate = J - dJ/dm
+      error += (ours - fd) * (ours - fd);
+      norm += fd * fd;
+    }
+    const std::string what =
+        c.filter + " -> " + c.extract + " kept " + std::to_string(c.kept_tokens);
+    EXPECT_GT(norm, 0) << what;
+    EXPECT_LE(std::sqrt(error / norm), 5e-3) << what;  // measured: 1.3e-3 at most
   }
 }
 

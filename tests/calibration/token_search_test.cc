@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "search_test_networks.h"
-#include "token_test_networks.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/calibration/filter_search.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/network/network.h"
@@ -94,6 +94,43 @@ TEST_P(TokenSearchExactness, FastEqualsNaive) {
       }
     }
   }
+}
+
+// The gradient-screened search with a screen of every channel evaluates every candidate exactly:
+// the naive search's result, single and joint, whatever the screen's ranks.
+TEST_P(TokenSearchExactness, ScreenedWithEveryChannelEqualsNaive) {
+  Network network = MakeNetwork();
+  const CalibrationSet set{0, 1, {2, 3, 4, 5, 6}};
+  // The cosine objective for the ViT, the Euclidean one for the ResNet (both in the first case).
+  for (SearchObjective objective : {SearchObjective::kEuclidean, SearchObjective::kCosine}) {
+    if ((objective == SearchObjective::kCosine) != (GetParam().network == "vit") &&
+        GetParam().filter != "block1") {
+      continue;
+    }
+    FilterSearchOptions options = Options(2);
+    options.objective = objective;
+    options.search = SearchMode::kScreened;
+    options.screen = FilterSearch(network, options).channels();
+    SCOPED_TRACE(ToString(objective));
+    FilterSearch search(network, options);
+    const Tensor images = Images(5);
+    const SetResult screened = search.Run(images, set);
+    ExpectSameSearch(screened, NaiveFilterSearch(network, options, images, set));
+    for (const IterationRecord& r : screened.curve) {
+      EXPECT_EQ(r.screen_ranks.size(), 2u);
+      for (int64_t rank : r.screen_ranks) {
+        EXPECT_GE(rank, 0);
+        EXPECT_LT(rank, options.screen);
+      }
+    }
+  }
+  FilterSearchOptions options = Options(2);
+  options.search = SearchMode::kScreened;
+  options.screen = FilterSearch(network, options).channels();
+  const std::vector<Tensor> images = {Images(5), Images(6)};
+  const std::vector<CalibrationSet> sets = {{0, 1, {2, 3, 4, 5, 6}}, {7, 8, {9, 10, 11, 12, 13}}};
+  ExpectSameSearch(FilterSearch(network, options).RunJoint(images, sets).joint,
+                   NaiveJointSearch(network, options, images, sets).joint);
 }
 
 TEST_P(TokenSearchExactness, JointAndValidationFastEqualNaive) {
@@ -181,15 +218,6 @@ TEST(TokenSearch, ErrorsNameTheTokenLayout) {
     EXPECT_THAT(e.what(), HasSubstr("layer 'block2' has 18 tokens (1x18x12), but the input "
                                     "1x3x16x16 with token_layout {prefix_tokens: 1, patch_size: "
                                     "4} gives 1 prefix tokens + a 4 x 4 patch grid = 17 tokens"));
-  }
-  // The gradient screen has no backward pass through the transformer layers yet.
-  options.token_layout = testing::TinyVitLayout();
-  options.search = SearchMode::kScreened;
-  try {
-    FilterSearch(network, options).Run(RandomImages(7, testing::kVitImage, 5), {0, 1, {2, 3}});
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    EXPECT_THAT(e.what(), HasSubstr("a token tensor: the backward pass has no transformer layers"));
   }
 }
 

@@ -1,1 +1,2 @@
 vprfilter_add_test(filtering/feature_map_filter_test)
+target_include_directories(feature_map_filter_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "test_support.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
@@ -15,6 +16,7 @@ namespace {
 using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
+using testing::MakeLayer;
 
 class FilterFileTest : public ::testing::Test {
  protected:
@@ -142,28 +144,18 @@ TEST(ToChannelZeroing, CopiesLayerAndChannels) {
 TEST_F(FilterFileTest, FilterPrefixTokensRoundTripsAndReachesTheZeroing) {
   // 32 x 32 images in 16 x 16 patches: "tokens" holds the 4 patch tokens, "b1" 2 prefix tokens
   // before them.
-  auto layer = [](const std::string& name, LayerType type, std::vector<std::string> inputs,
-                  LayerParams params, std::vector<Tensor> blobs) {
-    LayerDef l;
-    l.name = name;
-    l.source_type = LayerTypeName(type);
-    l.type = type;
-    l.inputs = std::move(inputs);
-    l.params = std::move(params);
-    l.blobs = std::move(blobs);
-    return l;
-  };
   ConvolutionParams patch;
   patch.out_channels = 4;
   patch.kernel_h = patch.kernel_w = patch.stride_h = patch.stride_w = 16;
   NetworkDef def;
   def.input_shape = {1, 3, 32, 32};
-  def.layers = {layer("patch", LayerType::kConvolution, {"data"}, patch,
-                      {Tensor({4, 3, 16, 16}, 0.01f), Tensor({4}, 0.0f)}),
-                layer("flat", LayerType::kReshape, {"patch"}, ReshapeParams{{0, 4, 4}}, {}),
-                layer("tokens", LayerType::kTranspose, {"flat"}, TransposeParams{{0, 2, 1}}, {}),
-                layer("prefix", LayerType::kConstant, {}, {}, {Tensor({1, 2, 4}, 1.0f)}),
-                layer("b1", LayerType::kConcat, {"prefix", "tokens"}, ConcatParams{1}, {})};
+  def.layers = {
+      MakeLayer("patch", LayerType::kConvolution, {"data"}, patch,
+                {Tensor({4, 3, 16, 16}, 0.01f), Tensor({4}, 0.0f)}),
+      MakeLayer("flat", LayerType::kReshape, {"patch"}, ReshapeParams{{0, 4, 4}}, {}),
+      MakeLayer("tokens", LayerType::kTranspose, {"flat"}, TransposeParams{{0, 2, 1}}, {}),
+      MakeLayer("prefix", LayerType::kConstant, {}, {}, {Tensor({1, 2, 4}, 1.0f)}),
+      MakeLayer("b1", LayerType::kConcat, {"prefix", "tokens"}, ConcatParams{1}, {})};
   const Network network(def);
   const TokenLayout tokens{2, 16};
 

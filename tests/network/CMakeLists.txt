@@ -7,5 +7,8 @@ target_sources(network_layers_test PRIVATE reference_layers.cc)
 target_link_libraries(network_layers_test PRIVATE OpenMP::OpenMP_CXX)
 vprfilter_add_test(network/input_gradient_test)
 target_sources(input_gradient_test PRIVATE reference_gradients.cc reference_layers.cc)
+# The transformer and head layers' gradients against finite differences of the engine.
+vprfilter_add_test(network/input_gradient_transformer_test)
+target_sources(input_gradient_transformer_test PRIVATE reference_layers.cc)
 vprfilter_add_test(network/network_limits_test)
 vprfilter_add_test(network/transformer_layers_test)

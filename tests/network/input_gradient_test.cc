@@ -15,6 +15,7 @@
 #include "net_builder.h"
 #include "reference_gradients.h"
 #include "reference_layers.h"
+#include "test_support.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
@@ -25,25 +26,7 @@ using testing::NetBuilder;
 using testing::Pooling;
 using testing::RandomTensor;
 using testing::Rng;
-
-// Inputs whose values are a permutation of evenly spaced numbers in (-range, range), none near 0
-// or any other: the finite differences then never step across a ReLU's, a clip's or a max's
-// kink at the input.
-Tensor SeparatedInput(const Shape& shape, Rng& rng, float range = 3.0f) {
-  Tensor x(shape);
-  const int64_t n = x.size();
-  std::vector<int64_t> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  for (int64_t i = n - 1; i > 0; --i) {  // Fisher-Yates with the test's generator
-    const auto j = static_cast<int64_t>(rng.Uniform(0.0f, 1.0f) * static_cast<float>(i + 1));
-    std::swap(order[i], order[std::min(j, i)]);
-  }
-  const float step = 2.0f * range / static_cast<float>(n);
-  for (int64_t i = 0; i < n; ++i) {
-    x.data()[i] = -range + step * (static_cast<float>(order[i]) + 0.5f);
-  }
-  return x;
-}
+using testing::SeparatedInput;
 
 // f(x) = sum_i w_i y_i(x) with y the reference output, accumulated in double.
 double Weighted(const NetworkDef& def, const std::string& output, const Tensor& x,
@@ -216,13 +199,10 @@ TEST(InputGradientTest, OutputIsTheInput) {
 TEST(InputGradientTest, ErrorsNameTheLayerAndTheShapes) {
   NetBuilder net({1, 2, 4, 4});
   const std::string relu = net.ReLU("relu", "data");
-  const std::string fc = net.InnerProduct("fc", relu, 3);
-  try {
-    InputGradient gradient(net.def(), fc, 1);
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    EXPECT_THAT(e.what(), HasSubstr("'fc'"));
-  }
+  // A pad with ones is not folded into a convolution, and has no gradient.
+  const std::string pad = net.Pad("pad", relu, {0, 0, 1, 1, 0, 0, 1, 1}, 1.0f);
+  EXPECT_EQ(testing::ErrorMessageOf([&] { InputGradient(net.def(), pad, 1); }),
+            "InputGradient: layer 'pad' of kind Pad ('Pad') has no gradient here");
   EXPECT_THROW(InputGradient(net.def(), "missing", 1), Error);
   EXPECT_THROW(InputGradient(net.def(), relu, 0), Error);
   InputGradient gradient(net.def(), relu, 2);

@@ -2,9 +2,11 @@
 
 // Small networks built in code for the engine's tests, with deterministic random weights.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <map>
+#include <numeric>
 #include <string>
 #include <vector>
 
@@ -32,6 +34,25 @@ inline Tensor RandomTensor(const Shape& shape, Rng& rng, float lo = -1.0f, float
   Tensor t(shape);
   for (float& v : t.values()) v = rng.Uniform(lo, hi);
   return t;
+}
+
+// Inputs whose values are a permutation of evenly spaced numbers in (-range, range), none near 0
+// or any other: the finite differences then never step across a ReLU's, a clip's or a max's
+// kink at the input.
+inline Tensor SeparatedInput(const Shape& shape, Rng& rng, float range = 3.0f) {
+  Tensor x(shape);
+  const int64_t n = x.size();
+  std::vector<int64_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  for (int64_t i = n - 1; i > 0; --i) {  // Fisher-Yates with the test's generator
+    const auto j = static_cast<int64_t>(rng.Uniform(0.0f, 1.0f) * static_cast<float>(i + 1));
+    std::swap(order[i], order[std::min(j, i)]);
+  }
+  const float step = 2.0f * range / static_cast<float>(n);
+  for (int64_t i = 0; i < n; ++i) {
+    x.data()[i] = -range + step * (static_cast<float>(order[i]) + 0.5f);
+  }
+  return x;
 }
 
 // Builds a small NetworkDef in code; keeps the batch-1 reference output of every layer to know

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "net_builder.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/network/network.h"
 #include "vprfilter/network/network_def.h"
@@ -23,25 +24,10 @@ using ::testing::HasSubstr;
 using testing::RandomTensor;
 using testing::Rng;
 
-LayerDef Layer(const std::string& name, LayerType type, std::vector<std::string> inputs,
-               LayerParams params = {}, std::vector<Tensor> blobs = {}) {
-  LayerDef layer;
-  layer.name = name;
-  layer.source_type = LayerTypeName(type);
-  layer.type = type;
-  layer.inputs = std::move(inputs);
-  layer.params = std::move(params);
-  layer.blobs = std::move(blobs);
-  return layer;
-}
+using testing::MakeLayer;
 
 NetworkDef Def(const Shape& input, std::vector<LayerDef> layers) {
-  NetworkDef def;
-  def.name = "transformer-test";
-  def.input_shape = input;
-  def.source_format = ModelFormat::kOnnx;
-  def.layers = std::move(layers);
-  return def;
+  return testing::MakeOnnxDef("transformer-test", input, std::move(layers));
 }
 
 // Row-major index helpers for the naive references.
@@ -81,8 +67,8 @@ Tensor NaiveMatMul(const Tensor& a, const Tensor& b, bool batched_b) {
 TEST(TransformerLayers, MatMulWithConstantWeightsAndBias) {
   Rng rng(3);
   const Tensor w = RandomTensor({6, 4}, rng), bias = RandomTensor({4}, rng);
-  Network net(
-      Def({1, 5, 6}, {Layer("fc", LayerType::kMatMul, {"data"}, MatMulParams{true}, {w, bias})}));
+  Network net(Def({1, 5, 6},
+                  {MakeLayer("fc", LayerType::kMatMul, {"data"}, MatMulParams{true}, {w, bias})}));
   for (int64_t batch : {1, 3}) {
     const Tensor x = RandomTensor({batch, 5, 6}, rng);
     Tensor want = NaiveMatMul(x, w, false);
@@ -93,11 +79,11 @@ TEST(TransformerLayers, MatMulWithConstantWeightsAndBias) {
 
 TEST(TransformerLayers, AttentionFromTwoActivationProducts) {
   // softmax(Q K^T) Q with Q the input: both products multiply two computed tensors.
-  Network net(
-      Def({1, 5, 6}, {Layer("kt", LayerType::kTranspose, {"data"}, TransposeParams{{0, 2, 1}}),
-                      Layer("scores", LayerType::kMatMul, {"data", "kt"}, MatMulParams{}),
-                      Layer("attention", LayerType::kSoftmax, {"scores"}, SoftmaxParams{-1, false}),
-                      Layer("mixed", LayerType::kMatMul, {"attention", "data"}, MatMulParams{})}));
+  Network net(Def(
+      {1, 5, 6}, {MakeLayer("kt", LayerType::kTranspose, {"data"}, TransposeParams{{0, 2, 1}}),
+                  MakeLayer("scores", LayerType::kMatMul, {"data", "kt"}, MatMulParams{}),
+                  MakeLayer("attention", LayerType::kSoftmax, {"scores"}, SoftmaxParams{-1, false}),
+                  MakeLayer("mixed", LayerType::kMatMul, {"attention", "data"}, MatMulParams{})}));
   Rng rng(5);
   const Tensor x = RandomTensor({2, 5, 6}, rng);
   Tensor kt({2, 6, 5});
@@ -127,8 +113,8 @@ TEST(TransformerLayers, LayerNormOverTheLastDimsFromAxis) {
     const int64_t normalised = axis == -1 ? 6 : 30;
     const Tensor scale = RandomTensor({normalised}, rng, 0.5f, 1.5f);
     const Tensor bias = RandomTensor({normalised}, rng);
-    Network net(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"},
-                                      LayerNormParams{axis, 1e-6f}, {scale, bias})}));
+    Network net(Def({1, 5, 6}, {MakeLayer("ln", LayerType::kLayerNorm, {"data"},
+                                          LayerNormParams{axis, 1e-6f}, {scale, bias})}));
     const Tensor x = RandomTensor({2, 5, 6}, rng, -3.0f, 3.0f);
     Tensor want({2, 5, 6});
     const int64_t groups = 60 / normalised;
@@ -171,10 +157,10 @@ TEST(TransformerLayers, UnaryFunctions) {
     std::vector<LayerDef> layers;
     std::string input = "data";
     if (positive) {
-      layers.push_back(Layer("abs", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kAbs}));
+      layers.push_back(MakeLayer("abs", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kAbs}));
       input = "abs";
     }
-    layers.push_back(Layer("f", LayerType::kUnary, {input}, UnaryParams{op}));
+    layers.push_back(MakeLayer("f", LayerType::kUnary, {input}, UnaryParams{op}));
     Network net(Def({1, 4, 3}, std::move(layers)));
     Tensor x = RandomTensor({2, 4, 3}, rng, -2.0f, 2.0f);
     for (float& v : x.values()) v += v >= 0 ? 0.1f : -0.1f;  // away from 0 (1/x, log)
@@ -242,8 +228,8 @@ TEST(TransformerLayers, BinaryWithAConstantBroadcastsLikeNumpy) {
     for (const Shape& c_shape : {Shape{1}, Shape{6}, Shape{5, 1}, Shape{1, 5, 6}}) {
       for (const bool constant_first : {false, true}) {
         const Tensor c = RandomTensor(c_shape, rng, 0.5f, 1.5f);
-        Network net(Def({1, 5, 6}, {Layer("op", LayerType::kBinary, {"data"},
-                                          BinaryParams{op, constant_first}, {c})}));
+        Network net(Def({1, 5, 6}, {MakeLayer("op", LayerType::kBinary, {"data"},
+                                              BinaryParams{op, constant_first}, {c})}));
         const Tensor x = RandomTensor({2, 5, 6}, rng, 0.5f, 2.0f);  // positive: pow
         Shape padded(3 - c_shape.size(), 1);
         padded.insert(padded.end(), c_shape.begin(), c_shape.end());
@@ -268,8 +254,9 @@ TEST(TransformerLayers, BinaryOfTwoTensorsBroadcastsEitherOperand) {
       const std::vector<std::string> inputs = pooled_first
                                                   ? std::vector<std::string>{"pool", "data"}
                                                   : std::vector<std::string>{"data", "pool"};
-      Network net(Def({1, 3, 4, 4}, {Layer("pool", LayerType::kPooling, {"data"}, global),
-                                     Layer("op", LayerType::kBinary, inputs, BinaryParams{op})}));
+      Network net(
+          Def({1, 3, 4, 4}, {MakeLayer("pool", LayerType::kPooling, {"data"}, global),
+                             MakeLayer("op", LayerType::kBinary, inputs, BinaryParams{op})}));
       const Tensor x = RandomTensor({2, 3, 4, 4}, rng, 0.5f, 2.0f);
       const std::vector<Tensor> got = net.Forward(x, {"pool", "op"});
       const Tensor want =
@@ -281,8 +268,8 @@ TEST(TransformerLayers, BinaryOfTwoTensorsBroadcastsEitherOperand) {
 }
 
 TEST(TransformerLayers, TransposeOfFourDims) {
-  Network net(Def({1, 2, 3, 4},
-                  {Layer("t", LayerType::kTranspose, {"data"}, TransposeParams{{0, 3, 1, 2}})}));
+  Network net(Def({1, 2, 3, 4}, {MakeLayer("t", LayerType::kTranspose, {"data"},
+                                           TransposeParams{{0, 3, 1, 2}})}));
   Rng rng(19);
   const Tensor x = RandomTensor({2, 2, 3, 4}, rng);
   Tensor want({2, 4, 2, 3});
@@ -303,8 +290,8 @@ TEST(TransformerLayers, AConstantIsRepeatedOverTheBatch) {
   Rng rng(29);
   const Tensor token = RandomTensor({1, 1, 6}, rng);
   Network net(
-      Def({1, 5, 6}, {Layer("cls", LayerType::kConstant, {}, {}, {token}),
-                      Layer("tokens", LayerType::kConcat, {"cls", "data"}, ConcatParams{1})}));
+      Def({1, 5, 6}, {MakeLayer("cls", LayerType::kConstant, {}, {}, {token}),
+                      MakeLayer("tokens", LayerType::kConcat, {"cls", "data"}, ConcatParams{1})}));
   const Tensor x = RandomTensor({3, 5, 6}, rng);
   const Tensor got = net.Forward(x, {"tokens"})[0];
   ASSERT_EQ(got.shape(), (Shape{3, 6, 6}));
@@ -326,8 +313,8 @@ TEST(TransformerLayers, ReductionsOverTheNonBatchDims) {
     for (const std::vector<int64_t>& axes :
          {std::vector<int64_t>{1}, std::vector<int64_t>{2}, std::vector<int64_t>{1, 2}}) {
       for (const bool keep : {true, false}) {
-        Network net(Def({1, 3, 4},
-                        {Layer("r", LayerType::kReduce, {"data"}, ReduceParams{op, axes, keep})}));
+        Network net(Def({1, 3, 4}, {MakeLayer("r", LayerType::kReduce, {"data"},
+                                              ReduceParams{op, axes, keep})}));
         const Tensor got = net.Forward(x, {"r"})[0];
         const bool over1 = axes.front() == 1, over2 = axes.back() == 2;
         const int64_t rows = over1 ? 1 : 3, cols = over2 ? 1 : 4;
@@ -377,22 +364,22 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
     return std::string("no error");
   };
   Rng rng(23);
-  EXPECT_THAT(error(Def({1, 5, 6}, {Layer("fc", LayerType::kMatMul, {"data"}, MatMulParams{},
-                                          {RandomTensor({7, 4}, rng)})})),
+  EXPECT_THAT(error(Def({1, 5, 6}, {MakeLayer("fc", LayerType::kMatMul, {"data"}, MatMulParams{},
+                                              {RandomTensor({7, 4}, rng)})})),
               HasSubstr("layer 'fc' (MatMul): inner dimensions differ"));
-  EXPECT_THAT(error(Def({1, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
-                                          {RandomTensor({4}, rng)})})),
+  EXPECT_THAT(error(Def({1, 5, 6}, {MakeLayer("add", LayerType::kBinary, {"data"}, BinaryParams{},
+                                              {RandomTensor({4}, rng)})})),
               HasSubstr("layer 'add' (Binary): shapes 1x5x6 and 4 do not broadcast"));
-  EXPECT_THAT(error(Def({1, 5, 6},
-                        {Layer("t", LayerType::kTranspose, {"data"}, TransposeParams{{1, 0, 2}})})),
+  EXPECT_THAT(error(Def({1, 5, 6}, {MakeLayer("t", LayerType::kTranspose, {"data"},
+                                              TransposeParams{{1, 0, 2}})})),
               HasSubstr("moving the batch dimension is not supported"));
-  EXPECT_THAT(
-      error(Def({1, 5, 6}, {Layer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-5f},
-                                  {RandomTensor({5}, rng), RandomTensor({5}, rng)})})),
-      HasSubstr("expects a scale and a bias of 6 values"));
+  EXPECT_THAT(error(Def({1, 5, 6}, {MakeLayer("ln", LayerType::kLayerNorm, {"data"},
+                                              LayerNormParams{-1, 1e-5f},
+                                              {RandomTensor({5}, rng), RandomTensor({5}, rng)})})),
+              HasSubstr("expects a scale and a bias of 6 values"));
   // Channels are zeroed in N x C x H x W, N x C and N x T x C tensors; a rank-5 one is refused.
-  Network volume(Def({1, 2, 3, 4, 5},
-                     {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
+  Network volume(Def({1, 2, 3, 4, 5}, {MakeLayer("gelu", LayerType::kUnary, {"data"},
+                                                 UnaryParams{UnaryOp::kGeluErf})}));
   try {
     volume.Forward(RandomTensor({1, 2, 3, 4, 5}, rng), {"gelu"}, {{"gelu", {0}}});
     FAIL() << "expected an error";
@@ -400,8 +387,8 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
     EXPECT_THAT(e.what(), HasSubstr("layer 'gelu' has a rank-5 output 1x2x3x4x5; channels can be "
                                     "zeroed in N x C x H x W, N x C and N x T x C"));
   }
-  Network tokens(
-      Def({1, 5, 6}, {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
+  Network tokens(Def(
+      {1, 5, 6}, {MakeLayer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf})}));
   try {
     tokens.Forward(RandomTensor({1, 5, 6}, rng), {"gelu"}, {{"gelu", {0}, 6}});
     FAIL() << "expected an error";
@@ -410,8 +397,8 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
                 HasSubstr("ChannelZeroing::kept_tokens of layer 'gelu' must be in [0, 5], got 6"));
   }
   // A constant exported for a batch of 2 does not broadcast over a batch of 3.
-  Network net(Def({2, 5, 6}, {Layer("add", LayerType::kBinary, {"data"}, BinaryParams{},
-                                    {RandomTensor({2, 5, 6}, rng)})}));
+  Network net(Def({2, 5, 6}, {MakeLayer("add", LayerType::kBinary, {"data"}, BinaryParams{},
+                                        {RandomTensor({2, 5, 6}, rng)})}));
   try {
     net.Forward(RandomTensor({3, 5, 6}, rng), {"add"});
     FAIL() << "expected an error";
@@ -426,9 +413,9 @@ TEST(TransformerLayers, ShapeErrorsNameTheLayer) {
 TEST(TransformerLayers, ChannelZeroingOfTokensClearsTheLastAxis) {
   Rng rng(31);
   const Tensor weights = RandomTensor({6, 4}, rng);
-  Network net(
-      Def({1, 5, 6}, {Layer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf}),
-                      Layer("fc", LayerType::kMatMul, {"gelu"}, MatMulParams{}, {weights})}));
+  Network net(Def({1, 5, 6},
+                  {MakeLayer("gelu", LayerType::kUnary, {"data"}, UnaryParams{UnaryOp::kGeluErf}),
+                   MakeLayer("fc", LayerType::kMatMul, {"gelu"}, MatMulParams{}, {weights})}));
   for (int64_t batch : {1, 3}) {
     for (int64_t kept : {0, 1, 2}) {
       const Tensor x = RandomTensor({batch, 5, 6}, rng);

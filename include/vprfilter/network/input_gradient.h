@@ -17,8 +17,13 @@ namespace vprfilter {
 //
 // Layers with a gradient: Convolution (grouped, strided, dilated, padded), ReLU (also leaky),
 // Clip, Pooling (max; average except Caffe's divisor on a ceil-rounded border), LRN (across
-// channels), Concat (along channels), Add and ChannelAffine, on 4-D tensors. Anything else
-// between the input and the output is an error naming the layer.
+// channels), Concat (any axis), Add and ChannelAffine on 4-D tensors (channels-last when the
+// network has no other layers), and on tensors of any rank the transformer and head layers:
+// MatMul (with a constant or between two activations, batch dims broadcast), InnerProduct,
+// LayerNorm, Softmax, Unary (every UnaryOp), Binary (every BinaryOp, numpy broadcasting; a tie of
+// max / min passes the gradient to the left operand), Transpose, Reshape, Flatten, Slice, Reduce
+// (every ReduceOp; max to the first maximum) and Constant (no gradient). Anything else between
+// the input and the output is an error naming the layer and its kind.
 //
 // The calibration's gradient-screened search builds one on the layers between the filter layer
 // and the extraction layer (method.md, "Gradient-screened search").

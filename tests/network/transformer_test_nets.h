@@ -1,9 +1,11 @@
 #pragma once
 
-// Small networks for the calibration search on token tensors and residual blocks, built directly
-// as NetworkDef layers with seeded random weights: a tiny ViT (patch-embedding convolution ->
-// tokens -> class and register tokens -> position embedding -> two pre-LN blocks of single-head
-// attention and an MLP) and a tiny residual CNN.
+// Tiny transformer and residual networks built directly as NetworkDef layers, for the engine's,
+// the backward pass's, the filter's and the calibration search's tests (and the token calibration
+// benchmark): the one-layer helper MakeLayer, the ONNX-style definition MakeOnnxDef, a seeded
+// builder, and with seeded random weights a tiny ViT (patch-embedding convolution -> tokens ->
+// class and register tokens -> position embedding -> two pre-LN blocks of single-head attention
+// and an MLP) and a tiny residual CNN.
 
 #include <cmath>
 #include <random>
@@ -26,9 +28,34 @@ inline constexpr int64_t kVitImage = 16;
 
 inline TokenLayout TinyVitLayout(const VitSizes& v = {}) { return TokenLayout{v.prefix, v.patch}; }
 
-class NetBuilder {
+// One layer; its source_type is the LayerType's name.
+inline LayerDef MakeLayer(const std::string& name, LayerType type, std::vector<std::string> inputs,
+                          LayerParams params = {}, std::vector<Tensor> blobs = {}) {
+  LayerDef layer;
+  layer.name = name;
+  layer.source_type = LayerTypeName(type);
+  layer.type = type;
+  layer.inputs = std::move(inputs);
+  layer.params = std::move(params);
+  layer.blobs = std::move(blobs);
+  return layer;
+}
+
+// A network as the ONNX importer makes it, input "data".
+inline NetworkDef MakeOnnxDef(const std::string& name, const Shape& input,
+                              std::vector<LayerDef> layers) {
+  NetworkDef def;
+  def.name = name;
+  def.input_shape = input;
+  def.source_format = ModelFormat::kOnnx;
+  def.layers = std::move(layers);
+  return def;
+}
+
+// Layers with seeded normal random weights (std::mt19937).
+class TokenNetBuilder {
  public:
-  explicit NetBuilder(uint32_t seed) : rng_(seed) {}
+  explicit TokenNetBuilder(uint32_t seed) : rng_(seed) {}
 
   // Normal values of standard deviation `scale`, or `scale` + that spread with `around`.
   Tensor Random(const Shape& shape, float scale, float around = 0.0f) {
@@ -39,14 +66,8 @@ class NetBuilder {
   }
   const std::string& Add(const std::string& name, LayerType type, std::vector<std::string> inputs,
                          LayerParams params = {}, std::vector<Tensor> blobs = {}) {
-    LayerDef layer;
-    layer.name = name;
-    layer.source_type = LayerTypeName(type);
-    layer.type = type;
-    layer.inputs = std::move(inputs);
-    layer.params = std::move(params);
-    layer.blobs = std::move(blobs);
-    layers_.push_back(std::move(layer));
+    layers_.push_back(
+        MakeLayer(name, type, std::move(inputs), std::move(params), std::move(blobs)));
     return layers_.back().name;
   }
   // x (... x in) times an in x out weight plus bias.
@@ -58,13 +79,8 @@ class NetBuilder {
     return Add(name, LayerType::kLayerNorm, {x}, LayerNormParams{-1, 1e-5f},
                {Random({channels}, 0.2f, 1.0f), Random({channels}, 0.1f)});
   }
-  NetworkDef Def(const std::string& name, const Shape& input) {
-    NetworkDef def;
-    def.name = name;
-    def.input_shape = input;
-    def.source_format = ModelFormat::kOnnx;
-    def.layers = layers_;
-    return def;
+  NetworkDef Def(const std::string& name, const Shape& input) const {
+    return MakeOnnxDef(name, input, layers_);
   }
 
  private:
@@ -74,7 +90,7 @@ class NetBuilder {
 
 // One pre-LN transformer block on x (N x T x C): x + attention(LN(x)), then + MLP(LN(.)). Its
 // output is named `name`.
-inline std::string VitBlock(NetBuilder& b, const std::string& name, const std::string& x,
+inline std::string VitBlock(TokenNetBuilder& b, const std::string& name, const std::string& x,
                             const VitSizes& sizes) {
   const int64_t c = sizes.channels;
   const std::string ln1 = b.LayerNorm(name + "/ln1", x, c);
@@ -101,7 +117,7 @@ inline std::string VitBlock(NetBuilder& b, const std::string& name, const std::s
 // (N x 18 x 12 token tensors), "cls" (N x 12, block 2's class token, selected by a one-hot
 // product).
 inline NetworkDef TinyVit(uint32_t seed, const VitSizes& sizes = {}) {
-  NetBuilder b(seed);
+  TokenNetBuilder b(seed);
   const int64_t c = sizes.channels, grid = sizes.image / sizes.patch, p = sizes.patch;
   ConvolutionParams patch;
   patch.out_channels = c;
@@ -130,7 +146,7 @@ inline NetworkDef TinyVit(uint32_t seed, const VitSizes& sizes = {}) {
 // input, ReLU) "block1", "block2", then a strided conv + ReLU "head". Every block input is read by
 // the block's first convolution and its residual Add.
 inline NetworkDef TinyResNet(uint32_t seed, int64_t c = 16, int64_t image = 20) {
-  NetBuilder b(seed);
+  TokenNetBuilder b(seed);
   auto conv = [&](const std::string& name, const std::string& x, int64_t in, int64_t stride) {
     ConvolutionParams p;
     p.out_channels = c;
