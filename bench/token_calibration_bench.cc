@@ -1,16 +1,18 @@
 // What the exact search costs where the linear first-layer update does not apply (a ViT's token
 // blocks, a ResNet's residual blocks: strategy tail, F -> E recomputed per candidate) against where
-// it does (strategy incremental), with the naive reference (the whole network per candidate) in
-// the same run. Random weights (the networks of tests/network/transformer_test_nets.h at bench
+// it does (strategy incremental), with the naive reference (the whole network per candidate) and
+// the gradient-screened search (--screen maps evaluated exactly per iteration) in the same run.
+// Random weights (the networks of tests/network/transformer_test_nets.h at bench
 // sizes), random images, one calibration set of 7 images, batch size 4.
 //
 //   token_calibration_bench [--vit-image 224] [--patch 14] [--vit-channels 64]
 //                           [--resnet-image 56] [--resnet-channels 64] [--cap 0.5]
-//                           [--candidates 32] [--naive 1]
+//                           [--candidates 32] [--naive 1] [--screen 16]
 
 #include <fmt/format.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -31,6 +33,7 @@ struct Options {
   double cap = 0.5;
   int64_t per_pass = 32;
   bool naive = true;
+  int64_t screen = 16;  // 0: no screened search
 };
 
 Tensor RandomImages(int64_t size, uint32_t seed) {
@@ -69,6 +72,23 @@ void RunCase(const std::string& what, Network& network, const TokenLayout& token
     fmt::print(" {:>8.3f} s {:>6.1f}x {}", naive_seconds, naive_seconds / seconds,
                naive.selected_channels == fast.selected_channels ? "same" : "DIFFERENT");
   }
+  if (o.screen > 0) {
+    options.search = SearchMode::kScreened;
+    options.screen = o.screen;
+    FilterSearch screened_search(network, options);
+    screened_search.Run(images, set);  // warm-up
+    const auto ts = Clock::now();
+    const SetResult screened = screened_search.Run(images, set);
+    const double screened_seconds = Seconds(ts);
+    std::vector<int64_t> a = fast.selected_channels, b = screened.selected_channels, common;
+    std::sort(a.begin(), a.end());
+    std::sort(b.begin(), b.end());
+    std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(common));
+    fmt::print(" {:>8.3f} s {:>6.1f}x {}/{} J {:.4f}/{:.4f}", screened_seconds,
+               seconds / screened_seconds, common.size(), a.size(),
+               screened.curve[screened.best_iteration].objective,
+               fast.curve[fast.best_iteration].objective);
+  }
   fmt::print("\n");
   if (!warning.empty()) fmt::print("    warning: {}\n", warning);
 }
@@ -78,8 +98,14 @@ void Run(const Options& o) {
       "{} threads, load average {:.2f}; one set of 7 images, b = 4, cap {}, {} candidates "
       "per pass\n",
       omp_get_max_threads(), bench::LoadAverage(), o.cap, o.per_pass);
-  fmt::print("{:<44} {:>11} {:>4} {:>6} {:>10} {:>11} {:>10} {:>7}\n", "case", "strategy", "C",
-             "evals", "exact", "per cand.", "naive", "speed-up");
+  fmt::print("{:<44} {:>11} {:>4} {:>6} {:>10} {:>11}", "case", "strategy", "C", "evals", "exact",
+             "per cand.");
+  if (o.naive) fmt::print(" {:>10} {:>7}", "naive", "speed-up");
+  if (o.screen > 0) {
+    fmt::print(" {:>10} {:>7} {}", fmt::format("screen {}", o.screen), "speed-up",
+               "same maps, best J screened/exact");
+  }
+  fmt::print("\n");
   const testing::VitSizes& v = o.vit;
   Network vit(testing::TinyVit(1, v));
   const Tensor vit_images = RandomImages(v.image, 2);
@@ -121,6 +147,8 @@ int main(int argc, char** argv) {
       o.per_pass = std::stoll(value);
     else if (flag == "--naive")
       o.naive = value != "0";
+    else if (flag == "--screen")
+      o.screen = std::stoll(value);
     else {
       fmt::print(stderr, "unknown flag {}\n", flag);
       return 2;

@@ -1,5 +1,5 @@
 target_sources(vprfilter PRIVATE exec_graph.cc execution_plan.cc input_gradient.cc
-                                 input_gradient_transformer.cc
+                                 input_gradient_transformer.cc input_gradient_elementwise.cc
                                  layer_geometry.cc network.cc network_def.cc non_finite_weights.cc token_layout.cc
                                  ops_cnn.cc ops_elementwise.cc ops_tensor.cc ops_transformer.cc
                                  plan_builder.cc
