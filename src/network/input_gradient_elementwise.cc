@@ -325,6 +325,34 @@ bool AddElementwiseGradientLayer(const dnnl::engine& engine, const LayerDef& nod
       }));
       return true;
     }
+    case LayerType::kPad: {
+      // Constant padding (negative pads crop): the part of the input inside the output is copied,
+      // and its gradient is that part of the output's.
+      const auto& p = std::get<PadParams>(node.params);
+      const Dims in_dims = DimsOf(io.in[0]);
+      const size_t rank = in_dims.size();
+      const Dims in_strides = PlainStrides(in_dims), out_strides = PlainStrides(out_dims);
+      Dims part = in_dims;
+      int64_t in_offset = 0, out_offset = 0;
+      for (size_t d = 0; d < rank; ++d) {
+        const int64_t begin = p.pads[d], end = p.pads[d + rank];
+        part[d] += std::min<int64_t>(begin, 0) + std::min<int64_t>(end, 0);
+        in_offset += std::max<int64_t>(-begin, 0) * in_strides[d];
+        out_offset += std::max<int64_t>(begin, 0) * out_strides[d];
+      }
+      const float value = p.value;
+      const bool crops = Count(part) < Count(in_dims);
+      const memory x = io.in[0], dx = io.in_diff(0);
+      forward.push_back(Custom([=] {
+        std::fill_n(Data(out), count, value);
+        StridedCopy(part, Data(x) + in_offset, in_strides, Data(out) + out_offset, out_strides);
+      }));
+      backward.push_back(Custom([=] {
+        if (crops) Zero(dx);
+        StridedCopy(part, Data(dy) + out_offset, out_strides, Data(dx) + in_offset, in_strides);
+      }));
+      return true;
+    }
     case LayerType::kConstant: {
       const memory value = ConstantMemory(engine, node.blobs.at(0));
       const size_t bytes = value.get_desc().get_size();

@@ -15,7 +15,6 @@
 #include "net_builder.h"
 #include "reference_gradients.h"
 #include "reference_layers.h"
-#include "test_support.h"
 #include "vprfilter/core/error.h"
 
 namespace vprfilter {
@@ -199,10 +198,7 @@ TEST(InputGradientTest, OutputIsTheInput) {
 TEST(InputGradientTest, ErrorsNameTheLayerAndTheShapes) {
   NetBuilder net({1, 2, 4, 4});
   const std::string relu = net.ReLU("relu", "data");
-  // A pad with ones is not folded into a convolution, and has no gradient.
-  const std::string pad = net.Pad("pad", relu, {0, 0, 1, 1, 0, 0, 1, 1}, 1.0f);
-  EXPECT_EQ(testing::ErrorMessageOf([&] { InputGradient(net.def(), pad, 1); }),
-            "InputGradient: layer 'pad' of kind Pad ('Pad') has no gradient here");
+
   EXPECT_THROW(InputGradient(net.def(), "missing", 1), Error);
   EXPECT_THROW(InputGradient(net.def(), relu, 0), Error);
   InputGradient gradient(net.def(), relu, 2);

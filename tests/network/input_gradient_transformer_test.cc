@@ -228,16 +228,20 @@ TEST(InputGradientTransformer, TinyVitAndResNetEndToEnd) {
             kTolerance);
 }
 
-TEST(InputGradientTransformer, ATokenInputAndErrorsNamingTheLayer) {
-  // The input itself a token tensor, as the calibration's tail from a block output.
+TEST(InputGradientTransformer, ATokenInputAndPadding) {
+  // The input itself a token tensor, as the calibration's tail from a block output; constant
+  // padding of a map (GeM's).
   Rng rng(12);
-  const NetworkDef def = Def(
-      {1, 4, 6}, {MakeLayer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-6f},
-                            {RandomTensor({6}, rng, 0.5f, 1.5f), RandomTensor({6}, rng)}),
-                  MakeLayer("pad", LayerType::kPad, {"ln"}, PadParams{{0, 1, 0, 0, 0, 0}, 2.0f})});
-  EXPECT_LE(GradientError(def, "ln", 2), kTolerance);
-  EXPECT_EQ(testing::ErrorMessageOf([&] { InputGradient(def, "pad", 1); }),
-            "InputGradient: layer 'pad' of kind Pad ('Pad') has no gradient here");
+  const NetworkDef tokens =
+      Def({1, 4, 6}, {MakeLayer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-6f},
+                                {RandomTensor({6}, rng, 0.5f, 1.5f), RandomTensor({6}, rng)})});
+  EXPECT_LE(GradientError(tokens, "ln", 2), kTolerance);
+  const NetworkDef map =
+      Def({1, 2, 4, 5},
+          {MakeLayer("pad", LayerType::kPad, {"data"}, PadParams{{0, 0, 1, 2, 0, 0, 0, 1}, 2.0f}),
+           MakeLayer("scaled", LayerType::kBinary, {"pad"}, BinaryParams{BinaryOp::kMul},
+                     {RandomTensor({1, 2, 5, 8}, rng)})});
+  EXPECT_LE(GradientError(map, "scaled", 2), kTolerance);
 }
 
 }  // namespace
