@@ -22,8 +22,8 @@ namespace vprfilter {
 // MatMul (with a constant or between two activations, batch dims broadcast), InnerProduct,
 // LayerNorm, Softmax, Unary (every UnaryOp), Binary (every BinaryOp, numpy broadcasting; a tie of
 // max / min passes the gradient to the left operand), Transpose, Reshape, Flatten, Slice, Reduce
-// (every ReduceOp; max to the first maximum) and Constant (no gradient). Anything else between
-// the input and the output is an error naming the layer and its kind.
+// (every ReduceOp; max to the first maximum), Pad (constant) and Constant (no gradient). Anything
+// else between the input and the output is an error naming the layer and its kind.
 //
 // The calibration's gradient-screened search builds one on the layers between the filter layer
 // and the extraction layer (method.md, "Gradient-screened search").
