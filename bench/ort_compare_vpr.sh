@@ -4,8 +4,10 @@
 # the same ONNX file for both, the same threads, alternating ours and ONNX Runtime for --rounds
 # rounds (the best of each reported with every round's numbers), peak resident memory of each
 # process (/usr/bin/time), and with --busy N, N CPU-bound processes beside the measurement.
+# --precision P runs ours with NetworkOptions::precision P (f32, bf16, f32-winograd; ONNX Runtime
+# stays on its default f32 CPU path).
 #
-#   bench/ort_compare_vpr.sh [--build DIR] [--rounds 3] [--busy 0] [--threads 2]
+#   bench/ort_compare_vpr.sh [--build DIR] [--rounds 3] [--busy 0] [--threads 2] [--precision f32]
 #                            [--cases vitb14_224,vitb14_322,resnet50_224,s14salad_322,salad_322]
 #
 # Cases (family, size, batch): vitb14_224 = dinov2_vitb14_reg 224x224 batch 8, vitb14_322 = the
@@ -19,13 +21,14 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(dirname "$here")"
-build="$repo/build" rounds=3 busy=0 threads=2 cases="vitb14_224,vitb14_322,resnet50_224,s14salad_322,salad_322"
+build="$repo/build" rounds=3 busy=0 threads=2 precision=f32 cases="vitb14_224,vitb14_322,resnet50_224,s14salad_322,salad_322"
 while [ $# -gt 0 ]; do
   case "$1" in
     --build) build="$(cd "$2" && pwd)"; shift 2 ;;
     --rounds) rounds="$2"; shift 2 ;;
     --busy) busy="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
+    --precision) precision="$2"; shift 2 ;;
     --cases) cases="$2"; shift 2 ;;
     *) echo "ort_compare_vpr.sh: unknown option $1 (see the header of $0)" >&2; exit 2 ;;
   esac
@@ -62,7 +65,7 @@ for _ in $(seq 1 "$busy"); do
   (while :; do :; done) &
   burners+=($!)
 done
-echo "load average $(cut -d' ' -f1 /proc/loadavg) at the start; $busy busy processes; $threads threads; $(nproc) cores"
+echo "load average $(cut -d' ' -f1 /proc/loadavg) at the start; $busy busy processes; $threads threads; $(nproc) cores; ours in $precision"
 echo "| case | model | batch | ours img/s | ORT img/s | ratio | ours peak MB | ORT peak MB | rounds ours / ORT |"
 echo "|---|---|---|---|---|---|---|---|---|"
 for c in "${list[@]}"; do
@@ -70,7 +73,7 @@ for c in "${list[@]}"; do
   h="${hw%x*}" w="${hw#*x}"
   ours_all=() ort_all=() ours_mem=0 ort_mem=0
   for _ in $(seq 1 "$rounds"); do
-    r=$(env -u OMP_WAIT_POLICY /usr/bin/time -f "%M" -o "$out/mem" "$ours" "$model" descriptor "$n" "$threads" 3)
+    r=$(env -u OMP_WAIT_POLICY /usr/bin/time -f "%M" -o "$out/mem" "$ours" "$model" descriptor "$n" "$threads" 3 "$precision")
     ours_all+=("$r"); m=$(tail -1 "$out/mem"); [ "$m" -gt "$ours_mem" ] && ours_mem=$m
     r=$(NODE_PATH="$build/ort/node_modules" /usr/bin/time -f "%M" -o "$out/mem" node \
       "$here/ort/ort_forward.js" "$model" image descriptor 3 "$h" "$w" "$n" "$threads" 3)

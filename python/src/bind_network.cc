@@ -194,8 +194,9 @@ void BindNetwork(py::module_& m) {
       .def(py::init(&MakeNetwork), py::arg("model"), py::kw_only(), py::arg("num_threads") = 0,
            py::arg("weights") = py::none(), py::arg("size") = py::none(),
            py::arg("precision") = ToString(NetworkOptions{}.precision),
-           "precision: 'f32' (the reference) or 'bf16' (bfloat16 convolutions and matrix "
-           "products on a CPU with AVX512_BF16; NetworkOptions::precision)")
+           "precision: 'f32' (the reference), 'bf16' (bfloat16 convolutions and matrix "
+           "products on a CPU with AVX512_BF16) or 'f32-winograd' (3x3 convolutions by "
+           "Winograd; NetworkOptions::precision)")
       .def("forward", &Forward, py::arg("feeds"), py::kw_only(), py::arg("outputs") = py::none(),
            py::arg("filter") = py::none(),
            "A dict layer name -> float32 array (batch first) for feeds {input_name: float32 "

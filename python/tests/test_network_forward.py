@@ -209,5 +209,6 @@ def test_bf16_precision_is_close_to_f32(caffe_net, tiny_data):
     d16 = vprfilter.Describer(tiny_data["prototxt"], precision="bf16", **kwargs)
     assert d16.identity["precision"] == "bf16" and d16.to_dict()["precision"] == "bf16"
     assert "precision" not in vprfilter.Describer(tiny_data["prototxt"], **kwargs).identity
-    with pytest.raises(vprfilter.Error, match="precision 'fp16': expected f32 or bf16"):
+    with pytest.raises(vprfilter.Error,
+                       match="precision 'fp16': expected f32, bf16 or f32-winograd"):
         vprfilter.Network(tiny_data["prototxt"], weights=tiny_data["weights"], precision="fp16")

@@ -48,13 +48,22 @@ Network::Network(NetworkDef def, NetworkOptions options) : impl_(std::make_uniqu
 }
 
 const char* ToString(ComputePrecision precision) {
-  return precision == ComputePrecision::kBFloat16 ? "bf16" : "f32";
+  switch (precision) {
+    case ComputePrecision::kBFloat16:
+      return "bf16";
+    case ComputePrecision::kFloat32Winograd:
+      return "f32-winograd";
+    case ComputePrecision::kFloat32:
+      break;
+  }
+  return "f32";
 }
 
 ComputePrecision ComputePrecisionFromString(const std::string& text) {
   if (text == "f32") return ComputePrecision::kFloat32;
   if (text == "bf16") return ComputePrecision::kBFloat16;
-  throw Error("precision '" + text + "': expected f32 or bf16");
+  if (text == "f32-winograd") return ComputePrecision::kFloat32Winograd;
+  throw Error("precision '" + text + "': expected f32, bf16 or f32-winograd");
 }
 
 bool CpuSupportsBFloat16() {

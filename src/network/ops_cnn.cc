@@ -9,6 +9,34 @@
 #include "vprfilter/core/error.h"
 
 namespace vprfilter::internal {
+namespace {
+
+// ComputePrecision::kFloat32Winograd: oneDNN's Winograd F(4x4, 3x3) kernel for the 3x3 stride-1
+// convolutions it has one for (f32, channel counts that are multiples of 16 on AVX-512), direct
+// convolution everywhere else and wherever oneDNN refuses Winograd.
+dnnl::convolution_forward::primitive_desc ConvolutionPrimitive(
+    const ConvolutionParams& p, bool winograd, const memory::desc& src, const memory::desc& weights,
+    const memory::desc& bias, const memory::desc& dst, const dnnl::primitive_attr& attr,
+    const dnnl::engine& engine) {
+  const auto make = [&](dnnl::algorithm algorithm) {
+    dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference, algorithm, src,
+                                         weights, bias, dst, {p.stride_h, p.stride_w},
+                                         {p.dilation_h - 1, p.dilation_w - 1},
+                                         {p.pad_top, p.pad_left}, {p.pad_bottom, p.pad_right});
+    return dnnl::convolution_forward::primitive_desc(desc, attr, engine);
+  };
+  if (winograd && p.kernel_h == 3 && p.kernel_w == 3 && p.stride_h == 1 && p.stride_w == 1 &&
+      p.dilation_h == 1 && p.dilation_w == 1 && p.groups == 1) {
+    try {
+      return make(dnnl::algorithm::convolution_winograd);
+    } catch (const dnnl::error&) {
+      // Not for these channels, layouts or this CPU: direct below.
+    }
+  }
+  return make(dnnl::algorithm::convolution_direct);
+}
+
+}  // namespace
 
 int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims& out_dims,
                                         const dnnl::post_ops& ops, int sum_into) {
@@ -18,12 +46,9 @@ int ExecutionPlan::Builder::Convolution(const LayerDef& node, int in, const Dims
   const Dims w_dims = ConvolutionWeightDims(p, in_dims[1]);
   const bool has_bias = p.has_bias && node.blobs.size() > 1;
   memory::desc bias_md = has_bias ? PlainDesc({p.out_channels}) : memory::desc();
-  dnnl::convolution_forward::desc desc(
-      dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct, ProductAny(in_dims),
-      ProductAny(w_dims), bias_md, sum_into >= 0 ? plan_.values_[sum_into].md : AnyDesc(out_dims),
-      {p.stride_h, p.stride_w}, {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left},
-      {p.pad_bottom, p.pad_right});
-  dnnl::convolution_forward::primitive_desc pd(desc, Attr(ops), plan_.engine_);
+  const auto pd = ConvolutionPrimitive(
+      p, Winograd(), ProductAny(in_dims), ProductAny(w_dims), bias_md,
+      sum_into >= 0 ? plan_.values_[sum_into].md : AnyDesc(out_dims), Attr(ops), plan_.engine_);
   const int src = Reordered(in, pd.src_desc());
   memory weights = WeightsMemory(plan_.engine_, stream_, node.blobs.at(0), w_dims,
                                  grouped ? memory::format_tag::goihw : memory::format_tag::oihw,
@@ -73,12 +98,9 @@ int ExecutionPlan::Builder::SplitConvolution(const LayerDef& node, const std::ve
     }
     const bool bias = has_bias && k == 0;
     const memory::desc bias_md = bias ? PlainDesc({p.out_channels}) : memory::desc();
-    dnnl::convolution_forward::desc desc(
-        dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
-        ProductAny(in_dims), ProductAny(w_dims), bias_md, k == 0 ? AnyDesc(out_dims) : dst_md,
-        {p.stride_h, p.stride_w}, {p.dilation_h - 1, p.dilation_w - 1}, {p.pad_top, p.pad_left},
-        {p.pad_bottom, p.pad_right});
-    dnnl::convolution_forward::primitive_desc pd(desc, Attr(part_ops), plan_.engine_);
+    const auto pd =
+        ConvolutionPrimitive(p, Winograd(), ProductAny(in_dims), ProductAny(w_dims), bias_md,
+                             k == 0 ? AnyDesc(out_dims) : dst_md, Attr(part_ops), plan_.engine_);
     if (k == 0) {
       dst_md = pd.dst_desc();
       out = NewValue(dst_md);

@@ -126,6 +126,8 @@ class ExecutionPlan::Builder {
   }
   // The `any` layout of a product's input or weights.
   memory::desc ProductAny(const Dims& dims) const { return ProductDesc(AnyDesc(dims)); }
+  // 3x3 stride-1 convolutions by Winograd where oneDNN has it (ComputePrecision).
+  bool Winograd() const { return precision_ == ComputePrecision::kFloat32Winograd; }
 
   // --- layers -------------------------------------------------------------------------------
   // ops_cnn.cc

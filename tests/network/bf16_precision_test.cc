@@ -3,6 +3,7 @@
 // (layer norm, weight products with a fused GELU, attention products of two activations). bf16
 // keeps 8 significant bits, so every output must be within 2e-2 of the f32 one relative to the
 // f32 output's largest magnitude, and must differ from it somewhere (bf16 kernels did run).
+// f32-winograd on the CNN: within 1e-4, and different somewhere (Winograd ran).
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -33,7 +34,8 @@ NetworkOptions Bf16() {
 }
 
 // max |bf16 - f32| / max |f32| and whether any element differs.
-void ExpectCloseButNotEqual(const Tensor& bf16, const Tensor& f32, const std::string& what) {
+void ExpectCloseButNotEqual(const Tensor& bf16, const Tensor& f32, const std::string& what,
+                            float tolerance) {
   ASSERT_EQ(bf16.shape(), f32.shape()) << what;
   float scale = 0, worst = 0;
   bool differs = false;
@@ -43,14 +45,15 @@ void ExpectCloseButNotEqual(const Tensor& bf16, const Tensor& f32, const std::st
     differs = differs || bf16.data()[i] != f32.data()[i];
   }
   ASSERT_GT(scale, 0.0f) << what;
-  EXPECT_LE(worst / scale, kTolerance) << what;
-  EXPECT_TRUE(differs) << what << ": bf16 output is bit-identical to f32 (bf16 not engaged)";
+  EXPECT_LE(worst / scale, tolerance) << what;
+  EXPECT_TRUE(differs) << what << ": the output is bit-identical to f32 (the mode not engaged)";
 }
 
 void CompareOutputs(const NetworkDef& def, const Shape& image,
-                    const std::vector<std::string>& outputs) {
+                    const std::vector<std::string>& outputs, NetworkOptions options = Bf16(),
+                    float tolerance = kTolerance) {
   Network f32(def);
-  Network bf16(def, Bf16());
+  Network bf16(def, options);
   Rng rng(11);
   for (int64_t batch : {1, 3}) {
     Shape shape = image;
@@ -59,18 +62,22 @@ void CompareOutputs(const NetworkDef& def, const Shape& image,
     const std::vector<Tensor> want = f32.Forward(x, outputs);
     const std::vector<Tensor> got = bf16.Forward(x, outputs);
     for (size_t k = 0; k < outputs.size(); ++k) {
-      ExpectCloseButNotEqual(got[k], want[k], outputs[k] + " at batch " + std::to_string(batch));
+      ExpectCloseButNotEqual(got[k], want[k], outputs[k] + " at batch " + std::to_string(batch),
+                             tolerance);
     }
   }
 }
 
 TEST(ComputePrecision, NamesRoundTrip) {
-  for (ComputePrecision p : {ComputePrecision::kFloat32, ComputePrecision::kBFloat16}) {
+  for (ComputePrecision p : {ComputePrecision::kFloat32, ComputePrecision::kBFloat16,
+                             ComputePrecision::kFloat32Winograd}) {
     EXPECT_EQ(ComputePrecisionFromString(ToString(p)), p);
   }
   EXPECT_STREQ(ToString(ComputePrecision::kBFloat16), "bf16");
+  EXPECT_STREQ(ToString(ComputePrecision::kFloat32Winograd), "f32-winograd");
   EXPECT_THAT([] { ComputePrecisionFromString("fp16"); },
-              ::testing::ThrowsMessage<Error>(HasSubstr("precision 'fp16': expected f32 or bf16")));
+              ::testing::ThrowsMessage<Error>(
+                  HasSubstr("precision 'fp16': expected f32, bf16 or f32-winograd")));
   EXPECT_EQ(NetworkOptions{}.precision, ComputePrecision::kFloat32);
 }
 
@@ -113,6 +120,20 @@ TEST(ComputePrecision, Bf16ConvNetIsCloseToFloat32) {
   b.Pool("pool", "relu2", pool);
   b.InnerProduct("fc", "pool", 10);
   CompareOutputs(b.def(), {1, 3, 20, 20}, {"relu1", "relu2", "fc"});
+}
+
+// 3x3 stride-1 convolutions of 16 and 32 channels (Winograd's), a residual Add fused into one of
+// them, and a strided and a 1x1 convolution that stay direct.
+TEST(ComputePrecision, WinogradConvNetIsCloseToFloat32) {
+  NetBuilder b({1, 16, 20, 20});
+  b.ReLU("relu1", b.Conv("conv1", "data", 32, 3, 1));
+  b.ReLU("relu2", b.Conv("conv2", "relu1", 32, 3, 1));
+  b.Layer("res", LayerType::kAdd, {b.Conv("conv3", "relu2", 32, 3, 1), "relu1"});
+  b.ReLU("relu3", b.Conv("conv4", "res", 16, 3, 0, 2));
+  b.Conv("conv5", "relu3", 16, 1);
+  NetworkOptions winograd;
+  winograd.precision = ComputePrecision::kFloat32Winograd;
+  CompareOutputs(b.def(), {1, 16, 20, 20}, {"relu1", "res", "conv5"}, winograd, 1e-4f);
 }
 
 LayerDef Layer(const std::string& name, LayerType type, std::vector<std::string> inputs,

@@ -401,8 +401,8 @@ TEST(TransformerLayers, ReductionsOverScatteredDimsAndLongRuns) {
           std::vector<int64_t>{1, 2, 3}, std::vector<int64_t>{3}}) {
       SCOPED_TRACE(std::string(ReduceOpName(op)) + " axes " + ShapeToString(axes));
       const Tensor x = RandomTensor({2, 3, 5, 60}, rng, -2.0f, 2.0f);
-      Network net(
-          Def({1, 3, 5, 60}, {MakeLayer("r", LayerType::kReduce, {"data"}, ReduceParams{op, axes})}));
+      Network net(Def({1, 3, 5, 60},
+                      {MakeLayer("r", LayerType::kReduce, {"data"}, ReduceParams{op, axes})}));
       ExpectNear(net.Forward(x, {"r"})[0], NaiveReduce(x, op, axes), 1e-5f);
     }
     testing::NetBuilder b({2, 3, 5, 60});

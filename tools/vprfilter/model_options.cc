@@ -70,11 +70,13 @@ void AddModelFlags(CLI::App& command, ModelFlags& flags, bool model_required) {
 void AddPrecisionFlag(CLI::App& command, std::string& value) {
   command
       .add_option("--precision", value,
-                  "Arithmetic of the convolutions and matrix products: f32 (the reference) or "
-                  "bf16 (needs AVX512_BF16; faster, descriptors about 1e-2 off; "
-                  "docs/benchmarks.md)")
-      ->check(CLI::IsMember(
-          {ToString(ComputePrecision::kFloat32), ToString(ComputePrecision::kBFloat16)}))
+                  "Arithmetic of the convolutions and matrix products: f32 (the reference), "
+                  "bf16 (needs AVX512_BF16; faster, descriptors about 1e-2 off) or "
+                  "f32-winograd (3x3 convolutions by Winograd: faster, about 1e-5 off, not "
+                  "bit-identical across batch sizes); docs/benchmarks.md")
+      ->check(CLI::IsMember({ToString(ComputePrecision::kFloat32),
+                             ToString(ComputePrecision::kBFloat16),
+                             ToString(ComputePrecision::kFloat32Winograd)}))
       ->capture_default_str();
 }
 

@@ -14,8 +14,13 @@ namespace vprfilter {
 // (8 significant bits) and accumulates in f32 on oneDNN's avx512_core_bf16 kernels; their outputs
 // and every other layer stay f32. Opt-in: 1.6x faster on ViT-B/14 and ResNet-50, descriptors at
 // cosine 0.995 to 0.99999 of kFloat32's (docs/benchmarks.md, "bf16 mode"); kFloat32 is the default.
-enum class ComputePrecision { kFloat32, kBFloat16 };
-// "f32" | "bf16".
+// kFloat32Winograd computes the 3x3 stride-1 convolutions by oneDNN's f32 Winograd F(4x4, 3x3)
+// kernel where it has one (channel counts that are multiples of 16), everything else as kFloat32:
+// fewer multiplications (ResNet-50 and SqueezeNet about 13 % cheaper), outputs within about 1e-5
+// relative of kFloat32's, but, unlike kFloat32, not bit-identical across batch sizes (the kernel's
+// blocking follows the batch). Opt-in too.
+enum class ComputePrecision { kFloat32, kBFloat16, kFloat32Winograd };
+// "f32" | "bf16" | "f32-winograd".
 const char* ToString(ComputePrecision precision);
 // The inverse; Error naming the text otherwise.
 ComputePrecision ComputePrecisionFromString(const std::string& text);
