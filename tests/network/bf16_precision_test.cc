@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "net_builder.h"
+#include "transformer_test_nets.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/network/network.h"
 
@@ -21,6 +22,8 @@ namespace vprfilter {
 namespace {
 
 using ::testing::HasSubstr;
+using testing::MakeLayer;
+using testing::MakeOnnxDef;
 using testing::NetBuilder;
 using testing::RandomTensor;
 using testing::Rng;
@@ -136,18 +139,6 @@ TEST(ComputePrecision, WinogradConvNetIsCloseToFloat32) {
   CompareOutputs(b.def(), {1, 16, 20, 20}, {"relu1", "res", "conv5"}, winograd, 1e-4f);
 }
 
-LayerDef Layer(const std::string& name, LayerType type, std::vector<std::string> inputs,
-               LayerParams params = {}, std::vector<Tensor> blobs = {}) {
-  LayerDef layer;
-  layer.name = name;
-  layer.source_type = LayerTypeName(type);
-  layer.type = type;
-  layer.inputs = std::move(inputs);
-  layer.params = std::move(params);
-  layer.blobs = std::move(blobs);
-  return layer;
-}
-
 TEST(ComputePrecision, Bf16TransformerBlockIsCloseToFloat32) {
   if (!CpuSupportsBFloat16()) {
     GTEST_SKIP() << "this CPU has no native bf16 (oneDNN avx512_core_bf16); bf16 is refused";
@@ -156,26 +147,27 @@ TEST(ComputePrecision, Bf16TransformerBlockIsCloseToFloat32) {
   Rng rng(4);
   const float w_bound = 1.0f / std::sqrt(static_cast<float>(width));
   const float h_bound = 1.0f / std::sqrt(static_cast<float>(hidden));
-  NetworkDef def;
-  def.name = "bf16-transformer";
-  def.input_shape = {1, tokens, width};
-  def.source_format = ModelFormat::kOnnx;
-  def.layers = {
-      Layer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-6f},
-            {RandomTensor({width}, rng, 0.5f, 1.5f), RandomTensor({width}, rng)}),
-      Layer("q", LayerType::kMatMul, {"ln"}, MatMulParams{true},
-            {RandomTensor({width, width}, rng, -w_bound, w_bound), RandomTensor({width}, rng)}),
-      Layer("kt", LayerType::kTranspose, {"ln"}, TransposeParams{{0, 2, 1}}),
-      Layer("scores", LayerType::kMatMul, {"q", "kt"}, MatMulParams{}),
-      Layer("attention", LayerType::kSoftmax, {"scores"}, SoftmaxParams{-1, false}),
-      Layer("mixed", LayerType::kMatMul, {"attention", "ln"}, MatMulParams{}),
-      Layer("residual", LayerType::kAdd, {"data", "mixed"}),
-      Layer("fc1", LayerType::kMatMul, {"residual"}, MatMulParams{true},
-            {RandomTensor({width, hidden}, rng, -w_bound, w_bound), RandomTensor({hidden}, rng)}),
-      Layer("gelu", LayerType::kUnary, {"fc1"}, UnaryParams{UnaryOp::kGeluErf}),
-      Layer("fc2", LayerType::kMatMul, {"gelu"}, MatMulParams{true},
-            {RandomTensor({hidden, width}, rng, -h_bound, h_bound), RandomTensor({width}, rng)}),
-  };
+  const NetworkDef def = MakeOnnxDef(
+      "bf16-transformer", {1, tokens, width},
+      {
+          MakeLayer("ln", LayerType::kLayerNorm, {"data"}, LayerNormParams{-1, 1e-6f},
+                    {RandomTensor({width}, rng, 0.5f, 1.5f), RandomTensor({width}, rng)}),
+          MakeLayer(
+              "q", LayerType::kMatMul, {"ln"}, MatMulParams{true},
+              {RandomTensor({width, width}, rng, -w_bound, w_bound), RandomTensor({width}, rng)}),
+          MakeLayer("kt", LayerType::kTranspose, {"ln"}, TransposeParams{{0, 2, 1}}),
+          MakeLayer("scores", LayerType::kMatMul, {"q", "kt"}, MatMulParams{}),
+          MakeLayer("attention", LayerType::kSoftmax, {"scores"}, SoftmaxParams{-1, false}),
+          MakeLayer("mixed", LayerType::kMatMul, {"attention", "ln"}, MatMulParams{}),
+          MakeLayer("residual", LayerType::kAdd, {"data", "mixed"}),
+          MakeLayer(
+              "fc1", LayerType::kMatMul, {"residual"}, MatMulParams{true},
+              {RandomTensor({width, hidden}, rng, -w_bound, w_bound), RandomTensor({hidden}, rng)}),
+          MakeLayer("gelu", LayerType::kUnary, {"fc1"}, UnaryParams{UnaryOp::kGeluErf}),
+          MakeLayer(
+              "fc2", LayerType::kMatMul, {"gelu"}, MatMulParams{true},
+              {RandomTensor({hidden, width}, rng, -h_bound, h_bound), RandomTensor({width}, rng)}),
+      });
   CompareOutputs(def, def.input_shape, {"scores", "mixed", "fc2"});
 }
 
