@@ -4,10 +4,13 @@
 // gradient-screened search for each M of --screen beside the exact one: seconds, speed-up,
 // agreement (iterations removing exactly the exact search's maps, Jaccard index of the
 // selections), and, along the exact search's own path, the estimate's rank of its winners
-// (the M an iteration would have needed to find them).
+// (the M an iteration would have needed to find them). Then, with --soft-sets n > 0, the soft
+// filter's whole calibration (TrainSoftFilter with its default validation grid) on n sets of the
+// same size: seconds, seconds per Adam step, the validation's choice.
 //
 //   calibration_bench [--model hybridnet|squeezenet] [--naive-samples 40] [--cap 0.5]
-//                     [--candidates 32] [--screen 8,16,24,32] [--ranks 1]
+//                     [--candidates 32] [--screen 8,16,24,32] [--ranks 1] [--exact 1]
+//                     [--soft-sets 5]
 //
 // HybridNet: architecture prototxt with random weights, relu2 -> relu5, 227x227, batch size 4,
 // cap 0.5. SqueezeNet: fire3/concat -> fire9/concat. Images: Gardens Point from $VPRFILTER_SHARED.
@@ -29,6 +32,7 @@
 
 #include "bench_support.h"
 #include "vprfilter/calibration/filter_search.h"
+#include "vprfilter/calibration/soft_filter.h"
 #include "vprfilter/core/paths.h"
 #include "vprfilter/importers/caffe_importer.h"
 #include "vprfilter/network/network.h"
@@ -138,8 +142,54 @@ void CompareScreened(Network& network, const FilterSearchOptions& exact_options,
   }
 }
 
+// The soft filter's calibration on `sets` sets of 7 Gardens Point images (night_right queries
+// spread over the traverse, day_left references, the same five negatives' offsets).
+void RunSoft(Network& network, const FilterSearchOptions& search, const PreprocessOptions& p,
+             const std::vector<std::string>& night, const std::vector<std::string>& day,
+             int64_t sets) {
+  std::vector<Tensor> images;
+  const int64_t n = static_cast<int64_t>(day.size());
+  for (int64_t i = 0; i < sets; ++i) {
+    const int64_t q = (20 + i * 40) % n;
+    std::vector<std::string> paths{night[q], day[q]};
+    for (int64_t offset : {50, 110, 140, 70, 99}) paths.push_back(day[(q + offset) % n]);
+    images.push_back(LoadBatch(paths, p));
+  }
+  const SoftFilterOptions options;
+  int64_t steps = 0;
+  SoftFilterHooks hooks;
+  hooks.progress = [&](const SoftFilterProgress& progress) { steps = progress.done; };
+  const auto t = Clock::now();
+  const SoftFilterResult result = TrainSoftFilter(network, search, options, images, hooks);
+  const double seconds = Seconds(t);
+  // One step's work on all sets (objective and gradient), timed alone: sets one a pass, and
+  // stacked as the training stacks them.
+  std::vector<size_t> all(images.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = i;
+  double step_seconds = 0;
+  for (int64_t per_pass : {int64_t{1}, options.sets_per_pass}) {
+    SoftFilterObjective objective(network, search, images, per_pass);
+    std::vector<double> theta(objective.channels(), 3.0), gradient;
+    objective.Evaluate(theta, all, &gradient);  // warm-up (plans)
+    const auto ts = Clock::now();
+    for (int r = 0; r < 3; ++r) objective.Evaluate(theta, all, &gradient);
+    step_seconds = Seconds(ts) / 3;
+    fmt::print("soft filter step on {} sets, {} a pass: {:.3f} s\n", images.size(), per_pass,
+               step_seconds);
+  }
+  fmt::print(
+      "soft filter, {} sets of 7 images ({} folds, {} step sizes x {} penalties, {} steps "
+      "each, {} steps in all): {:.1f} s ({:.1f} validation, {:.1f} training), {:.3f} s per "
+      "step on all sets; chose step size {}, penalty {}, {} steps (held-out gain {:.4f}); soft-hard "
+      "removes {} maps\n",
+      sets, result.folds, options.step_sizes.size(), options.penalties.size(), options.max_steps,
+      steps, seconds, result.validation_seconds, result.training_seconds,
+      step_seconds, result.step_size, result.penalty, result.steps, result.held_out_gain,
+      result.hard_removed_channels.size());
+}
+
 void Run(const std::string& which, int naive_samples, double cap, int64_t per_pass,
-         const std::vector<int64_t>& screens, bool ranks) {
+         const std::vector<int64_t>& screens, bool ranks, bool exact_search, int64_t soft_sets) {
   const auto shared = SharedDataDir();
   const auto models = shared / "models";
   const auto gp = shared / "data/GardensPointWalking";
@@ -173,6 +223,10 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
   const CalibrationSet set{100, 100, {150, 10, 40, 170, 199}};
 
   FilterSearchOptions options{filter, extract, 4, cap, ScoreMode::kTrue, per_pass};
+  if (!exact_search) {
+    if (soft_sets > 0) RunSoft(network, options, p, night, day, soft_sets);
+    return;
+  }
   FilterSearch search(network, options);
   const int64_t channels = search.channels(), iterations = search.iterations();
   int64_t evaluations = 1;  // J({})
@@ -273,6 +327,7 @@ void Run(const std::string& which, int naive_samples, double cap, int64_t per_pa
     CompareScreened(network, options, images, set, result, fast, screens, ranks,
                     {per_candidate, tail_flops, peak});
   }
+  if (soft_sets > 0) RunSoft(network, options, p, night, day, soft_sets);
 }
 
 }  // namespace
@@ -284,7 +339,8 @@ int main(int argc, char** argv) {
   double cap = 0.5;
   int64_t per_pass = 32;
   std::vector<int64_t> screens = {8, 16, 24, 32};
-  bool ranks = true;
+  bool ranks = true, exact = true;
+  int64_t soft_sets = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
     if (flag == "--model")
@@ -303,13 +359,17 @@ int main(int argc, char** argv) {
       }
     } else if (flag == "--ranks")
       ranks = value != "0";
+    else if (flag == "--exact")
+      exact = value != "0";
+    else if (flag == "--soft-sets")
+      soft_sets = std::stoll(value);
     else {
       fmt::print(stderr, "unknown flag {}\n", flag);
       return 2;
     }
   }
   try {
-    vprfilter::Run(model, samples, cap, per_pass, screens, ranks);
+    vprfilter::Run(model, samples, cap, per_pass, screens, ranks, exact, soft_sets);
   } catch (const std::exception& e) {
     fmt::print(stderr, "error: {}\n", e.what());
     return 1;

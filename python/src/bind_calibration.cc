@@ -33,6 +33,8 @@ const char* EventName(CalibrationProgress::Event event) {
       return "iteration";
     case CalibrationProgress::Event::kSetDone:
       return "set_done";
+    case CalibrationProgress::Event::kSoftStep:
+      return "soft_step";
   }
   return "iteration";
 }
@@ -75,6 +77,7 @@ class CalibrationCallbacks {
       event["seconds"] = p.seconds;
       event["eta_seconds"] = p.eta_seconds;
       event["maps_selected"] = p.maps_selected;
+      event["phase"] = p.phase;
       try {
         (*f)(event);
       } catch (py::error_already_set& e) {
@@ -196,7 +199,12 @@ void BindCalibration(py::module_& m) {
          const std::optional<std::string>& neg_range, const std::optional<int64_t>& gt_tolerance,
          uint64_t seed, int64_t batch_size, double cap, const std::string& score, double vote,
          const std::string& objective, const std::string& search, int64_t screen,
-         const std::string& aggregate, const std::string& cut, int64_t candidates_per_pass,
+         const std::string& aggregate, const std::string& cut, const std::string& method,
+         const std::vector<double>& step_sizes, const std::vector<double>& penalties,
+         int64_t max_steps, int64_t validation_interval, double initial_weight,
+         double initial_jitter, uint64_t soft_seed, int64_t max_folds, double hard_threshold,
+         int64_t sets_per_pass, const std::optional<std::string>& hard_out,
+         int64_t candidates_per_pass,
          bool keep_prefix_tokens, const std::optional<std::string>& out,
          const std::optional<std::string>& plots, bool resume, const py::object& progress,
          const py::object& should_stop, int threads, const py::object& weights,
@@ -220,6 +228,18 @@ void BindCalibration(py::module_& m) {
         o.search.screen = screen;
         o.aggregate = AggregationModeFromString(aggregate);
         o.cut = CutModeFromString(cut);
+        o.method = CalibrationMethodFromString(method);
+        o.soft.step_sizes = step_sizes;
+        o.soft.penalties = penalties;
+        o.soft.max_steps = max_steps;
+        o.soft.validation_interval = validation_interval;
+        o.soft.initial_weight = initial_weight;
+        o.soft.initial_jitter = initial_jitter;
+        o.soft.seed = soft_seed;
+        o.soft.max_folds = max_folds;
+        o.soft.hard_threshold = hard_threshold;
+        o.soft.sets_per_pass = sets_per_pass;
+        o.hard_out = OrEmpty(hard_out);
         o.search.candidates_per_pass = candidates_per_pass;
         o.search.filter_prefix_tokens = !keep_prefix_tokens;
         o.calib = OrEmpty(calib);
@@ -253,6 +273,16 @@ void BindCalibration(py::module_& m) {
       py::arg("screen") = kDefaults.search.screen,
       py::arg("aggregate") = ToString(kDefaults.aggregate),
       py::arg("cut") = ToString(kDefaults.cut),
+      py::arg("method") = ToString(kDefaults.method),
+      py::arg("step_sizes") = kDefaults.soft.step_sizes,
+      py::arg("penalties") = kDefaults.soft.penalties,
+      py::arg("max_steps") = kDefaults.soft.max_steps,
+      py::arg("validation_interval") = kDefaults.soft.validation_interval,
+      py::arg("initial_weight") = kDefaults.soft.initial_weight,
+      py::arg("initial_jitter") = kDefaults.soft.initial_jitter,
+      py::arg("soft_seed") = kDefaults.soft.seed, py::arg("max_folds") = kDefaults.soft.max_folds,
+      py::arg("hard_threshold") = kDefaults.soft.hard_threshold,
+      py::arg("sets_per_pass") = kDefaults.soft.sets_per_pass, py::arg("hard_out") = py::none(),
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
       py::arg("keep_prefix_tokens") = !kDefaults.search.filter_prefix_tokens,
       py::arg("out") = py::none(), py::arg("plots") = py::none(),
@@ -265,7 +295,10 @@ void BindCalibration(py::module_& m) {
       R"doc(Calibrates a feature map filter, as `vprfilter calibrate` (same arguments, without the
 leading dashes and with '_' for '-'): the greedy triplet-loss search on every calibration set,
 then the vote (method.md sections 4-5; objective='cosine', search='screened' with screen=M,
-aggregate='joint' and cut='validated' are the variants of docs/calibration.md). Returns the
+aggregate='joint' and cut='validated' are the variants of docs/calibration.md), or with
+method='soft' the learned soft filter (per-map weights trained by Adam on all sets, step_sizes,
+penalties and the number of steps chosen by leave-one-set-out validation; hard_out=PATH also
+writes its thresholded hard filter; progress events 'soft_step' with phase). Returns the
 filter record as a dict (the filter file's JSON); with out=PATH also writes that file exactly as the CLI does, with a checkpoint beside it
 during the run (resume=True continues from it). progress, if given, is called with a dict per
 greedy iteration and per set: event ('resumed', 'iteration' or 'set_done'), joint (True for the

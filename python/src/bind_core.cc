@@ -31,6 +31,8 @@ void BindCore(py::module_& m) {
            py::arg("filter_layer"), py::arg("removed_channels"), py::arg("extra") = py::none())
       .def_readwrite("filter_layer", &FeatureMapFilter::filter_layer)
       .def_readwrite("removed_channels", &FeatureMapFilter::removed_channels)
+      .def_readwrite("channel_weights", &FeatureMapFilter::channel_weights,
+                     "A soft filter's weight per channel (empty list: a hard filter)")
       .def_property(
           "extra", [](const FeatureMapFilter& f) { return JsonToPython(f.extra); },
           [](FeatureMapFilter& f, const py::object& extra) {

@@ -138,7 +138,7 @@ std::vector<ChannelZeroing> Zeroings(const py::object& filter) {
   } else {
     throw py::type_error("filter: expected a path or a vprfilter.FeatureMapFilter");
   }
-  return {ChannelZeroing{f.filter_layer, f.removed_channels}};
+  return {ToChannelZeroing(f)};
 }
 
 py::dict Forward(Network& net, const py::object& feeds, const py::object& outputs,

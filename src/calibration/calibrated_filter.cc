@@ -151,6 +151,63 @@ bool PrefixTokensFiltered(const CalibrationRecord& record) {
 
 }  // namespace
 
+json SoftFilterResultToJson(const SoftFilterResult& r, const std::vector<CalibrationSet>& sets) {
+  json validation = json::array();
+  for (const SoftValidationRun& run : r.validation) {
+    validation.push_back({{"step_size", run.step_size},
+                          {"penalty", run.penalty},
+                          {"steps", run.steps},
+                          {"held_out_gain", run.held_out_gain}});
+  }
+  json curve = json::array();
+  for (const SoftTrainingStep& step : r.curve) {
+    curve.push_back({{"step", step.step},
+                     {"loss", step.loss},
+                     {"objective", step.objective},
+                     {"budget", step.budget},
+                     {"below_threshold", step.below_threshold}});
+  }
+  json indices = json::array();
+  for (const CalibrationSet& set : sets) {
+    std::vector<int64_t> row{set.query, set.reference};
+    row.insert(row.end(), set.negatives.begin(), set.negatives.end());
+    indices.push_back(row);
+  }
+  return {{"penalty_kind", "l1"},
+          {"step_size", r.step_size},
+          {"penalty", r.penalty},
+          {"steps", r.steps},
+          {"held_out_gain", r.held_out_gain},
+          {"folds", r.folds},
+          {"objective_unit", r.objective_unit},
+          {"hard_threshold", r.hard_threshold},
+          {"hard_removed_channels", r.hard_removed_channels},
+          {"validation", validation},
+          {"curve", curve},
+          {"validation_seconds", r.validation_seconds},
+          {"training_seconds", r.training_seconds},
+          {"sets", indices}};
+}
+
+FeatureMapFilter HardFilterOfSoft(const FeatureMapFilter& soft, const std::string& where) {
+  const auto record = soft.extra.find("soft");
+  if (record == soft.extra.end() || !record->is_object() ||
+      !record->contains("hard_removed_channels")) {
+    throw Error(where + ": not a soft filter (no \"soft\" record with hard_removed_channels)");
+  }
+  FeatureMapFilter hard;
+  hard.filter_layer = soft.filter_layer;
+  hard.filter_prefix_tokens = soft.filter_prefix_tokens;
+  try {
+    hard.removed_channels = record->at("hard_removed_channels").get<std::vector<int64_t>>();
+  } catch (const json::exception&) {
+    throw Error(where + ": \"soft\".hard_removed_channels must be an array of channel indices");
+  }
+  hard.extra = soft.extra;
+  hard.extra["soft_hard"] = true;  // says the weights were thresholded away
+  return hard;
+}
+
 json CalibrationToJson(const CalibrationRecord& record) {
   json sets = json::array();
   for (const SetResult& result : record.sets) sets.push_back(SetResultToJson(result));
@@ -168,6 +225,11 @@ json CalibrationToJson(const CalibrationRecord& record) {
                record.tool_version.empty() ? std::string(ToolkitVersion()) : record.tool_version}};
   if (!record.model.files.empty()) doc["model"] = ModelIdentityToJson(record.model);
   if (record.joint) doc["joint"] = JointResultToJson(*record.joint);
+  if (record.soft) {
+    doc["channel_weights"] = record.soft->weights;
+    doc["soft"] = SoftFilterResultToJson(*record.soft, record.soft_sets);
+    doc["num_sets"] = record.soft_sets.size();
+  }
   // As the filter file has it (WriteFeatureMapFilter): the record is that file's JSON.
   if (!PrefixTokensFiltered(record)) doc["filter_prefix_tokens"] = false;
   return doc;
@@ -183,11 +245,13 @@ void WriteCalibratedFilter(const std::string& path, const CalibrationRecord& rec
   FeatureMapFilter filter;
   filter.filter_layer = record.filter_layer;
   filter.removed_channels = record.removed_channels;
+  if (record.soft) filter.channel_weights = record.soft->weights;
   filter.filter_prefix_tokens = PrefixTokensFiltered(record);
   ValidateFilter(filter, record.channels);
   json doc = CalibrationToJson(record);
   doc.erase("filter_layer");
   doc.erase("removed_channels");
+  doc.erase("channel_weights");
   doc.erase("filter_prefix_tokens");
   filter.extra = std::move(doc);
   WriteFeatureMapFilter(path, filter);

@@ -235,6 +235,63 @@ CalibrationRunResult RunJointCalibration(Model& model, const CalibrationRunOptio
   return out;
 }
 
+// Method soft: TrainSoftFilter on every set's images, in one process.
+CalibrationRunResult RunSoftCalibration(Model& model, const CalibrationRunOptions& options,
+                                        const ModelIdentity& identity, const json& recorded,
+                                        Clock::time_point start) {
+  if (CommunicatorOrSingle(options.communicator).size() > 1) {
+    throw Error(
+        "CalibrationRunOptions::method 'soft' trains on all sets at once and runs in one process "
+        "only; start it without mpirun");
+  }
+  FilterSearchOptions search = options.search;
+  if (!search.token_layout.IsTokenModel()) search.token_layout = model.token_layout;
+  std::vector<Tensor> images;
+  for (const CalibrationSet& set : options.sets) {
+    images.push_back(SetImages(options, set, model.preprocessing));
+  }
+  SoftFilterHooks hooks;
+  const auto step_start = Clock::now();
+  if (options.progress) {
+    hooks.progress = [&](const SoftFilterProgress& s) {
+      CalibrationProgress p;
+      p.event = CalibrationProgress::Event::kSoftStep;
+      p.sets = options.sets.size();
+      p.iteration = s.done;
+      p.iterations = s.total;
+      p.phase = s.phase;
+      p.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
+      p.eta_seconds = p.seconds / static_cast<double>(s.done) * static_cast<double>(s.total - s.done);
+      options.progress(p);
+    };
+  }
+  if (CommunicatorOrSingle(options.communicator).size() == 1) hooks.should_stop = options.should_stop;
+  SoftFilterResult soft;
+  try {
+    soft = TrainSoftFilter(*model.network, search, options.soft, images, hooks);
+  } catch (const Stopped&) {
+    // Nothing is kept: the training is one piece (no checkpoint).
+    throw CalibrationStopped("", false, 0, options.sets.size());
+  }
+  CalibrationRunResult out;
+  out.complete = true;
+  CalibrationRecord& record = out.record;
+  record.model = identity;
+  record.filter_layer = search.filter_layer;
+  record.extract_layer = search.extract_layer;
+  record.channels = static_cast<int64_t>(soft.weights.size());
+  record.options = recorded;
+  record.seed = options.seed;
+  record.tool_version = ToolkitVersion();
+  record.soft_sets = options.sets;
+  record.timings = {
+      {"total_seconds", std::chrono::duration<double>(Clock::now() - start).count()},
+      {"validation_seconds", soft.validation_seconds},
+      {"training_seconds", soft.training_seconds}};
+  record.soft = std::move(soft);
+  return out;
+}
+
 }  // namespace
 
 void RecordCalibrationModes(json& options, const FilterSearchOptions& search,
@@ -250,6 +307,32 @@ void RecordCalibrationModes(json& options, const FilterSearchOptions& search,
   if (cut != CutMode::kOwn) options["cut"] = ToString(cut);
   // The filter file then says so too (WriteCalibratedFilter), so it is applied the same way.
   if (!search.filter_prefix_tokens) options["filter_prefix_tokens"] = false;
+}
+
+const char* ToString(CalibrationMethod method) {
+  return method == CalibrationMethod::kSoft ? "soft" : "greedy";
+}
+
+CalibrationMethod CalibrationMethodFromString(const std::string& text) {
+  if (text == "greedy") return CalibrationMethod::kGreedy;
+  if (text == "soft") return CalibrationMethod::kSoft;
+  throw Error("CalibrationRunOptions::method '" + text + "': expected 'greedy' or 'soft'");
+}
+
+void RecordSoftFilterOptions(json& options, CalibrationMethod method,
+                             const SoftFilterOptions& soft) {
+  if (method != CalibrationMethod::kSoft) return;
+  options["method"] = ToString(method);
+  options["soft"] = {{"step_sizes", soft.step_sizes},
+                     {"penalties", soft.penalties},
+                     {"max_steps", soft.max_steps},
+                     {"validation_interval", soft.validation_interval},
+                     {"initial_weight", soft.initial_weight},
+                     {"initial_jitter", soft.initial_jitter},
+                     {"seed", soft.seed},
+                     {"max_folds", soft.max_folds},
+                     {"hard_threshold", soft.hard_threshold},
+                     {"sets_per_pass", soft.sets_per_pass}};
 }
 
 const char* ToString(AggregationMode mode) {
@@ -276,6 +359,10 @@ CalibrationRunResult RunCalibration(Model& model, const CalibrationRunOptions& o
   const ModelIdentity identity = IdentifyModel(model);
   json recorded = options.options;
   RecordCalibrationModes(recorded, options.search, options.aggregate, options.cut);
+  if (options.method == CalibrationMethod::kSoft) {
+    RecordSoftFilterOptions(recorded, options.method, options.soft);
+    return RunSoftCalibration(model, options, identity, recorded, start);
+  }
   const json run_identity = RunIdentity(recorded, options, WeightsSha256(identity));
   FilterSearchOptions search_options = options.search;
   if (!search_options.token_layout.IsTokenModel()) search_options.token_layout = model.token_layout;

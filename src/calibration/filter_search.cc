@@ -7,6 +7,7 @@
 #include "gradient_screen.h"
 #include "greedy_search.h"
 #include "joint_search.h"
+#include "search_setup.h"
 #include "vprfilter/core/error.h"
 #include "vprfilter/descriptors/descriptor.h"
 #include "vprfilter/network/non_finite_weights.h"
@@ -65,6 +66,10 @@ internal::GreedyHooks ProgressAndScreen(const IterationCallback& progress,
   return hooks;
 }
 
+}  // namespace
+
+namespace internal {
+
 void CheckSetImages(const Tensor& images) {
   if (images.rank() != 4 || images.dim(0) < 3) {
     throw Error("a calibration set needs a query, a reference and at least one negative image");
@@ -111,8 +116,8 @@ void ValidateLayers(const Network& network, const FilterSearchOptions& options) 
 }
 
 // Token tensors: F's kept prefix tokens and E's patch grid (Errors name E and the layout).
-internal::TokenContext TokensOf(const Network& network, const FilterSearchOptions& options) {
-  internal::TokenContext tokens;
+TokenContext TokensOf(const Network& network, const FilterSearchOptions& options) {
+  TokenContext tokens;
   try {
     options.token_layout.Check();
     tokens.grid = DescriptorTokenGrid(network, options.extract_layer, options.token_layout);
@@ -130,7 +135,12 @@ int64_t FilterChannels(const Network& network, const FilterSearchOptions& option
   return ZeroableChannels(network.OutputShape(options.filter_layer), options.filter_layer);
 }
 
-}  // namespace
+}  // namespace internal
+
+using internal::CheckSetImages;
+using internal::FilterChannels;
+using internal::TokensOf;
+using internal::ValidateLayers;
 
 void ApplyValidatedCut(SetResult& result, const std::vector<double>& validation) {
   if (validation.size() != result.curve.size()) {

@@ -61,4 +61,29 @@ FeatureMapFilter MakeRandomFilter(const FeatureMapFilter& like, const std::strin
   return filter;
 }
 
+FeatureMapFilter MakePermutedSoftFilter(const FeatureMapFilter& like, const std::string& like_path,
+                                        uint64_t seed) {
+  if (like.channel_weights.empty()) {
+    throw Error("filter file " + like_path +
+                " has no \"channel_weights\": only a soft filter has weights to permute");
+  }
+  const auto channels = static_cast<int64_t>(like.channel_weights.size());
+  std::vector<int64_t> all(static_cast<size_t>(channels));
+  for (int64_t c = 0; c < channels; ++c) all[c] = c;
+  std::mt19937_64 rng(seed);
+  const std::vector<int64_t> order = SampleWithoutReplacement(std::move(all), channels, rng);
+  FeatureMapFilter filter;
+  filter.filter_layer = like.filter_layer;
+  filter.filter_prefix_tokens = like.filter_prefix_tokens;
+  filter.channel_weights.resize(static_cast<size_t>(channels));
+  for (int64_t k = 0; k < channels; ++k) filter.channel_weights[k] = like.channel_weights[order[k]];
+  for (const char* key : {"extract_layer", "model"}) {
+    if (const auto it = like.extra.find(key); it != like.extra.end()) filter.extra[key] = *it;
+  }
+  filter.extra["channels"] = channels;
+  filter.extra["random_control"] = {{"like", like_path}, {"seed", seed}, {"permuted", true}};
+  filter.extra["tool_version"] = ToolkitVersion();
+  return filter;
+}
+
 }  // namespace vprfilter

@@ -56,6 +56,11 @@ std::string ExperimentKey(const std::string& model_key, const PreprocessOptions&
     if (options.zeroings[i].kept_tokens > 0) {
       filter = fmt::format("{}/kept_tokens={}", filter, options.zeroings[i].kept_tokens);
     }
+    // A soft filter's weights, exactly (their decimal forms round-trip the floats); only when
+    // set, so that the keys of hard filters stay.
+    if (!options.zeroings[i].scales.empty()) {
+      filter = fmt::format("{}/scales={}", filter, fmt::join(options.zeroings[i].scales, ","));
+    }
   }
   std::string key = fmt::format("vprfilter descriptor cache v1\nweights={}\nlayer={}\nfilter={}",
                                 model_key, options.layer, filter);

@@ -80,12 +80,18 @@ class ExperimentRunner {
     std::vector<ExperimentRow> rows;
     for (const std::string& e : c_.extraction_layers) {
       Row(rows, e, ExperimentRowKind::kNone, FeatureMapFilter{}, 0);
-      if (c_.same_layer) {
+      if (c_.same_layer && c_.method == CalibrationMethod::kSoft) {
+        SoftRows(rows, e, e);
+      } else if (c_.same_layer) {
         const std::string path = Calibrate(e, e, SetsFor(e, e));
         Row(rows, e, ExperimentRowKind::kSameLayer, ReadFeatureMapFilter(path), SetsFor(e, e));
       }
       for (const std::string& f : c_.filter_layers) {
         if (!model_.network->ComesBefore(f, e)) continue;
+        if (c_.method == CalibrationMethod::kSoft) {
+          SoftRows(rows, f, e);
+          continue;
+        }
         const size_t sets = SetsFor(f, e);
         const std::string path = Calibrate(f, e, sets);
         const FeatureMapFilter filter = ReadFeatureMapFilter(path);
@@ -102,6 +108,25 @@ class ExperimentRunner {
   }
 
  private:
+  // The soft filter of F -> E, its permuted-weights control, its thresholded hard filter and
+  // that one's random control.
+  void SoftRows(std::vector<ExperimentRow>& rows, const std::string& f, const std::string& e) {
+    const size_t sets = SetsFor(f, e);
+    const std::string path = Calibrate(f, e, sets);
+    const FeatureMapFilter soft = ReadFeatureMapFilter(path);
+    Row(rows, e, ExperimentRowKind::kSoft, soft, sets);
+    if (c_.random_control) {
+      Row(rows, e, ExperimentRowKind::kSoftRandom,
+          MakePermutedSoftFilter(soft, path, c_.random_seed), sets);
+    }
+    const FeatureMapFilter hard = HardFilterOfSoft(soft, path);
+    Row(rows, e, ExperimentRowKind::kSoftHard, hard, sets);
+    if (c_.random_control) {
+      Row(rows, e, ExperimentRowKind::kRandom, MakeRandomFilter(hard, path, {c_.random_seed, {}}),
+          sets);
+    }
+  }
+
   // The calibration-count sweep for E reuses the per-set selections of E's first early-layer
   // filter (E itself when none comes before it): the search on each set is independent of the
   // others, only the vote over the first n sets changes.
@@ -158,6 +183,7 @@ class ExperimentRunner {
                     {"preprocessing", model_.preprocessing.Describe()}};
     // Only when not the paper's, so that filters calibrated before the keys existed still match.
     RecordCalibrationModes(options, SearchFields(), c_.aggregate, c_.cut);
+    RecordSoftFilterOptions(options, c_.method, c_.soft);
     // Only when set, so that filters calibrated before the key existed are still reused.
     if (c_.negative_range) {
       const IndexRange& n = *c_.negative_range;
@@ -205,6 +231,8 @@ class ExperimentRunner {
     run.vote_threshold = c_.vote;
     run.aggregate = c_.aggregate;
     run.cut = c_.cut;
+    run.method = c_.method;
+    run.soft = c_.soft;
     run.seed = c_.seed;
     run.options = options;
     run.checkpoint_path = CheckpointPathFor(path);
@@ -232,7 +260,8 @@ class ExperimentRunner {
     row.maps_removed = static_cast<int64_t>(filter.removed_channels.size());
     row.calibration_sets = static_cast<int64_t>(sets);
     DescribeImagesOptions d{e, static_cast<int>(c_.describe_batch), {}, model_.token_layout};
-    if (!filter.removed_channels.empty()) {
+    const bool filtered = !filter.removed_channels.empty() || !filter.channel_weights.empty();
+    if (filtered) {
       d.zeroings.push_back(ToChannelZeroing(filter, *model_.network, model_.token_layout));
     }
     const Tensor references = Describe(test_reference_images_, d, "references");
@@ -247,7 +276,7 @@ class ExperimentRunner {
     const EvaluationReport& report = *evaluated.evaluation;
     row.metrics = MetricsToJson(report);
     row.outcomes = QueryOutcomesOf(evaluated.matches.matches, truth_, test_set_.queries);
-    if (!filter.removed_channels.empty()) {
+    if (filtered) {
       WriteRowReport(row, filter, report, evaluated.matches.distances, evaluated.matches.matches);
     }
     Done(rows, row);

@@ -62,7 +62,11 @@ cv::Scalar RowColour(const ExperimentRow& row, int64_t max_sets) {
   if (row.kind == ExperimentRowKind::kNone) return plot::kGrey;
   if (row.kind == ExperimentRowKind::kBaseline) return cv::Scalar(150, 60, 130);  // purple (BGR)
   if (row.kind == ExperimentRowKind::kSameLayer) return plot::kGreen;
-  if (row.kind == ExperimentRowKind::kRandom) return plot::kOrange;
+  if (row.kind == ExperimentRowKind::kRandom || row.kind == ExperimentRowKind::kSoftRandom) {
+    return plot::kOrange;
+  }
+  if (row.kind == ExperimentRowKind::kSoft) return cv::Scalar(60, 160, 220);      // amber (BGR)
+  if (row.kind == ExperimentRowKind::kSoftHard) return cv::Scalar(40, 90, 200);  // brown (BGR)
   if (row.kind == ExperimentRowKind::kCalibrationCount && max_sets > 1) {
     // Blend from a light blue (1 set) to the early filters' blue (all sets).
     const double t = static_cast<double>(row.calibration_sets - 1) / (max_sets - 1);
@@ -167,7 +171,8 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
   std::vector<BarGroup> overview = ByExtractionLayer(
       rows,
       {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
-       ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount},
+       ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount, ExperimentRowKind::kSoft,
+       ExperimentRowKind::kSoftRandom, ExperimentRowKind::kSoftHard},
       max_sets, false);
   // The comparison rows as one group of their own, labelled by their names.
   BarGroup baselines{"baselines", {}};
@@ -180,7 +185,9 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
   for (const BarGroup& g :
        ByExtractionLayer(rows,
                          {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer,
-                          ExperimentRowKind::kEarly, ExperimentRowKind::kRandom},
+                          ExperimentRowKind::kEarly, ExperimentRowKind::kRandom,
+                          ExperimentRowKind::kSoft, ExperimentRowKind::kSoftRandom,
+                          ExperimentRowKind::kSoftHard},
                          max_sets, true)) {
     write({fmt::format("max F1 (paper), descriptors from {}", g.label), axis, {g}},
           fmt::format("max_f1_{}.png", FileSafe(g.label)));

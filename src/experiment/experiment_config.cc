@@ -107,6 +107,30 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.aggregate =
       mode("aggregate", ToString(c.aggregate), "'vote' or 'joint'", AggregationModeFromString);
   c.cut = mode("cut", ToString(c.cut), "'own' or 'validated'", CutModeFromString);
+  c.method =
+      mode("method", ToString(c.method), "'greedy' or 'soft'", CalibrationMethodFromString);
+  const json soft = r.Get<json>(calibration, "soft", "calibration.", json::object());
+  if (!soft.is_object()) throw Error(r.where() + ": key 'calibration.soft' must be an object");
+  {
+    SoftFilterOptions& o = c.soft;
+    const char* prefix = "calibration.soft.";
+    o.step_sizes = r.Get<std::vector<double>>(soft, "step_sizes", prefix, o.step_sizes);
+    o.penalties = r.Get<std::vector<double>>(soft, "penalties", prefix, o.penalties);
+    o.max_steps = r.Get<int64_t>(soft, "max_steps", prefix, o.max_steps);
+    o.validation_interval =
+        r.Get<int64_t>(soft, "validation_interval", prefix, o.validation_interval);
+    o.initial_weight = r.Get<double>(soft, "initial_weight", prefix, o.initial_weight);
+    o.initial_jitter = r.Get<double>(soft, "initial_jitter", prefix, o.initial_jitter);
+    o.seed = r.Get<uint64_t>(soft, "seed", prefix, o.seed);
+    o.max_folds = r.Get<int64_t>(soft, "max_folds", prefix, o.max_folds);
+    o.hard_threshold = r.Get<double>(soft, "hard_threshold", prefix, o.hard_threshold);
+    o.sets_per_pass = r.Get<int64_t>(soft, "sets_per_pass", prefix, o.sets_per_pass);
+    try {
+      o.Check();
+    } catch (const Error& e) {
+      throw Error(r.where() + ": 'calibration.soft': " + e.what());
+    }
+  }
   const json sequence = r.Get<json>(doc, "sequence", "", json());
   if (!sequence.is_null()) {
     const json list = sequence.is_array() ? sequence : json::array({sequence});
@@ -130,6 +154,7 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   }
   r.RejectUnknown(doc, "");
   r.RejectUnknown(calibration, "calibration.");
+  r.RejectUnknown(soft, "calibration.soft.");
   r.RejectUnknown(comparison, "comparison.");
   if (c.extraction_layers.empty()) throw Error(r.where() + ": 'extraction_layers' is empty");
   if (c.calibration_queries.empty()) throw Error(r.where() + ": 'calibration.queries' is empty");
@@ -152,6 +177,23 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
                   ": 'calibration.cut' 'validated' validates each set on the others "
                   "and needs at least 2 calibration sets for every pair (see "
                   "'calibration.queries', 'calibration.grid_sets')");
+    }
+  }
+  if (c.method == CalibrationMethod::kSoft) {
+    if (c.aggregate != AggregationMode::kVote || c.cut != CutMode::kOwn) {
+      throw Error(r.where() +
+                  ": 'calibration.method' 'soft' trains one filter on all sets; "
+                  "'calibration.aggregate' and 'calibration.cut' are the greedy search's");
+    }
+    if (!c.calibration_counts.empty()) {
+      throw Error(r.where() +
+                  ": 'calibration_counts' re-votes greedy per-set results; with "
+                  "'calibration.method' 'soft' run a config per count instead");
+    }
+    if (num_sets < 2 || c.grid_sets == 1) {
+      throw Error(r.where() +
+                  ": 'calibration.method' 'soft' validates on left-out sets and needs at least 2 "
+                  "calibration sets for every pair");
     }
   }
   // The sweep re-votes the per-set results of the first n sets, which is the filter of n sets

@@ -93,6 +93,12 @@ const char* ToString(ExperimentRowKind kind) {
       return "calibration-count";
     case ExperimentRowKind::kBaseline:
       return "baseline";
+    case ExperimentRowKind::kSoft:
+      return "soft";
+    case ExperimentRowKind::kSoftRandom:
+      return "soft-random";
+    case ExperimentRowKind::kSoftHard:
+      return "soft-hard";
   }
   return "?";
 }
@@ -101,11 +107,13 @@ ExperimentRowKind ExperimentRowKindFromString(const std::string& text) {
   for (ExperimentRowKind kind :
        {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
         ExperimentRowKind::kRandom, ExperimentRowKind::kCalibrationCount,
-        ExperimentRowKind::kBaseline}) {
+        ExperimentRowKind::kBaseline, ExperimentRowKind::kSoft, ExperimentRowKind::kSoftRandom,
+        ExperimentRowKind::kSoftHard}) {
     if (text == ToString(kind)) return kind;
   }
   throw Error("experiment row kind '" + text +
-              "': expected none, same-layer, early, random, calibration-count or baseline");
+              "': expected none, same-layer, early, random, calibration-count, baseline, soft, "
+              "soft-random or soft-hard");
 }
 
 std::string MatchingSuffix(const ExperimentRow& r) {

@@ -62,6 +62,27 @@ void CalibrateOptions::Check() const {
   if (num_threads < 0) {
     throw Error("CalibrateOptions::num_threads must be >= 0, got " + std::to_string(num_threads));
   }
+  if (method == CalibrationMethod::kSoft) {
+    if (aggregate != AggregationMode::kVote || cut != CutMode::kOwn) {
+      throw Error(
+          "CalibrateOptions::method 'soft' trains one filter on all sets: "
+          "CalibrateOptions::aggregate and CalibrateOptions::cut are the greedy search's");
+    }
+    if (resume) {
+      throw Error(
+          "CalibrateOptions::method 'soft' keeps no checkpoint, so CalibrateOptions::resume has "
+          "nothing to continue");
+    }
+    if (!plots_dir.empty()) {
+      throw Error(
+          "CalibrateOptions::plots_dir draws the greedy search's curves and votes; method 'soft' "
+          "records its validation and training curves in the filter file instead");
+    }
+    soft.Check();
+  } else if (!hard_out.empty()) {
+    throw Error(
+        "CalibrateOptions::hard_out is the soft-hard filter of CalibrateOptions::method 'soft'");
+  }
 }
 
 nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& o,
@@ -85,6 +106,7 @@ nlohmann::json RecordedCalibrateOptions(const CalibrateOptions& o,
                              {"extract_layer", o.search.extract_layer},
                              {"preprocessing", preprocessing}};
   RecordCalibrationModes(recorded, o.search, o.aggregate, o.cut);
+  RecordSoftFilterOptions(recorded, o.method, o.soft);
   return recorded;
 }
 
@@ -102,6 +124,8 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   run.vote_threshold = o.vote_threshold;
   run.aggregate = o.aggregate;
   run.cut = o.cut;
+  run.method = o.method;
+  run.soft = o.soft;
   run.seed = o.sets.seed;
   run.options = RecordedCalibrateOptions(o, model.preprocessing.Describe());
   run.checkpoint_path = CheckpointPathFor(o.out);
@@ -113,7 +137,10 @@ CalibrationRunResult CalibrateFilter(const CalibrateOptions& o) {
   CalibrationRunResult result = RunCalibration(model, run);
   if (!result.complete || CommunicatorOrSingle(o.communicator).rank() != 0) return result;
   WriteCalibratedFilter(o.out, result.record);
-  if (!o.plots_dir.empty()) {
+  if (!o.hard_out.empty()) {
+    WriteFeatureMapFilter(o.hard_out, HardFilterOfSoft(ReadFeatureMapFilter(o.out), o.out));
+  }
+  if (!o.plots_dir.empty() && !result.record.soft) {
     namespace fs = std::filesystem;
     fs::create_directories(o.plots_dir);
     for (size_t i = 0; i < result.record.sets.size(); ++i) {

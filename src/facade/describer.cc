@@ -53,11 +53,12 @@ std::string DescriptorIdentity::Difference(const DescriptorIdentity& other) cons
     return fmt::format("preprocessing: '{}' vs '{}'", preprocessing, other.preprocessing);
   }
   if (layer != other.layer) return fmt::format("layer: '{}' vs '{}'", layer, other.layer);
-  if (filter_layer != other.filter_layer || removed_channels != other.removed_channels) {
+  if (filter_layer != other.filter_layer || removed_channels != other.removed_channels ||
+      channel_weights != other.channel_weights) {
     const auto text = [](const DescriptorIdentity& i) {
-      return i.filter_layer.empty()
-                 ? std::string("no filter")
-                 : fmt::format("{} maps of {} removed", i.removed_channels.size(), i.filter_layer);
+      if (i.filter_layer.empty()) return std::string("no filter");
+      return fmt::format("{} maps of {} removed{}", i.removed_channels.size(), i.filter_layer,
+                         i.channel_weights.empty() ? "" : ", the others weighted (soft filter)");
     };
     return fmt::format("filter: {} vs {}", text(*this), text(other));
   }
@@ -91,6 +92,8 @@ nlohmann::json DescriptorIdentityToJson(const DescriptorIdentity& i) {
                         {"filter_layer", i.filter_layer},
                         {"removed_channels", i.removed_channels},
                         {"dim", i.dim}};
+  // Only when set: files of hard filters stay as they were before soft filters existed.
+  if (!i.channel_weights.empty()) doc["channel_weights"] = i.channel_weights;
   // Only when not f32: files of f32 descriptors stay as they were before precision existed.
   if (i.precision != ComputePrecision::kFloat32) doc["precision"] = ToString(i.precision);
   return doc;
@@ -111,6 +114,9 @@ DescriptorIdentity DescriptorIdentityFromJson(const nlohmann::json& doc, const s
     i.filter_layer = doc.at("filter_layer").get<std::string>();
     i.removed_channels = doc.at("removed_channels").get<std::vector<int64_t>>();
     i.dim = doc.at("dim").get<int64_t>();
+    if (doc.contains("channel_weights")) {
+      i.channel_weights = doc.at("channel_weights").get<std::vector<float>>();
+    }
     if (doc.contains("precision")) {
       i.precision = ComputePrecisionFromString(doc.at("precision").get<std::string>());
     }
@@ -155,10 +161,11 @@ struct Describer::Impl {
       identity.model_key = ModelIdentityKey(model_identity);
       identity.preprocessing = model.preprocessing.Describe();
       identity.layer = options.layer;
-      if (filter && !filter->removed_channels.empty()) {
+      if (filter && (!filter->removed_channels.empty() || !filter->channel_weights.empty())) {
         identity.filter_layer = filter->filter_layer;
         identity.removed_channels = filter->removed_channels;
         std::sort(identity.removed_channels.begin(), identity.removed_channels.end());
+        identity.channel_weights = filter->channel_weights;
       }
       identity.dim = dim;
       identity.precision = options.precision;
@@ -347,6 +354,7 @@ nlohmann::json Describer::ToJson() const {
     filter = {{"filter_layer", s.filter->filter_layer},
               {"removed_channels", s.filter->removed_channels},
               {"file", s.options.filter_path}};
+    if (!s.filter->channel_weights.empty()) filter["channel_weights"] = s.filter->channel_weights;
   }
   nlohmann::json doc = {{"model", absolute(s.options.model.model)},
                         {"weights", absolute(s.options.model.weights)},
@@ -399,6 +407,9 @@ DescriberOptions Describer::OptionsFromJson(const nlohmann::json& doc, const std
       FeatureMapFilter f;
       f.filter_layer = filter.at("filter_layer").get<std::string>();
       f.removed_channels = filter.at("removed_channels").get<std::vector<int64_t>>();
+      if (filter.contains("channel_weights")) {
+        f.channel_weights = filter.at("channel_weights").get<std::vector<float>>();
+      }
       o.filter = std::move(f);
     }
   } catch (const nlohmann::json::exception& e) {

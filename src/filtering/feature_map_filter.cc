@@ -15,6 +15,7 @@ using nlohmann::json;
 constexpr char kLayerKey[] = "filter_layer";
 constexpr char kChannelsKey[] = "removed_channels";
 constexpr char kPrefixKey[] = "filter_prefix_tokens";
+constexpr char kWeightsKey[] = "channel_weights";
 
 // Shared by reading (where `where` names the file) and ValidateFilter.
 void CheckIndicesUniqueAndNonNegative(const std::vector<int64_t>& channels,
@@ -26,6 +27,16 @@ void CheckIndicesUniqueAndNonNegative(const std::vector<int64_t>& channels,
     }
     if (!seen.insert(c).second) {
       throw Error(where + ": \"removed_channels\" lists channel " + std::to_string(c) + " twice");
+    }
+  }
+}
+
+void CheckWeights(const std::vector<float>& weights, const std::string& where) {
+  for (size_t c = 0; c < weights.size(); ++c) {
+    // Also rejects NaN.
+    if (!(weights[c] >= 0.0f && weights[c] <= 1.0f)) {
+      throw Error(where + ": \"channel_weights\" must hold weights in [0, 1], channel " +
+                  std::to_string(c) + " has " + std::to_string(weights[c]));
     }
   }
 }
@@ -63,6 +74,19 @@ FeatureMapFilter ReadFeatureMapFilter(const std::string& path) {
   }
   CheckIndicesUniqueAndNonNegative(filter.removed_channels, where);
 
+  if (const auto weights = doc.find(kWeightsKey); weights != doc.end()) {
+    if (!weights->is_array() || weights->empty()) {
+      throw Error(where + ": \"channel_weights\" must be a non-empty array of numbers, got " +
+                  weights->dump().substr(0, 80));
+    }
+    for (const auto& value : *weights) {
+      if (!value.is_number()) {
+        throw Error(where + ": \"channel_weights\" must hold numbers, found " + value.dump());
+      }
+      filter.channel_weights.push_back(value.get<float>());
+    }
+    CheckWeights(filter.channel_weights, where);
+  }
   if (const auto prefix = doc.find(kPrefixKey); prefix != doc.end()) {
     if (!prefix->is_boolean()) {
       throw Error(where + ": \"filter_prefix_tokens\" must be true or false, got " +
@@ -71,7 +95,8 @@ FeatureMapFilter ReadFeatureMapFilter(const std::string& path) {
     filter.filter_prefix_tokens = prefix->get<bool>();
   }
   for (auto it = doc.begin(); it != doc.end(); ++it) {
-    if (it.key() != kLayerKey && it.key() != kChannelsKey && it.key() != kPrefixKey) {
+    if (it.key() != kLayerKey && it.key() != kChannelsKey && it.key() != kPrefixKey &&
+        it.key() != kWeightsKey) {
       filter.extra[it.key()] = it.value();
     }
   }
@@ -82,6 +107,7 @@ json FilterToJson(const FeatureMapFilter& filter) {
   json doc = filter.extra.is_object() ? filter.extra : json::object();
   doc[kLayerKey] = filter.filter_layer;
   doc[kChannelsKey] = filter.removed_channels;
+  if (!filter.channel_weights.empty()) doc[kWeightsKey] = filter.channel_weights;
   if (!filter.filter_prefix_tokens) doc[kPrefixKey] = false;
   return doc;
 }
@@ -89,6 +115,7 @@ json FilterToJson(const FeatureMapFilter& filter) {
 void WriteFeatureMapFilter(const std::string& path, const FeatureMapFilter& filter) {
   if (filter.filter_layer.empty()) throw Error("cannot write filter " + path + ": no filter layer");
   CheckIndicesUniqueAndNonNegative(filter.removed_channels, "cannot write filter " + path);
+  CheckWeights(filter.channel_weights, "cannot write filter " + path);
   WriteFileAtomically(path, FilterToJson(filter).dump(2) + "\n");
 }
 
@@ -102,10 +129,21 @@ void ValidateFilter(const FeatureMapFilter& filter, int64_t num_channels) {
                   " channels, indices 0.." + std::to_string(num_channels - 1) + ")");
     }
   }
+  if (!filter.channel_weights.empty() &&
+      static_cast<int64_t>(filter.channel_weights.size()) != num_channels) {
+    throw Error(where + ": \"channel_weights\" has " +
+                std::to_string(filter.channel_weights.size()) + " weights, the layer has " +
+                std::to_string(num_channels) + " channels");
+  }
+  CheckWeights(filter.channel_weights, where);
 }
 
 ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter) {
-  return ChannelZeroing{filter.filter_layer, filter.removed_channels, 0};
+  ChannelZeroing z;
+  z.layer = filter.filter_layer;
+  z.channels = filter.removed_channels;
+  z.scales = filter.channel_weights;
+  return z;
 }
 
 ChannelZeroing ToChannelZeroing(const FeatureMapFilter& filter, const Network& network,

@@ -25,7 +25,7 @@ class ExecutionPlan {
                 ComputePrecision precision = ComputePrecision::kFloat32);
 
   // input: batch x C x H x W in C order. outputs[k]: room for output k in C order.
-  // masks[k]: one 0/1 value per channel of zeroing node k (1 keeps the channel); T x C values
+  // masks[k]: one multiplier per channel of zeroing node k (0 removes it, 1 keeps it); T x C values
   // for a token tensor N x T x C.
   void Run(dnnl::stream& stream, const float* input, const std::vector<float*>& outputs,
            const std::vector<std::vector<float>>& masks);

@@ -1,6 +1,7 @@
 #include "vprfilter/network/network.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <mutex>
 
@@ -147,7 +148,7 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
   std::vector<std::vector<float>> masks;
   for (const ChannelZeroing& z : zeroings) {
     const int node = impl_->graph.Resolve(z.layer);
-    if (z.channels.empty()) continue;  // removing nothing is a no-op
+    if (z.channels.empty() && z.scales.empty()) continue;  // removing nothing is a no-op
     if (node < 0) throw Error("cannot zero channels of the network input '" + z.layer + "'");
     if (std::find(zeroing_nodes.begin(), zeroing_nodes.end(), node) != zeroing_nodes.end()) {
       throw Error("layer '" + z.layer + "' is zeroed twice");
@@ -164,6 +165,20 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
                   ", got " + std::to_string(z.kept_tokens));
     }
     std::vector<float> mask(tokens * channels, 1.0f);
+    if (!z.scales.empty()) {
+      if (static_cast<int64_t>(z.scales.size()) != channels) {
+        throw Error("ChannelZeroing::scales of layer '" + z.layer + "' must have one value per "
+                    "channel (" + std::to_string(channels) + "), got " +
+                    std::to_string(z.scales.size()));
+      }
+      for (int64_t c = 0; c < channels; ++c) {
+        if (!std::isfinite(z.scales[c])) {
+          throw Error("ChannelZeroing::scales of layer '" + z.layer + "': channel " +
+                      std::to_string(c) + " has a non-finite scale");
+        }
+        for (int64_t t = z.kept_tokens; t < tokens; ++t) mask[t * channels + c] = z.scales[c];
+      }
+    }
     for (int64_t c : z.channels) {
       if (c < 0 || c >= channels) {
         throw Error("channel " + std::to_string(c) + " is out of range for layer '" + z.layer +

@@ -1,5 +1,6 @@
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <optional>
 #include <utility>
@@ -27,6 +28,7 @@ struct CalibrateFlags {
   std::string search = ToString(FilterSearchOptions{}.search);
   std::string aggregate = ToString(CalibrateOptions{}.aggregate);
   std::string cut = ToString(CalibrateOptions{}.cut);
+  std::string method = ToString(CalibrateOptions{}.method);
   bool quiet = false;
   bool keep_prefix_tokens = false;  // FilterSearchOptions::filter_prefix_tokens = false
 };
@@ -41,6 +43,7 @@ void RunCalibrate(const CalibrateFlags& f) {
   o.search.search = SearchModeFromString(f.search);
   o.aggregate = AggregationModeFromString(f.aggregate);
   o.cut = CutModeFromString(f.cut);
+  o.method = CalibrationMethodFromString(f.method);
   o.search.filter_prefix_tokens = !f.keep_prefix_tokens;
   if (!f.quiet) o.progress = PrintCalibrationProgress;
   o.progress = WithTestHold(std::move(o.progress));
@@ -64,6 +67,20 @@ void RunCalibrate(const CalibrateFlags& f) {
                                   Interrupted::SignalName(), kept, CommandLineWith("--resume")));
   }
   if (!IsRootRank()) return;
+  if (result.record.soft) {
+    const SoftFilterResult& soft = *result.record.soft;
+    const auto below = std::count_if(soft.weights.begin(), soft.weights.end(),
+                                     [&](float w) { return w < soft.hard_threshold; });
+    fmt::print(
+        "calibrated a soft filter {} -> {} on {} sets: step size {}, penalty {}, {} steps "
+        "(held-out gain {:.4f}); {} of {} weights below {}, the soft-hard filter removes {}; "
+        "wrote {}{}\n",
+        o.search.filter_layer, o.search.extract_layer, result.record.soft_sets.size(),
+        soft.step_size, soft.penalty, soft.steps, soft.held_out_gain, below,
+        result.record.channels, soft.hard_threshold, soft.hard_removed_channels.size(), o.out,
+        o.hard_out.empty() ? "" : " and " + o.hard_out);
+    return;
+  }
   if (!result.complete) {
     fmt::print(stderr, "stopped after {} {} as asked; continue with --resume ({})\n", o.stop_after,
                o.aggregate == AggregationMode::kJoint ? "iteration(s)" : "set(s)",
@@ -140,6 +157,8 @@ void RegisterCalibrate(CLI::App& app) {
            {"--out", "CalibrateOptions::out"},
            {"--plots", "CalibrateOptions::plots_dir"},
            {"--filter-layer", "CalibrateOptions::search.filter_layer"},
+           {"--method", "CalibrateOptions::method"},
+           {"--hard-out", "CalibrateOptions::hard_out"},
            {"--extract-layer", "CalibrateOptions::search.extract_layer"}}) {
     BindFlag(*c, flag, field);
   }
@@ -185,6 +204,39 @@ void RegisterCalibrate(CLI::App& app) {
               "A token filter layer (a transformer block): leave the class and register tokens "
               "unfiltered, only the patch tokens lose the removed channels");
   BindFlag(*c, "--keep-prefix-tokens", "FilterSearchOptions::filter_prefix_tokens");
+  c->add_option("--method", f->method,
+                "greedy = the paper's search per set and vote (with --aggregate / --cut); soft = "
+                "the learned soft filter: per-map weights trained by Adam on all sets, settings "
+                "chosen by leave-one-set-out validation (docs/method.md)")
+      ->capture_default_str();
+  BindFlag(*c, "--method", "CalibrationRunOptions::method");
+  AddBoundOption(*c, "--step-sizes", f->options.soft.step_sizes, "SoftFilterOptions::step_sizes",
+                 "--method soft: Adam step sizes the validation tries");
+  AddBoundOption(*c, "--penalties", f->options.soft.penalties, "SoftFilterOptions::penalties",
+                 "--method soft: weights of the L1 budget term mean(1 - w) the validation tries");
+  AddBoundOption(*c, "--max-steps", f->options.soft.max_steps, "SoftFilterOptions::max_steps",
+                 "--method soft: Adam steps of each validation run (the most the filter gets)");
+  AddBoundOption(*c, "--validation-interval", f->options.soft.validation_interval,
+                 "SoftFilterOptions::validation_interval",
+                 "--method soft: steps between held-out measurements");
+  AddBoundOption(*c, "--initial-weight", f->options.soft.initial_weight,
+                 "SoftFilterOptions::initial_weight", "--method soft: every weight at step 0");
+  AddBoundOption(*c, "--initial-jitter", f->options.soft.initial_jitter,
+                 "SoftFilterOptions::initial_jitter",
+                 "--method soft: standard deviation of the seeded noise on the initial logits");
+  AddBoundOption(*c, "--soft-seed", f->options.soft.seed, "SoftFilterOptions::seed",
+                 "--method soft: seed of the initial noise and of the folds");
+  AddBoundOption(*c, "--max-folds", f->options.soft.max_folds, "SoftFilterOptions::max_folds",
+                 "--method soft: leave-one-set-out up to this many sets, else this many folds");
+  AddBoundOption(*c, "--hard-threshold", f->options.soft.hard_threshold,
+                 "SoftFilterOptions::hard_threshold",
+                 "--method soft: the soft-hard filter removes the maps weighted below this "
+                 "(at most --cap of them)");
+  AddBoundOption(*c, "--sets-per-pass", f->options.soft.sets_per_pass,
+                 "SoftFilterOptions::sets_per_pass",
+                 "--method soft: calibration sets stacked in one pass through F -> E");
+  c->add_option("--hard-out", f->options.hard_out,
+                "--method soft: also write the soft-hard filter (the weights thresholded) here");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");
   c->add_option("--out", f->options.out, "Output filter JSON (docs/filter_format.md)")->required();
   c->add_flag("--resume", f->options.resume,

@@ -61,6 +61,13 @@ void PrintCalibrationProgress(const CalibrationProgress& p) {
           "[{}/{}] set {}/{} (query {}, reference {}): iteration in {:.2f} s, ETA {:.0f} s\n",
           p.iteration, p.iterations, p.set, p.sets, p.query, p.reference, p.seconds, p.eta_seconds);
       break;
+    case CalibrationProgress::Event::kSoftStep:
+      // Every step would flood the terminal: every 10th and the last.
+      if (p.iteration % 10 == 0 || p.iteration == p.iterations) {
+        fmt::print(stderr, "[{}/{}] soft filter over {} sets, {}: {:.1f} s, ETA {:.0f} s\n",
+                   p.iteration, p.iterations, p.sets, p.phase, p.seconds, p.eta_seconds);
+      }
+      break;
     case CalibrationProgress::Event::kSetDone:
       fmt::print(stderr, "[{}/{}] calibration sets in {:.1f} s ({} maps selected, ETA {:.0f} s)\n",
                  p.set, p.sets, p.seconds, p.maps_selected, p.eta_seconds);

@@ -11,6 +11,8 @@
 #include <nlohmann/json.hpp>
 
 #include "vprfilter/calibration/calibration_types.h"
+#include "vprfilter/calibration/soft_filter.h"
+#include "vprfilter/filtering/feature_map_filter.h"
 #include "vprfilter/model/model_identity.h"
 
 namespace vprfilter {
@@ -24,6 +26,10 @@ struct CalibrationRecord {
   std::vector<int64_t> votes;             // C entries: sets whose selection removed channel j
   std::vector<SetResult> sets;            // one per calibration set, in calibration order
   std::optional<SetResult> joint;         // aggregate joint: the one search over all sets
+  // Method soft (CalibrationMethod::kSoft): the training's result and the sets it trained on
+  // (`sets`, `votes` and `removed_channels` are then empty; the weights are the filter).
+  std::optional<SoftFilterResult> soft;
+  std::vector<CalibrationSet> soft_sets;
   nlohmann::json options = nlohmann::json::object();  // every option of the run, by flag name
   uint64_t seed = 1;                                  // seed of the negatives' draws
   nlohmann::json timings = nlohmann::json::object();  // wall times in seconds, by phase
@@ -49,6 +55,16 @@ nlohmann::json CalibrationToJson(const CalibrationRecord& record);
 // Checks the record (channel indices below `channels`, votes of length `channels`) and writes it
 // atomically. Error naming the file.
 void WriteCalibratedFilter(const std::string& path, const CalibrationRecord& record);
+
+// The soft training's record under the filter file's "soft" key (docs/filter_format.md), with
+// `sets` as index lists [q, r, n1, ...].
+nlohmann::json SoftFilterResultToJson(const SoftFilterResult& result,
+                                      const std::vector<CalibrationSet>& sets);
+
+// The soft-hard filter of a soft filter file's filter: its "soft" record's hard_removed_channels
+// on the same layer, without weights, the soft file's other keys kept. Error naming `where` when
+// `soft` has no "soft" record.
+FeatureMapFilter HardFilterOfSoft(const FeatureMapFilter& soft, const std::string& where);
 
 // Reads per-set results back (resume checkpoints, tools that inspect a filter). `doc` is either
 // the array of sets or an object holding it under "sets" (a whole filter file). Every field of

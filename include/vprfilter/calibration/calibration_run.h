@@ -10,6 +10,7 @@
 #include "vprfilter/calibration/aggregation.h"
 #include "vprfilter/calibration/calibrated_filter.h"
 #include "vprfilter/calibration/filter_search.h"
+#include "vprfilter/calibration/soft_filter.h"
 #include "vprfilter/core/callbacks.h"
 #include "vprfilter/model/model.h"
 #include "vprfilter/parallel/communicator.h"
@@ -24,6 +25,20 @@ enum class AggregationMode {
 const char* ToString(AggregationMode mode);  // "vote" | "joint"
 // Error naming CalibrationRunOptions::aggregate for anything else.
 AggregationMode AggregationModeFromString(const std::string& text);
+
+// Which calibration makes the filter.
+enum class CalibrationMethod {
+  kGreedy,  // the greedy search per set (or joint) and the vote (method.md sections 4-5; default)
+  kSoft,    // the learned soft filter (method.md, "The learned soft filter")
+};
+const char* ToString(CalibrationMethod method);  // "greedy" | "soft"
+// Error naming CalibrationRunOptions::method for anything else.
+CalibrationMethod CalibrationMethodFromString(const std::string& text);
+
+// Adds "method": "soft" and "soft": {every SoftFilterOptions field} to recorded options (a greedy
+// run records nothing, as before the method existed).
+void RecordSoftFilterOptions(nlohmann::json& options, CalibrationMethod method,
+                             const SoftFilterOptions& soft);
 
 // Where a set's removal order is cut (aggregate vote).
 enum class CutMode {
@@ -46,6 +61,7 @@ struct CalibrationProgress {
     kResumed,    // a checkpoint was read: `sets_done` of `sets` are done already
     kIteration,  // iteration `iteration` of `iterations` of set `set` is done
     kSetDone,    // set `set` is done (and checkpointed)
+    kSoftStep,   // method soft: Adam step `iteration` of `iterations` is done, in `phase`
   };
   Event event = Event::kIteration;
   // Aggregate joint: the event is the one search over all sets; `set` is 0, kResumed has the
@@ -62,6 +78,7 @@ struct CalibrationProgress {
   // Estimated time to the end of the set (kIteration) or of the run (kSetDone).
   double eta_seconds = 0;
   size_t maps_selected = 0;  // kSetDone: maps the set's search selected
+  std::string phase;         // kSoftStep: SoftFilterProgress::phase
 };
 using CalibrationProgressCallback = std::function<void(const CalibrationProgress&)>;
 
@@ -79,6 +96,11 @@ struct CalibrationRunOptions {
   // (needs aggregate vote and at least 2 sets). Costs, per set, one F -> E pass per iteration
   // over the other sets' images.
   CutMode cut = CutMode::kOwn;
+  // greedy: the search of `search` with aggregate and cut; soft: TrainSoftFilter with `soft`
+  // (F, E, objective, cap and tokens from `search`; aggregate, cut, the vote, checkpoints,
+  // resume and stop_after do not apply; one process only).
+  CalibrationMethod method = CalibrationMethod::kGreedy;
+  SoftFilterOptions soft;
   uint64_t seed = 1;                                  // recorded in the filter (drew the negatives)
   nlohmann::json options = nlohmann::json::object();  // every option, recorded in the filter
   // A checkpoint is written here after every set (aggregate joint: after every iteration),

@@ -27,4 +27,12 @@ struct RandomFilterOptions {
 FeatureMapFilter MakeRandomFilter(const FeatureMapFilter& like, const std::string& like_path,
                                   const RandomFilterOptions& options);
 
+// The random control of a soft filter: the same weights over the same layer, permuted over the
+// channels by the draw of all C channels above (std::mt19937_64(seed), partial Fisher-Yates of
+// length C): weight k of the result is like.channel_weights[order[k]]. Its removed channels (a
+// soft filter has none) are left empty. Records "random_control": {"like", "seed", "permuted":
+// true} as MakeRandomFilter. Error naming `like_path` when `like` has no weights.
+FeatureMapFilter MakePermutedSoftFilter(const FeatureMapFilter& like, const std::string& like_path,
+                                        uint64_t seed);
+
 }  // namespace vprfilter

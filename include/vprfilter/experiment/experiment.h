@@ -74,6 +74,11 @@ struct ExperimentConfig {
   int64_t screen = FilterSearchOptions{}.screen;
   AggregationMode aggregate = CalibrationRunOptions{}.aggregate;
   CutMode cut = CalibrationRunOptions{}.cut;
+  // "calibration.method" ("greedy" | "soft") and "calibration.soft": {SoftFilterOptions fields}:
+  // with soft, every calibrated pair gives the rows soft, soft-random, soft-hard and random
+  // instead of early / same-layer and random (calibration_counts needs greedy).
+  CalibrationMethod method = CalibrationRunOptions{}.method;
+  SoftFilterOptions soft;
   std::vector<std::string> extraction_layers;  // "extraction_layers"
   std::vector<std::string> filter_layers;      // "filter_layers" (early layers; used before E)
   bool same_layer = true;                      // "same_layer": also F = E
@@ -114,9 +119,12 @@ enum class ExperimentRowKind {
   kRandom,            // the random control of an early filter (as many maps, drawn at random)
   kCalibrationCount,  // the early filter voted from the first n calibration sets
   kBaseline,          // a comparison row of "baselines" (ExperimentBaseline)
+  kSoft,              // a soft filter (calibration.method soft) at F (F = E too, with same_layer)
+  kSoftRandom,        // the random control of a soft filter: its weights permuted over channels
+  kSoftHard,          // the soft filter thresholded into a hard filter (random control: kRandom)
 };
 // The names the tables, files and charts use: "none" | "same-layer" | "early" | "random" |
-// "calibration-count" | "baseline".
+// "calibration-count" | "baseline" | "soft" | "soft-random" | "soft-hard".
 const char* ToString(ExperimentRowKind kind);
 // The inverse; Error naming the text for any other.
 ExperimentRowKind ExperimentRowKindFromString(const std::string& text);
@@ -141,8 +149,9 @@ struct ExperimentRow {
   // that row itself (docs/experiment.md, "Comparisons").
   std::optional<PairedComparison> vs_no_filter;
   int64_t no_filter_row = -1;
-  // An early filter (B) against its random control rows[random_control_row] (A: the random
-  // filter of the same layer and size, same matching); empty for every other kind.
+  // An early or soft-hard filter (B) against its random control rows[random_control_row] (A: the
+  // random filter of the same layer and size, same matching), a soft filter against its permuted
+  // weights (soft-random); empty for every other kind.
   std::optional<PairedComparison> vs_random_control;
   int64_t random_control_row = -1;
 };

@@ -50,6 +50,13 @@ struct CalibrateOptions {
   // own (the paper's): each set's best iteration on its own images; validated: the best mean
   // objective on the other sets' images (aggregate vote, at least 2 sets).
   CutMode cut = CutMode::kOwn;
+  // greedy (the paper's): the search above; soft: the learned soft filter with `soft` (F, E,
+  // objective and cap from `search`; no checkpoint, one process).
+  CalibrationMethod method = CalibrationMethod::kGreedy;
+  SoftFilterOptions soft;
+  // Method soft, optional: also write the soft-hard filter (the weights thresholded at
+  // soft.hard_threshold under search.cap) here.
+  std::string hard_out;
   std::string out;          // the filter JSON (required); its checkpoint is written beside it
   std::string plots_dir;    // optional: set_NNN.png per set and votes.png
   bool resume = false;      // continue from the checkpoint beside `out`
@@ -64,8 +71,9 @@ struct CalibrateOptions {
   Communicator* communicator = nullptr;
 
   // Error naming the field for a missing folder, layer or output, both or neither of calib and
-  // sets_csv, a vote threshold outside [0, 1], cut validated with aggregate joint, or
-  // num_threads < 0.
+  // sets_csv, a vote threshold outside [0, 1], cut validated with aggregate joint, num_threads <
+  // 0, method soft with aggregate joint, cut validated or resume (or soft's own Check), or
+  // hard_out without method soft.
   void Check() const;
 };
 

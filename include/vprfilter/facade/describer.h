@@ -40,6 +40,7 @@ struct DescriptorIdentity {
   std::string layer;                      // extraction layer
   std::string filter_layer;               // empty: no filter
   std::vector<int64_t> removed_channels;  // ascending
+  std::vector<float> channel_weights;     // a soft filter's weights (empty: a hard filter)
   int64_t dim = 0;                        // descriptor length
   // NetworkOptions::precision of the forward pass (bf16 descriptors differ from f32 ones).
   ComputePrecision precision = ComputePrecision::kFloat32;

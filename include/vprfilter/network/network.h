@@ -55,6 +55,9 @@ struct ChannelZeroing {
   // Token tensors only: the first kept_tokens tokens (the class and register tokens, when the
   // filter leaves them alone) keep every channel. 0 (the default) zeroes the channels everywhere.
   int64_t kept_tokens = 0;
+  // Empty (the default), or one finite multiplier per channel applied at every position (a soft
+  // filter's weights, FeatureMapFilter::channel_weights); `channels` are zeroed as well.
+  std::vector<float> scales = {};
 };
 
 // The channels a ChannelZeroing addresses in a layer output of `shape` (batch included): axis 1
