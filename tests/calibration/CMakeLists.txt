@@ -24,3 +24,8 @@ vprfilter_add_test(calibration/non_finite_calibration_test)
 # The exact search on a tiny ViT's token tensors and through a tiny ResNet's residual blocks.
 vprfilter_add_test(calibration/token_search_test)
 target_include_directories(token_search_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
+# The soft filter's gradients against finite differences on CNN, ResNet and ViT tails.
+vprfilter_add_test(calibration/soft_filter_test)
+target_sources(soft_filter_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network/reference_gradients.cc
+                                        ${PROJECT_SOURCE_DIR}/tests/network/reference_layers.cc)
+target_include_directories(soft_filter_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
