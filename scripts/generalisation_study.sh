@@ -39,5 +39,4 @@ for name in "${names[@]}"; do
   "$cli" experiment "$config" --out "$out/$name" --quiet
   echo "   $(( $(date +%s) - start )) s" >&2
 done
-PYTHONPATH=$build/python /usr/bin/python3 "$root/scripts/generalisation_study.py" --out "$out" \
-  --cli "$cli"
+PYTHONPATH=$build/python /usr/bin/python3 "$root/scripts/generalisation_study.py" --out "$out"

@@ -96,6 +96,39 @@ def test_variants_equal_the_cli(cli, tiny_data, tmp_path, variant):
                 assert all(0 <= r < variant["screen"] for r in it["screen_ranks"])
 
 
+def soft_without_times(doc):
+    doc = without_timings(doc)
+    doc["soft"].pop("validation_seconds")
+    doc["soft"].pop("training_seconds")
+    return doc
+
+
+def test_soft_method_equals_the_cli(cli, tiny_data, tmp_path):
+    soft = dict(method="soft", step_sizes=[0.2, 0.5], penalties=[0.0, 0.1], max_steps=4,
+                validation_interval=2, cap=0.25)
+    flags = ["--method", "soft", "--step-sizes", "0.2", "0.5", "--penalties", "0", "0.1",
+             "--max-steps", "4", "--validation-interval", "2", "--cap", "0.25", "--hard-out",
+             str(tmp_path / "cli_hard.json")]
+    run_cli(cli, *cli_args(tiny_data, tmp_path / "cli.json", *flags))
+    events = []
+    record = py_calibrate(tiny_data, out=str(tmp_path / "py.json"),
+                          hard_out=str(tmp_path / "py_hard.json"), progress=events.append, **soft)
+    expected = read_json(tmp_path / "cli.json")
+    assert soft_without_times(read_json(tmp_path / "py.json")) == soft_without_times(expected)
+    assert soft_without_times(record) == soft_without_times(expected)
+    assert read_json(tmp_path / "py_hard.json")["removed_channels"] == \
+        read_json(tmp_path / "cli_hard.json")["removed_channels"]
+    f = vprfilter.load_filter(str(tmp_path / "py.json"))
+    assert len(f.channel_weights) == 16 and f.removed_channels == []
+    assert all(0 < w < 1 for w in f.channel_weights)
+    assert events and all(e["event"] == "soft_step" and e["phase"] for e in events)
+    assert events[-1]["iteration"] == events[-1]["iterations"]
+    with pytest.raises(vprfilter.Error, match="method 'soft'"):
+        py_calibrate(tiny_data, method="soft", aggregate="joint")
+    with pytest.raises(vprfilter.Error, match="SoftFilterOptions::penalties"):
+        py_calibrate(tiny_data, method="soft", penalties=[])
+
+
 def test_variant_errors_name_the_fields(tiny_data):
     with pytest.raises(vprfilter.Error, match="FilterSearchOptions::objective 'cos'"):
         py_calibrate(tiny_data, objective="cos")

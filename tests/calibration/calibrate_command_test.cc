@@ -255,6 +255,70 @@ TEST_F(CalibrateCommand, ValidatedCut) {
   }
 }
 
+// --method soft: the weights, the soft record with its validation and training curves, the
+// soft-hard file, the same file when repeated, the filter usable by describe, and the options
+// that do not apply named.
+TEST_F(CalibrateCommand, SoftFilter) {
+  const std::string out = (tmp_ / "soft.json").string(), hard = (tmp_ / "hard.json").string();
+  const std::string soft = "--method soft --step-sizes 0.2 0.5 --penalties 0 0.1 --max-steps 4 "
+                           "--validation-interval 2 --cap 0.25";
+  const auto r = Run(Calibrate(out, soft + " --hard-out " + hard));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const json doc = ReadJsonObject(out, "filter");
+  EXPECT_EQ(doc["removed_channels"].size(), 0u);
+  ASSERT_EQ(doc["channel_weights"].size(), 16u);
+  for (const json& w : doc["channel_weights"]) {
+    EXPECT_GT(w.get<double>(), 0);
+    EXPECT_LT(w.get<double>(), 1);
+  }
+  const json& record = doc["soft"];
+  EXPECT_EQ(record["penalty_kind"], "l1");
+  EXPECT_EQ(record["folds"], 4);  // 4 sets: leave-one-set-out
+  EXPECT_EQ(record["validation"].size(), 4u);
+  EXPECT_EQ(record["validation"][0]["steps"], json({0, 2, 4}));
+  EXPECT_EQ(record["curve"].size(), record["steps"].get<size_t>() + 1);
+  EXPECT_EQ(record["sets"].size(), 4u);
+  EXPECT_EQ(doc["options"]["method"], "soft");
+  EXPECT_EQ(doc["options"]["soft"]["max_steps"], 4);
+  // The soft-hard filter: the weakest maps below 0.5, at most floor(0.25 * 16).
+  const json hard_doc = ReadJsonObject(hard, "filter");
+  EXPECT_EQ(hard_doc["removed_channels"], record["hard_removed_channels"]);
+  EXPECT_LE(hard_doc["removed_channels"].size(), 4u);
+  EXPECT_FALSE(hard_doc.contains("channel_weights"));
+  for (const json& c : hard_doc["removed_channels"]) {
+    EXPECT_LT(doc["channel_weights"][c.get<size_t>()].get<double>(), 0.5);
+  }
+  // Repeated: the same weights (deterministic for a thread count).
+  const std::string again = (tmp_ / "again.json").string();
+  ASSERT_EQ(Run(Calibrate(again, soft)).exit_code, 0);
+  EXPECT_EQ(ReadJsonObject(again, "filter")["channel_weights"], doc["channel_weights"]);
+  // Both filters are usable by describe, and they describe differently from no filter.
+  std::vector<std::string> described;
+  for (const std::string& filter : {std::string(), out, hard}) {
+    const std::string npy = (tmp_ / ("q" + std::to_string(described.size()) + ".npy")).string();
+    const auto d = Run("describe " + model_ + " --layer relu2 --images " +
+                       (tmp_ / "query").string() + (filter.empty() ? "" : " --filter " + filter) +
+                       " --quiet --no-cache --out " + npy);
+    ASSERT_EQ(d.exit_code, 0) << d.output;
+    std::ifstream in(npy, std::ios::binary);
+    described.emplace_back((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  }
+  EXPECT_NE(described[0], described[1]);
+  // Options of the greedy search only, and a checkpoint to resume, are errors naming the flag.
+  for (const std::string bad : {"--aggregate joint", "--cut validated", "--resume"}) {
+    const auto e = Run(Calibrate((tmp_ / "bad.json").string(), soft + " " + bad));
+    EXPECT_NE(e.exit_code, 0) << bad;
+    EXPECT_THAT(e.output, HasSubstr("--method")) << bad << ": " << e.output;
+    EXPECT_FALSE(fs::exists(tmp_ / "bad.json"));
+  }
+  const auto e = Run(Calibrate((tmp_ / "bad.json").string(), "--hard-out " + hard));
+  EXPECT_NE(e.exit_code, 0);
+  EXPECT_THAT(e.output, HasSubstr("--hard-out"));
+  const auto steps = Run(Calibrate((tmp_ / "bad.json").string(), "--method soft --max-steps 0"));
+  EXPECT_NE(steps.exit_code, 0);
+  EXPECT_THAT(steps.output, HasSubstr("--max-steps must be >= 1"));
+}
+
 // Joint and validated runs resume to the identical filter, and a checkpoint is never continued
 // with another objective, aggregation or cut.
 TEST_F(CalibrateCommand, VariantsResumeAndCheckpointsKeepTheirModes) {

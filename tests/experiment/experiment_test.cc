@@ -384,8 +384,9 @@ TEST_F(ExperimentTest, CommandPrintsProgress) {
 }
 
 TEST(ExperimentRowKindTest, NamesRoundTrip) {
-  const std::vector<std::string> names = {"none", "same-layer", "early", "random",
-                                          "calibration-count"};
+  const std::vector<std::string> names = {"none",     "same-layer", "early",       "random",
+                                          "calibration-count", "baseline", "soft",
+                                          "soft-random",       "soft-hard"};
   for (const std::string& name : names)
     EXPECT_EQ(ToString(ExperimentRowKindFromString(name)), name);
   EXPECT_EQ(ExperimentRowKindFromString("same-layer"), ExperimentRowKind::kSameLayer);
@@ -429,6 +430,47 @@ TEST_F(ExperimentTest, CalibrationVariants) {
   EXPECT_EQ(doc["options"]["cut"], "validated");
   EXPECT_FALSE(doc["options"].contains("objective"));
   EXPECT_TRUE(doc["sets"][0].contains("own_best_iteration"));
+}
+
+// calibration.method soft: the rows soft, soft-random (the same weights permuted), soft-hard and
+// its random control, each compared with no filter and with its control; reused on a rerun.
+TEST_F(ExperimentTest, SoftMethodRowsAndTheirControls) {
+  WriteConfig(R"(, "calibration_counts": [], "same_layer": false,
+      "calibration": {"queries": [2, 6, 10], "hard_offset": 3, "negatives": 2, "cap": 0.5,
+                      "method": "soft", "soft": {"max_steps": 4, "penalties": [0]}})");
+  const ExperimentConfig config = ReadExperimentConfig(config_);
+  EXPECT_EQ(config.method, CalibrationMethod::kSoft);
+  EXPECT_EQ(config.soft.max_steps, 4);
+  const ExperimentResult result = RunExperiment(config, Options());
+  std::vector<std::string> kinds;
+  for (const ExperimentRow& r : result.rows) kinds.push_back(ToString(r.kind));
+  EXPECT_EQ(kinds, (std::vector<std::string>{"none", "soft", "soft-random", "soft-hard",
+                                             "random"}));
+  const std::string filter = (tmp_ / "out" / "filters/relu2__relu1.json").string();
+  const FeatureMapFilter soft = ReadFeatureMapFilter(filter);
+  EXPECT_FALSE(soft.channel_weights.empty());
+  EXPECT_EQ(soft.extra["options"]["method"], "soft");
+  const auto& rows = result.rows;
+  EXPECT_EQ(rows[1].random_control_row, 2);  // soft against its permuted weights
+  EXPECT_EQ(rows[3].random_control_row, 4);  // soft-hard against a random hard filter
+  EXPECT_EQ(rows[3].maps_removed, rows[4].maps_removed);
+  EXPECT_EQ(rows[3].maps_removed,
+            static_cast<int64_t>(soft.extra["soft"]["hard_removed_channels"].size()));
+  for (size_t i = 1; i < rows.size(); ++i) EXPECT_TRUE(rows[i].vs_no_filter) << i;
+  const auto before = fs::last_write_time(filter);
+  RunExperiment(config, Options());
+  EXPECT_EQ(fs::last_write_time(filter), before);
+  // The sweep re-votes greedy results.
+  WriteConfig(R"(, "calibration": {"queries": [2, 6, 10], "method": "soft"})");
+  EXPECT_THAT(testing::ErrorMessageOf([&] { ReadExperimentConfig(config_); }),
+              HasSubstr("'calibration_counts' re-votes greedy per-set results"));
+  WriteConfig(R"(, "calibration_counts": [], "calibration": {"queries": [2], "method": "soft"})");
+  EXPECT_THAT(testing::ErrorMessageOf([&] { ReadExperimentConfig(config_); }),
+              HasSubstr("needs at least 2"));
+  WriteConfig(R"(, "calibration_counts": [],
+      "calibration": {"queries": [2, 6], "method": "soft", "soft": {"max_step": 3}})");
+  EXPECT_THAT(testing::ErrorMessageOf([&] { ReadExperimentConfig(config_); }),
+              HasSubstr("calibration.soft.max_step"));
 }
 
 TEST_F(ExperimentTest, CalibrationVariantErrorsNameTheKeys) {
