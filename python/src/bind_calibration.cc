@@ -203,7 +203,8 @@ void BindCalibration(py::module_& m) {
          const std::vector<double>& step_sizes, const std::vector<double>& penalties,
          int64_t max_steps, int64_t validation_interval, double initial_weight,
          double initial_jitter, uint64_t soft_seed, int64_t max_folds, double hard_threshold,
-         int64_t sets_per_pass, const std::optional<std::string>& hard_out,
+         int64_t sets_per_pass, int64_t sets_per_step,
+         const std::optional<std::string>& hard_out,
          int64_t candidates_per_pass,
          bool keep_prefix_tokens, const std::optional<std::string>& out,
          const std::optional<std::string>& plots, bool resume, const py::object& progress,
@@ -239,6 +240,7 @@ void BindCalibration(py::module_& m) {
         o.soft.max_folds = max_folds;
         o.soft.hard_threshold = hard_threshold;
         o.soft.sets_per_pass = sets_per_pass;
+        o.soft.sets_per_step = sets_per_step;
         o.hard_out = OrEmpty(hard_out);
         o.search.candidates_per_pass = candidates_per_pass;
         o.search.filter_prefix_tokens = !keep_prefix_tokens;
@@ -282,7 +284,8 @@ void BindCalibration(py::module_& m) {
       py::arg("initial_jitter") = kDefaults.soft.initial_jitter,
       py::arg("soft_seed") = kDefaults.soft.seed, py::arg("max_folds") = kDefaults.soft.max_folds,
       py::arg("hard_threshold") = kDefaults.soft.hard_threshold,
-      py::arg("sets_per_pass") = kDefaults.soft.sets_per_pass, py::arg("hard_out") = py::none(),
+      py::arg("sets_per_pass") = kDefaults.soft.sets_per_pass,
+      py::arg("sets_per_step") = kDefaults.soft.sets_per_step, py::arg("hard_out") = py::none(),
       py::arg("candidates_per_pass") = kDefaults.search.candidates_per_pass,
       py::arg("keep_prefix_tokens") = !kDefaults.search.filter_prefix_tokens,
       py::arg("out") = py::none(), py::arg("plots") = py::none(),

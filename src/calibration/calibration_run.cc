@@ -332,7 +332,8 @@ void RecordSoftFilterOptions(json& options, CalibrationMethod method,
                      {"seed", soft.seed},
                      {"max_folds", soft.max_folds},
                      {"hard_threshold", soft.hard_threshold},
-                     {"sets_per_pass", soft.sets_per_pass}};
+                     {"sets_per_pass", soft.sets_per_pass},
+                     {"sets_per_step", soft.sets_per_step}};
 }
 
 const char* ToString(AggregationMode mode) {

@@ -45,24 +45,39 @@ std::vector<double> InitialTheta(int64_t channels, const SoftFilterOptions& o) {
   return theta;
 }
 
-// Adam on loss(theta) = -sum_i J_i / (n unit) + penalty * mean_c (1 - w_c).
+// Adam on loss(theta) = -sum_i J_i / (n unit) + penalty * mean_c (1 - w_c), each step on all the
+// sets or on a seeded draw of sets_per_step of them (a minibatch).
 class AdamRun {
  public:
   AdamRun(SoftFilterObjective& objective, std::vector<size_t> sets, double unit, double step_size,
-          double penalty, std::vector<double> theta)
+          double penalty, std::vector<double> theta, int64_t sets_per_step, uint64_t seed)
       : objective_(objective),
         sets_(std::move(sets)),
-        scale_(1.0 / (unit * static_cast<double>(sets_.size()))),
+        batch_(sets_per_step > 0 && static_cast<size_t>(sets_per_step) < sets_.size()
+                   ? static_cast<size_t>(sets_per_step)
+                   : sets_.size()),
+        scale_(1.0 / (unit * static_cast<double>(batch_))),
         step_size_(step_size),
         penalty_(penalty),
         theta_(std::move(theta)),
         m_(theta_.size(), 0.0),
-        v_(theta_.size(), 0.0) {}
+        v_(theta_.size(), 0.0),
+        rng_(seed) {}
 
-  // One step; returns mean_i J_i / unit at the theta before the step.
+  // One step; returns mean_i J_i / unit over the step's sets at the theta before the step.
   double Step() {
+    std::vector<size_t> step_sets = sets_;
+    if (batch_ < sets_.size()) {
+      // A partial Fisher-Yates draw, then ascending (the order of the passes).
+      for (size_t k = 0; k < batch_; ++k) {
+        std::uniform_int_distribution<size_t> pick(k, step_sets.size() - 1);
+        std::swap(step_sets[k], step_sets[pick(rng_)]);
+      }
+      step_sets.resize(batch_);
+      std::sort(step_sets.begin(), step_sets.end());
+    }
     std::vector<double> gradient;
-    const SoftFilterObjective::Value value = objective_.Evaluate(theta_, sets_, &gradient);
+    const SoftFilterObjective::Value value = objective_.Evaluate(theta_, step_sets, &gradient);
     const double channels = static_cast<double>(theta_.size());
     ++t_;
     const double correction1 = 1.0 - std::pow(kBeta1, static_cast<double>(t_));
@@ -83,8 +98,10 @@ class AdamRun {
  private:
   SoftFilterObjective& objective_;
   std::vector<size_t> sets_;
+  size_t batch_;
   double scale_, step_size_, penalty_;
   std::vector<double> theta_, m_, v_;
+  std::mt19937_64 rng_;
   int64_t t_ = 0;
 };
 
@@ -140,6 +157,9 @@ void SoftFilterOptions::Check() const {
   }
   if (max_folds < 2) {
     throw Error(fmt::format("SoftFilterOptions::max_folds must be >= 2, got {}", max_folds));
+  }
+  if (sets_per_step < 0) {
+    throw Error(fmt::format("SoftFilterOptions::sets_per_step must be >= 0, got {}", sets_per_step));
   }
   if (sets_per_pass < 1) {
     throw Error(fmt::format("SoftFilterOptions::sets_per_pass must be >= 1, got {}", sets_per_pass));
@@ -235,7 +255,8 @@ SoftFilterResult TrainSoftFilter(Network& network, const FilterSearchOptions& se
         const std::vector<size_t>& held_out = folds[k];
         double held_unfiltered = 0;
         for (size_t i : held_out) held_unfiltered += unfiltered[i];
-        AdamRun adam(objective, AllBut(n, held_out), unit, step_size, penalty, theta0);
+        AdamRun adam(objective, AllBut(n, held_out), unit, step_size, penalty, theta0,
+                     options.sets_per_step, options.seed + 1 + k);
         const std::string phase = fmt::format("validation: step size {}, penalty {}, fold {}/{}",
                                               step_size, penalty, k + 1, folds.size());
         size_t next = 0;
@@ -271,7 +292,8 @@ SoftFilterResult TrainSoftFilter(Network& network, const FilterSearchOptions& se
   // The final training on all sets with the validation's choice.
   const auto training_start = Clock::now();
   progress.total += result.steps;
-  AdamRun adam(objective, all, unit, result.step_size, result.penalty, theta0);
+  AdamRun adam(objective, all, unit, result.step_size, result.penalty, theta0,
+               options.sets_per_step, options.seed);
   // Record k: the state after k steps (record 0 the initial weights).
   const auto record = [&](int64_t k, double objective_value) {
     SoftTrainingStep r;

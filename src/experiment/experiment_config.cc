@@ -125,6 +125,7 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
     o.max_folds = r.Get<int64_t>(soft, "max_folds", prefix, o.max_folds);
     o.hard_threshold = r.Get<double>(soft, "hard_threshold", prefix, o.hard_threshold);
     o.sets_per_pass = r.Get<int64_t>(soft, "sets_per_pass", prefix, o.sets_per_pass);
+    o.sets_per_step = r.Get<int64_t>(soft, "sets_per_step", prefix, o.sets_per_step);
     try {
       o.Check();
     } catch (const Error& e) {

@@ -275,6 +275,12 @@ TEST(TrainSoftFilter, RepeatsBitIdenticallyAndRecordsItsValidation) {
   SoftFilterOptions other = options;
   other.seed = 2;
   EXPECT_NE(TrainSoftFilter(network, search, other, images).weights, a.weights);
+  // Minibatches of one of the two training sets per fold: other steps, repeated exactly.
+  SoftFilterOptions minibatch = options;
+  minibatch.sets_per_step = 1;
+  const SoftFilterResult m = TrainSoftFilter(network, search, minibatch, images);
+  EXPECT_EQ(TrainSoftFilter(network, search, minibatch, images).weights, m.weights);
+  EXPECT_NE(m.validation[1].held_out_gain, a.validation[1].held_out_gain);
 }
 
 TEST(ThresholdSoftFilter, RemovesTheWeakestBelowTheThresholdUnderTheCap) {

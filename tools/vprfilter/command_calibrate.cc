@@ -235,6 +235,9 @@ void RegisterCalibrate(CLI::App& app) {
   AddBoundOption(*c, "--sets-per-pass", f->options.soft.sets_per_pass,
                  "SoftFilterOptions::sets_per_pass",
                  "--method soft: calibration sets stacked in one pass through F -> E");
+  AddBoundOption(*c, "--sets-per-step", f->options.soft.sets_per_step,
+                 "SoftFilterOptions::sets_per_step",
+                 "--method soft: sets drawn for each Adam step (0: all)");
   c->add_option("--hard-out", f->options.hard_out,
                 "--method soft: also write the soft-hard filter (the weights thresholded) here");
   c->add_option("--plots", f->options.plots_dir, "Folder for PNG plots (per set curves, votes)");

@@ -37,7 +37,8 @@ struct SoftFilterOptions {
   // on theta (so that equal channels do not move in lockstep).
   double initial_weight = 0.95;
   double initial_jitter = 0.01;
-  // Seeds the noise and, with more sets than max_folds, the assignment of sets to folds.
+  // Seeds the noise, the minibatches (sets_per_step) and, with more sets than max_folds, the
+  // assignment of sets to folds.
   uint64_t seed = 1;
   // Leave-one-set-out with up to this many sets; with more, this many folds of about equal size.
   int64_t max_folds = 5;
@@ -48,10 +49,14 @@ struct SoftFilterOptions {
   // 1: each set a pass of its own, the fastest measured (SqueezeNet fire3 -> fire9, 5 sets of 7
   // images: 0.29 s a step against 0.44 s with all 5 in one pass).
   int64_t sets_per_pass = 1;
+  // Each Adam step on a seeded draw of this many of its training sets (a minibatch; 0 = all):
+  // with many sets a step then costs as much as with few (50 Nordland sets in minutes). Runs
+  // with at most this many training sets use all of them in every step.
+  int64_t sets_per_step = 10;
 
   // Error naming the field: no step size or penalty, a step size <= 0, a negative penalty,
   // max_steps < 1, validation_interval < 1, initial_weight outside (0, 1), initial_jitter < 0,
-  // max_folds < 2, hard_threshold outside [0, 1], sets_per_pass < 1.
+  // max_folds < 2, hard_threshold outside [0, 1], sets_per_pass < 1, sets_per_step < 0.
   void Check() const;
 };
 
@@ -68,7 +73,7 @@ struct SoftValidationRun {
 struct SoftTrainingStep {
   int64_t step = 0;
   double loss = 0;       // -mean_i J_i / unit + penalty * mean_c (1 - w_c)
-  double objective = 0;  // mean_i J_i / unit
+  double objective = 0;  // mean_i J_i / unit over the step's sets (the last record: all sets)
   double budget = 0;     // mean_c (1 - w_c)
   int64_t below_threshold = 0;  // channels with w_c < hard_threshold
 };
