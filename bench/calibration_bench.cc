@@ -163,11 +163,11 @@ void RunSoft(Network& network, const FilterSearchOptions& search, const Preproce
   const SoftFilterResult result = TrainSoftFilter(network, search, options, images, hooks);
   const double seconds = Seconds(t);
   // One step's work on all sets (objective and gradient), timed alone: sets one a pass, and
-  // stacked as the training stacks them.
+  // all stacked in one pass.
   std::vector<size_t> all(images.size());
   for (size_t i = 0; i < all.size(); ++i) all[i] = i;
   double step_seconds = 0;
-  for (int64_t per_pass : {int64_t{1}, options.sets_per_pass}) {
+  for (int64_t per_pass : {int64_t{1}, static_cast<int64_t>(images.size())}) {
     SoftFilterObjective objective(network, search, images, per_pass);
     std::vector<double> theta(objective.channels(), 3.0), gradient;
     objective.Evaluate(theta, all, &gradient);  // warm-up (plans)

@@ -56,6 +56,12 @@ void RunCalibrate(const CalibrateFlags& f) {
   try {
     result = CalibrateFilter(o);
   } catch (const CalibrationStopped& stopped) {
+    if (o.method == CalibrationMethod::kSoft) {
+      throw Interrupted(fmt::format(
+          "interrupted ({}): soft calibration stopped; it keeps no checkpoint, so nothing was "
+          "written (run the command again)",
+          Interrupted::SignalName()));
+    }
     // The checkpoint is complete; the same command with --resume continues from it.
     const std::string what = stopped.joint() ? "iterations" : "sets";
     const std::string kept =
