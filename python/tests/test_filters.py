@@ -43,3 +43,37 @@ def test_malformed_filter_raises_error_naming_file_and_field(tmp_path, content, 
         vprfilter.load_filter(str(path))
     assert str(path) in str(caught.value)
     assert field in str(caught.value)
+
+
+def test_soft_filter_weights_describe_and_enter_the_identity(tiny_data, tmp_path):
+    """A soft filter's weights scale the maps: all ones describe as no filter does, other weights
+    differ and are in the describer's record; weights of the wrong count name the field."""
+    import numpy as np
+    images = vprfilter.list_images(tiny_data["query"])[:4]
+
+    def describer(weights):
+        f = None
+        if weights is not None:
+            f = vprfilter.FeatureMapFilter("relu1", [])
+            f.channel_weights = weights
+        return vprfilter.Describer(tiny_data["prototxt"], weights=tiny_data["weights"],
+                                   layer="relu2", filter=f, cache=False)
+
+    plain = describer(None).describe(images)
+    np.testing.assert_array_equal(describer([1.0] * 16).describe(images), plain)
+    half = [0.5 if c % 2 else 1.0 for c in range(16)]
+    soft = describer(half)
+    assert not np.array_equal(soft.describe(images), plain)
+    identity = soft.to_dict()["filter"]
+    assert identity["channel_weights"] == half
+    path = tmp_path / "soft.json"
+    f = vprfilter.FeatureMapFilter("relu1", [])
+    f.channel_weights = half
+    f.save(str(path))
+    assert json.loads(path.read_text())["channel_weights"] == half
+    assert vprfilter.load_filter(str(path)).channel_weights == half
+    bad = vprfilter.FeatureMapFilter("relu1", [])
+    bad.channel_weights = [0.5] * 3
+    with pytest.raises(vprfilter.Error, match="channel_weights"):
+        vprfilter.Describer(tiny_data["prototxt"], weights=tiny_data["weights"], layer="relu2",
+                            filter=bad, cache=False)

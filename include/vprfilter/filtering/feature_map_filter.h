@@ -19,9 +19,6 @@ struct FeatureMapFilter {
   std::string filter_layer;
   // 0-based channel indices, in the order they were chosen (calibration removal order); unique.
   std::vector<int64_t> removed_channels;
-  // Empty (a hard filter), or one weight in [0, 1] per channel of the filter layer, multiplied
-  // into that channel at every position. JSON key "channel_weights", written only when set.
-  std::vector<float> channel_weights;
   // Every other top-level key of the file (calibration provenance, votes, ...), kept verbatim so a
   // read-modify-write round trip loses nothing.
   nlohmann::json extra = nlohmann::json::object();
@@ -30,6 +27,9 @@ struct FeatureMapFilter {
   // from every token, as a removed map is gone from every position) or keep them. JSON key
   // "filter_prefix_tokens", written only when false.
   bool filter_prefix_tokens = true;
+  // Empty (a hard filter), or one weight in [0, 1] per channel of the filter layer, multiplied
+  // into that channel at every position. JSON key "channel_weights", written only when set.
+  std::vector<float> channel_weights = {};
 };
 
 // Reads a filter file. Error naming the file and the field if it is not JSON, not an object,
