@@ -9,7 +9,8 @@ module on the same test sets:
     filter (what removal does to the later layers' activation scale);
   - transfer: each SqueezeNet fire3 -> fire9 filter calibrated on one dataset, tested on the other
     (paired bootstrap interval and McNemar p against no filter, vprfilter.compare);
-and writes OUT/summary.md and OUT/summary.json.
+and writes OUT/summary.md and OUT/summary.json. Each random draw's R@1 and norm ratio is kept in
+OUT/random_draws.json, so a rerun (after more configs have run) measures only the new draws.
 
   generalisation_study.py --out OUT [--seeds 10]
 """
@@ -32,7 +33,7 @@ SETTINGS = {  # setting -> its configs' prefix and a label
     "nordland_squeezenet": "Nordland summer -> winter, SqueezeNet",
     "nordland_mobilenetv2": "Nordland summer -> winter, MobileNetV2",
 }
-METHODS = ["greedy", "cosine", "validated", "soft"]
+METHODS = ["greedy", "cosine", "validated", "soft", "soft_cosine"]
 # The row kinds that are calibrated filters, and the method name each gets in the tables.
 CALIBRATED = {"early": None, "soft": "soft", "soft-hard": "soft-hard"}
 
@@ -128,6 +129,16 @@ def main():
           "R@1 in percent; delta: the row minus no filter (or minus its random control), paired "
           "bootstrap 95 % interval over the test queries; p: exact McNemar test of R@1.", ""]
     cells = []  # (setting, pair, method, vs none, vs random)
+    draws_path = os.path.join(args.out, "random_draws.json")
+    draws = {}
+    if os.path.exists(draws_path):
+        with open(draws_path) as f:
+            draws = json.load(f)
+
+    def save_draws():
+        with open(draws_path + ".tmp", "w") as f:
+            json.dump(draws, f)
+        os.replace(draws_path + ".tmp", draws_path)
     for setting, label in SETTINGS.items():
         rows = []
         test = None
@@ -146,7 +157,9 @@ def main():
             for r in headline_rows(results, e, f):
                 if r["kind"] not in CALIBRATED:
                     continue
-                m = CALIBRATED[r["kind"]] or method
+                # Greedy runs name their method; soft runs their row kind (+ the objective).
+                m = method if r["kind"] == "early" else r["kind"] + (
+                    "-cosine" if method == "soft_cosine" else "")
                 comp = r.get("comparisons", {})
                 rows.append({"method": m, "maps": r["maps_removed"],
                              "r1": r["metrics"]["recall_at_1"],
@@ -171,9 +184,17 @@ def main():
         for k in ks:
             r1s, norms = [], []
             for seed in range(1, args.seeds + 1):
-                refs, queries = test.describe(test_e, random_filter(test_f, channels, k, seed))
-                r1s.append(test.compare(plain, test.distances(refs, queries))["b"]["recall_at_1"])
-                norms.append(float(np.linalg.norm(queries, axis=1).mean()) / base_norm)
+                # A draw measured by an earlier run of this script is read back (the test set,
+                # the pair and the draw are the key), so a rerun measures only new draws.
+                key = f"{setting}|{test_f}|{test_e}|{len(test.queries)}|{k}|{seed}"
+                if key not in draws:
+                    refs, queries = test.describe(test_e, random_filter(test_f, channels, k, seed))
+                    draws[key] = {
+                        "r1": test.compare(plain, test.distances(refs, queries))["b"]["recall_at_1"],
+                        "norm": float(np.linalg.norm(queries, axis=1).mean()) / base_norm}
+                    save_draws()
+                r1s.append(draws[key]["r1"])
+                norms.append(draws[key]["norm"])
             curve.append({"k": k, "mean": float(np.mean(r1s)), "sd": float(np.std(r1s, ddof=1)),
                           "min": min(r1s), "max": max(r1s), "norm_ratio": float(np.mean(norms))})
             print(f"{setting}: k={k} R@1 {np.mean(r1s):.3f} +- {np.std(r1s, ddof=1):.3f}",
@@ -182,7 +203,7 @@ def main():
         for r in rows:
             if "filter" in r and os.path.exists(r["filter"]):
                 filt = vprfilter.load_filter(r["filter"])
-                if r["method"] == "soft-hard":
+                if r["method"].startswith("soft-hard"):
                     filt = vprfilter.FeatureMapFilter(filt.filter_layer,
                                                       filt.extra["soft"]["hard_removed_channels"])
                 _, queries = test.describe(test_e, filt)
@@ -231,7 +252,7 @@ def main():
                 if "filter" not in r or not os.path.exists(r["filter"]):
                     continue
                 filt = vprfilter.load_filter(r["filter"])
-                if r["method"] == "soft-hard":
+                if r["method"].startswith("soft-hard"):
                     filt = vprfilter.FeatureMapFilter(filt.filter_layer,
                                                       filt.extra["soft"]["hard_removed_channels"])
                 c = test.compare(plain, test.distances(*test.describe("fire9/concat", filt)))
@@ -252,6 +273,9 @@ def main():
     for prefix, model in (("nordland_mobilenetv2_soft", "MobileNetV2"),
                           ("nordland_squeezenet_soft", "SqueezeNet")):
         for name in sorted(glob.glob(os.path.join(args.out, prefix + "*"))):
+            suffix = os.path.basename(name)[len(prefix):]
+            if suffix and not suffix.lstrip("_").isdigit():
+                continue  # another objective, not a count
             results = load_results(args.out, os.path.basename(name))
             if not results:
                 continue
@@ -310,7 +334,8 @@ def main():
            "R@1 lies above zero (below zero).", "",
            "| method | cells | above no filter | below no filter | above its random control | "
            "below its random control |", "|---|---|---|---|---|---|"]
-    for method in ["greedy", "cosine", "validated", "soft", "soft-hard"]:
+    for method in ["greedy", "cosine", "validated", "soft", "soft-hard", "soft-cosine",
+                   "soft-hard-cosine"]:
         mine = [c for c in cells if c[2] == method]
         if not mine:
             continue

@@ -24,7 +24,8 @@ out=${VPRFILTER_STUDY_OUT:-$build/generalisation}
 mkdir -p "$out"
 # The cheap soft runs first, then the greedy variants, then the count sweeps.
 default=(gp_night_soft nordland_squeezenet_soft nordland_mobilenetv2_soft gp_day_soft
-         gp_night_greedy nordland_mobilenetv2_greedy gp_night_cosine gp_night_validated
+         gp_night_soft_cosine nordland_squeezenet_soft_cosine nordland_mobilenetv2_soft_cosine
+         gp_day_soft_cosine gp_night_greedy nordland_mobilenetv2_greedy gp_night_cosine gp_night_validated
          nordland_mobilenetv2_cosine nordland_mobilenetv2_validated
          nordland_squeezenet_greedy nordland_squeezenet_cosine nordland_squeezenet_validated
          nordland_mobilenetv2_soft_5 nordland_mobilenetv2_soft_10 nordland_mobilenetv2_soft_25

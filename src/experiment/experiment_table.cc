@@ -104,8 +104,8 @@ ExperimentTable MakeExperimentTable(const ExperimentConfig& config,
         baselines, interval, bootstrap.resamples, bootstrap.seed));
     table.notes.push_back(
         "p vs no filter, p vs random: exact two-sided McNemar test of R@1 against the no-filter "
-        "row and against the early filter's random control (as many maps of the same layer, "
-        "drawn at random).");
+        "row and against the filter's random control (a hard filter's: as many maps of the same "
+        "layer, drawn at random; a soft filter's: its weights permuted over the channels).");
   }
   if (any_floor) {
     table.notes.push_back(
