@@ -180,11 +180,12 @@ void RunSoft(Network& network, const FilterSearchOptions& search, const Preproce
   fmt::print(
       "soft filter, {} sets of 7 images ({} folds, {} step sizes x {} penalties, {} steps "
       "each, {} steps in all): {:.1f} s ({:.1f} validation, {:.1f} training), {:.3f} s per "
-      "step on all sets; chose step size {}, penalty {}, {} steps (held-out gain {:.4f}); soft-hard "
+      "step on all sets; chose step size {}, penalty {}, {} steps (held-out gain {:.4f}); "
+      "soft-hard "
       "removes {} maps\n",
       sets, result.folds, options.step_sizes.size(), options.penalties.size(), options.max_steps,
-      steps, seconds, result.validation_seconds, result.training_seconds,
-      step_seconds, result.step_size, result.penalty, result.steps, result.held_out_gain,
+      steps, seconds, result.validation_seconds, result.training_seconds, step_seconds,
+      result.step_size, result.penalty, result.steps, result.held_out_gain,
       result.hard_removed_channels.size());
 }
 

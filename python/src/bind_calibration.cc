@@ -203,15 +203,13 @@ void BindCalibration(py::module_& m) {
          const std::vector<double>& step_sizes, const std::vector<double>& penalties,
          int64_t max_steps, int64_t validation_interval, double initial_weight,
          double initial_jitter, uint64_t soft_seed, int64_t max_folds, double hard_threshold,
-         int64_t sets_per_pass, int64_t sets_per_step,
-         const std::optional<std::string>& hard_out,
-         int64_t candidates_per_pass,
-         bool keep_prefix_tokens, const std::optional<std::string>& out,
-         const std::optional<std::string>& plots, bool resume, const py::object& progress,
-         const py::object& should_stop, int threads, const py::object& weights,
-         const py::object& size, const py::object& mean, const py::object& channel_order,
-         const py::object& scale, const py::object& std, const py::object& resize,
-         const py::object& crop, bool fast_decode) {
+         int64_t sets_per_pass, int64_t sets_per_step, const std::optional<std::string>& hard_out,
+         int64_t candidates_per_pass, bool keep_prefix_tokens,
+         const std::optional<std::string>& out, const std::optional<std::string>& plots,
+         bool resume, const py::object& progress, const py::object& should_stop, int threads,
+         const py::object& weights, const py::object& size, const py::object& mean,
+         const py::object& channel_order, const py::object& scale, const py::object& std,
+         const py::object& resize, const py::object& crop, bool fast_decode) {
         if (gt_tolerance && *gt_tolerance < 0) throw py::value_error("gt_tolerance: must be >= 0");
         CalibrateOptions o;
         o.model = MakeModelSource(model, weights, size, mean, channel_order, scale, std, resize,
@@ -274,8 +272,7 @@ void BindCalibration(py::module_& m) {
       py::arg("search") = ToString(kDefaults.search.search),
       py::arg("screen") = kDefaults.search.screen,
       py::arg("aggregate") = ToString(kDefaults.aggregate),
-      py::arg("cut") = ToString(kDefaults.cut),
-      py::arg("method") = ToString(kDefaults.method),
+      py::arg("cut") = ToString(kDefaults.cut), py::arg("method") = ToString(kDefaults.method),
       py::arg("step_sizes") = kDefaults.soft.step_sizes,
       py::arg("penalties") = kDefaults.soft.penalties,
       py::arg("max_steps") = kDefaults.soft.max_steps,

@@ -261,11 +261,12 @@ CalibrationRunResult RunSoftCalibration(Model& model, const CalibrationRunOption
       p.iterations = s.total;
       p.phase = s.phase;
       p.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
-      p.eta_seconds = p.seconds / static_cast<double>(s.done) * static_cast<double>(s.total - s.done);
+      p.eta_seconds =
+          p.seconds / static_cast<double>(s.done) * static_cast<double>(s.total - s.done);
       options.progress(p);
     };
   }
-  if (CommunicatorOrSingle(options.communicator).size() == 1) hooks.should_stop = options.should_stop;
+  hooks.should_stop = options.should_stop;  // one process (checked above)
   SoftFilterResult soft;
   try {
     soft = TrainSoftFilter(*model.network, search, options.soft, images, hooks);
@@ -284,10 +285,9 @@ CalibrationRunResult RunSoftCalibration(Model& model, const CalibrationRunOption
   record.seed = options.seed;
   record.tool_version = ToolkitVersion();
   record.soft_sets = options.sets;
-  record.timings = {
-      {"total_seconds", std::chrono::duration<double>(Clock::now() - start).count()},
-      {"validation_seconds", soft.validation_seconds},
-      {"training_seconds", soft.training_seconds}};
+  record.timings = {{"total_seconds", std::chrono::duration<double>(Clock::now() - start).count()},
+                    {"validation_seconds", soft.validation_seconds},
+                    {"training_seconds", soft.training_seconds}};
   record.soft = std::move(soft);
   return out;
 }

@@ -159,10 +159,12 @@ void SoftFilterOptions::Check() const {
     throw Error(fmt::format("SoftFilterOptions::max_folds must be >= 2, got {}", max_folds));
   }
   if (sets_per_step < 0) {
-    throw Error(fmt::format("SoftFilterOptions::sets_per_step must be >= 0, got {}", sets_per_step));
+    throw Error(
+        fmt::format("SoftFilterOptions::sets_per_step must be >= 0, got {}", sets_per_step));
   }
   if (sets_per_pass < 1) {
-    throw Error(fmt::format("SoftFilterOptions::sets_per_pass must be >= 1, got {}", sets_per_pass));
+    throw Error(
+        fmt::format("SoftFilterOptions::sets_per_pass must be >= 1, got {}", sets_per_pass));
   }
   if (!(hard_threshold >= 0 && hard_threshold <= 1)) {
     throw Error(
@@ -262,7 +264,8 @@ SoftFilterResult TrainSoftFilter(Network& network, const FilterSearchOptions& se
         size_t next = 0;
         for (int64_t s = 0;; ++s) {
           if (next < steps.size() && steps[next] == s) {
-            const double held = objective.EvaluateWeights(WeightsOf(adam.theta()), held_out).objective;
+            const double held =
+                objective.EvaluateWeights(WeightsOf(adam.theta()), held_out).objective;
             // The mean gain per held-out set, averaged over the folds.
             run.held_out_gain[next] += (held - held_unfiltered) /
                                        (unit * static_cast<double>(held_out.size())) /
@@ -302,8 +305,8 @@ SoftFilterResult TrainSoftFilter(Network& network, const FilterSearchOptions& se
     r.budget = Budget(adam.theta());
     r.loss = -r.objective + result.penalty * r.budget;
     const std::vector<float> w = WeightsOf(adam.theta());
-    r.below_threshold = std::count_if(w.begin(), w.end(),
-                                      [&](float x) { return x < options.hard_threshold; });
+    r.below_threshold =
+        std::count_if(w.begin(), w.end(), [&](float x) { return x < options.hard_threshold; });
     return r;
   };
   for (int64_t s = 0; s < result.steps; ++s) {

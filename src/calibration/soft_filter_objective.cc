@@ -88,7 +88,8 @@ struct SoftFilterObjective::Impl {
       double sum = 0;
       for (int64_t n = 0; n < images; ++n) {
         const int64_t base = (n * channels + c) * positions;
-        for (int64_t i = 0; i < positions; ++i) sum += static_cast<double>(a[base + i]) * d[base + i];
+        for (int64_t i = 0; i < positions; ++i)
+          sum += static_cast<double>(a[base + i]) * d[base + i];
       }
       sums[c] += sum;
     }
@@ -131,9 +132,9 @@ struct SoftFilterObjective::Impl {
       const int64_t length = descriptors.dim(1);
       for (size_t k = first; k < end; ++k) {
         const int64_t row = static_cast<int64_t>(k - first) * per_set * length;
-        const internal::ObjectiveTerms terms = internal::TripletObjectiveGradient(
-            search.objective, descriptors.data() + row, per_set, length,
-            descriptor_gradient.data() + row);
+        const internal::ObjectiveTerms terms =
+            internal::TripletObjectiveGradient(search.objective, descriptors.data() + row, per_set,
+                                               length, descriptor_gradient.data() + row);
         value.objective += terms.objective;
         value.positive_distance += terms.positive;
       }
@@ -182,8 +183,8 @@ SoftFilterObjective::Value SoftFilterObjective::Evaluate(const std::vector<doubl
                                                          const std::vector<size_t>& sets,
                                                          std::vector<double>* gradient) {
   if (static_cast<int64_t>(theta.size()) != impl_->channels) {
-    throw Error("SoftFilterObjective: theta has " + std::to_string(theta.size()) +
-                " values for " + std::to_string(impl_->channels) + " channels");
+    throw Error("SoftFilterObjective: theta has " + std::to_string(theta.size()) + " values for " +
+                std::to_string(impl_->channels) + " channels");
   }
   std::vector<double> sigmoid(theta.size());
   std::vector<float> w(theta.size());

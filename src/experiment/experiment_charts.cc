@@ -65,7 +65,7 @@ cv::Scalar RowColour(const ExperimentRow& row, int64_t max_sets) {
   if (row.kind == ExperimentRowKind::kRandom || row.kind == ExperimentRowKind::kSoftRandom) {
     return plot::kOrange;
   }
-  if (row.kind == ExperimentRowKind::kSoft) return cv::Scalar(60, 160, 220);      // amber (BGR)
+  if (row.kind == ExperimentRowKind::kSoft) return cv::Scalar(60, 160, 220);     // amber (BGR)
   if (row.kind == ExperimentRowKind::kSoftHard) return cv::Scalar(40, 90, 200);  // brown (BGR)
   if (row.kind == ExperimentRowKind::kCalibrationCount && max_sets > 1) {
     // Blend from a light blue (1 set) to the early filters' blue (all sets).
@@ -182,13 +182,12 @@ std::vector<std::string> WriteExperimentCharts(const std::vector<ExperimentRow>&
   }
   if (!baselines.bars.empty()) overview.push_back(std::move(baselines));
   write({"max F1 (paper) of every configuration", axis, overview}, "max_f1.png");
-  for (const BarGroup& g :
-       ByExtractionLayer(rows,
-                         {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer,
-                          ExperimentRowKind::kEarly, ExperimentRowKind::kRandom,
-                          ExperimentRowKind::kSoft, ExperimentRowKind::kSoftRandom,
-                          ExperimentRowKind::kSoftHard},
-                         max_sets, true)) {
+  for (const BarGroup& g : ByExtractionLayer(
+           rows,
+           {ExperimentRowKind::kNone, ExperimentRowKind::kSameLayer, ExperimentRowKind::kEarly,
+            ExperimentRowKind::kRandom, ExperimentRowKind::kSoft, ExperimentRowKind::kSoftRandom,
+            ExperimentRowKind::kSoftHard},
+           max_sets, true)) {
     write({fmt::format("max F1 (paper), descriptors from {}", g.label), axis, {g}},
           fmt::format("max_f1_{}.png", FileSafe(g.label)));
   }

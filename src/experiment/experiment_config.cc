@@ -107,8 +107,7 @@ ExperimentConfig ReadExperimentConfig(const std::string& path) {
   c.aggregate =
       mode("aggregate", ToString(c.aggregate), "'vote' or 'joint'", AggregationModeFromString);
   c.cut = mode("cut", ToString(c.cut), "'own' or 'validated'", CutModeFromString);
-  c.method =
-      mode("method", ToString(c.method), "'greedy' or 'soft'", CalibrationMethodFromString);
+  c.method = mode("method", ToString(c.method), "'greedy' or 'soft'", CalibrationMethodFromString);
   const json soft = r.Get<json>(calibration, "soft", "calibration.", json::object());
   if (!soft.is_object()) throw Error(r.where() + ": key 'calibration.soft' must be an object");
   {

@@ -53,13 +53,12 @@ void CompareRows(const ExperimentConfig& config, std::vector<ExperimentRow>& row
       row.vs_no_filter = Compare(rows[row.no_filter_row], row, config.comparison);
       if (!row.vs_no_filter) row.no_filter_row = -1;
     }
-    const bool hard = row.kind == ExperimentRowKind::kEarly ||
-                      row.kind == ExperimentRowKind::kSoftHard;
+    const bool hard =
+        row.kind == ExperimentRowKind::kEarly || row.kind == ExperimentRowKind::kSoftHard;
     if (hard || row.kind == ExperimentRowKind::kSoft) {
       const ExperimentRowKind control =
           hard ? ExperimentRowKind::kRandom : ExperimentRowKind::kSoftRandom;
-      row.random_control_row =
-          Find(rows, control, row.extraction_layer, row.filter_layer, row);
+      row.random_control_row = Find(rows, control, row.extraction_layer, row.filter_layer, row);
       if (row.random_control_row >= 0) {
         row.vs_random_control = Compare(rows[row.random_control_row], row, config.comparison);
         if (!row.vs_random_control) row.random_control_row = -1;

@@ -260,8 +260,9 @@ TEST_F(CalibrateCommand, ValidatedCut) {
 // that do not apply named.
 TEST_F(CalibrateCommand, SoftFilter) {
   const std::string out = (tmp_ / "soft.json").string(), hard = (tmp_ / "hard.json").string();
-  const std::string soft = "--method soft --step-sizes 0.2 0.5 --penalties 0 0.1 --max-steps 4 "
-                           "--validation-interval 2 --cap 0.25";
+  const std::string soft =
+      "--method soft --step-sizes 0.2 0.5 --penalties 0 0.1 --max-steps 4 "
+      "--validation-interval 2 --cap 0.25";
   const auto r = Run(Calibrate(out, soft + " --hard-out " + hard));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const json doc = ReadJsonObject(out, "filter");
@@ -296,9 +297,9 @@ TEST_F(CalibrateCommand, SoftFilter) {
   std::vector<std::string> described;
   for (const std::string& filter : {std::string(), out, hard}) {
     const std::string npy = (tmp_ / ("q" + std::to_string(described.size()) + ".npy")).string();
-    const auto d = Run("describe " + model_ + " --layer relu2 --images " +
-                       (tmp_ / "query").string() + (filter.empty() ? "" : " --filter " + filter) +
-                       " --quiet --no-cache --out " + npy);
+    const auto d =
+        Run("describe " + model_ + " --layer relu2 --images " + (tmp_ / "query").string() +
+            (filter.empty() ? "" : " --filter " + filter) + " --quiet --no-cache --out " + npy);
     ASSERT_EQ(d.exit_code, 0) << d.output;
     std::ifstream in(npy, std::ios::binary);
     described.emplace_back((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

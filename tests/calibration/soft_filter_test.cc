@@ -190,8 +190,8 @@ TEST(SoftFilterObjective, GradientMatchesFiniteDifferencesAndTheReferenceLayers)
 
 TEST(SoftFilterObjective, TheEngineAppliesTheWeightsAsTheTrainingDoes) {
   testing::TempDir tmp;
-  for (const GradientCase& c : std::vector<GradientCase>{{"lrn", "relu1", "relu4"},
-                                                         {"vit", "block1", "block2"}}) {
+  for (const GradientCase& c :
+       std::vector<GradientCase>{{"lrn", "relu1", "relu4"}, {"vit", "block1", "block2"}}) {
     Network network = MakeNetwork(tmp, c.network);
     const std::vector<Tensor> images = SetImages(c.network, 1, 6);
     const FilterSearchOptions search = Search(c, SearchObjective::kEuclidean);
@@ -202,9 +202,9 @@ TEST(SoftFilterObjective, TheEngineAppliesTheWeightsAsTheTrainingDoes) {
     filter.filter_layer = c.filter;
     filter.channel_weights = weights;
     const Tensor out = network.Forward(images[0], {c.extract}, {ToChannelZeroing(filter)})[0];
-    const TokenGrid grid =
-        c.network == "vit" ? DescriptorTokenGrid(network, c.extract, search.token_layout)
-                           : TokenGrid{};
+    const TokenGrid grid = c.network == "vit"
+                               ? DescriptorTokenGrid(network, c.extract, search.token_layout)
+                               : TokenGrid{};
     const Tensor d = ComputeDescriptors(out, grid);
     const double engine =
         internal::TripletObjective(SearchObjective::kEuclidean, d.data(), d.dim(0), d.dim(1))
@@ -303,7 +303,9 @@ TEST(SoftFilterOptions, CheckNamesTheField) {
   };
   EXPECT_THAT(message([](SoftFilterOptions& o) { o.step_sizes = {}; }),
               HasSubstr("SoftFilterOptions::step_sizes"));
-  EXPECT_THAT(message([](SoftFilterOptions& o) { o.step_sizes = {0.1, -1}; }),
+  EXPECT_THAT(message([](SoftFilterOptions& o) {
+                o.step_sizes = {0.1, -1};
+              }),
               HasSubstr("SoftFilterOptions::step_sizes must be > 0"));
   EXPECT_THAT(message([](SoftFilterOptions& o) { o.penalties = {-0.5}; }),
               HasSubstr("SoftFilterOptions::penalties"));
@@ -360,9 +362,9 @@ TEST(SoftFilterFile, WeightsRoundTripAndBadWeightsNameTheFile) {
   EXPECT_THROW(ValidateFilter(back, 5), Error);  // 4 weights for 5 channels
   for (const std::string bad : {"[0.5, 1.5]", "[0.5, \"x\"]", "[]", "0.5"}) {
     testing::WriteTestFile(path,
-                       "{\"filter_layer\": \"relu1\", \"removed_channels\": [], "
-                       "\"channel_weights\": " +
-                           bad + "}");
+                           "{\"filter_layer\": \"relu1\", \"removed_channels\": [], "
+                           "\"channel_weights\": " +
+                               bad + "}");
     try {
       ReadFeatureMapFilter(path);
       FAIL() << bad;
@@ -384,8 +386,7 @@ TEST(SoftFilterFile, PermutedControlAndHardFilterOfSoft) {
   std::sort(a.begin(), a.end());
   std::sort(b.begin(), b.end());
   EXPECT_EQ(a, b);  // the same weights
-  EXPECT_EQ(MakePermutedSoftFilter(soft, "soft.json", 3).channel_weights,
-            permuted.channel_weights);
+  EXPECT_EQ(MakePermutedSoftFilter(soft, "soft.json", 3).channel_weights, permuted.channel_weights);
   EXPECT_TRUE(permuted.removed_channels.empty());
   const FeatureMapFilter hard = HardFilterOfSoft(soft, "soft.json");
   EXPECT_EQ(hard.removed_channels, (std::vector<int64_t>{1, 0, 2}));

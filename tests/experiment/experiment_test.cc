@@ -384,9 +384,9 @@ TEST_F(ExperimentTest, CommandPrintsProgress) {
 }
 
 TEST(ExperimentRowKindTest, NamesRoundTrip) {
-  const std::vector<std::string> names = {"none",     "same-layer", "early",       "random",
-                                          "calibration-count", "baseline", "soft",
-                                          "soft-random",       "soft-hard"};
+  const std::vector<std::string> names = {"none",   "same-layer",        "early",
+                                          "random", "calibration-count", "baseline",
+                                          "soft",   "soft-random",       "soft-hard"};
   for (const std::string& name : names)
     EXPECT_EQ(ToString(ExperimentRowKindFromString(name)), name);
   EXPECT_EQ(ExperimentRowKindFromString("same-layer"), ExperimentRowKind::kSameLayer);
@@ -444,8 +444,8 @@ TEST_F(ExperimentTest, SoftMethodRowsAndTheirControls) {
   const ExperimentResult result = RunExperiment(config, Options());
   std::vector<std::string> kinds;
   for (const ExperimentRow& r : result.rows) kinds.push_back(ToString(r.kind));
-  EXPECT_EQ(kinds, (std::vector<std::string>{"none", "soft", "soft-random", "soft-hard",
-                                             "random"}));
+  EXPECT_EQ(kinds,
+            (std::vector<std::string>{"none", "soft", "soft-random", "soft-hard", "random"}));
   const std::string filter = (tmp_ / "out" / "filters/relu2__relu1.json").string();
   const FeatureMapFilter soft = ReadFeatureMapFilter(filter);
   EXPECT_FALSE(soft.channel_weights.empty());

@@ -82,8 +82,8 @@ void RunCalibrate(const CalibrateFlags& f) {
         "(held-out gain {:.4f}); {} of {} weights below {}, the soft-hard filter removes {}; "
         "wrote {}{}\n",
         o.search.filter_layer, o.search.extract_layer, result.record.soft_sets.size(),
-        soft.step_size, soft.penalty, soft.steps, soft.held_out_gain, below,
-        result.record.channels, soft.hard_threshold, soft.hard_removed_channels.size(), o.out,
+        soft.step_size, soft.penalty, soft.steps, soft.held_out_gain, below, result.record.channels,
+        soft.hard_threshold, soft.hard_removed_channels.size(), o.out,
         o.hard_out.empty() ? "" : " and " + o.hard_out);
     return;
   }
