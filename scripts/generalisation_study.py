@@ -301,28 +301,34 @@ def main():
                 cells.append((f"nordland_{model.lower()}", f"{n} sets", method,
                               comp.get("no_filter"), comp.get("random_control")))
         md.append("")
+    # Other layer pairs: the rows of every run at an extraction layer that is not its setting's
+    # headline E (the greedy and soft runs of Nordland SqueezeNet also calibrate fire3 -> fire5,
+    # the *_soft_layers runs other E).
     layer_rows = []
-    for method in ("greedy", "soft"):
-        results = load_results(args.out, f"nordland_squeezenet_{method}")
-        if not results:
-            continue
-        for r in results["rows"]:
-            if r["extraction_layer"] == "fire5/concat" and r.get("sequence") is None:
-                layer_rows.append((method, r))
+    for setting in SETTINGS:
+        headline = summary["settings"].get(setting, {}).get("pair", "").split(" -> ")[-1]
+        for method in ("greedy", "soft", "soft_layers"):
+            results = load_results(args.out, f"{setting}_{method}")
+            if not results:
+                continue
+            for r in results["rows"]:
+                if r["extraction_layer"] == headline or r.get("sequence") is not None:
+                    continue
+                layer_rows.append((setting, method, r))
                 if r["kind"] in CALIBRATED:
-                    cells.append(("nordland_squeezenet", "fire3/concat -> fire5/concat",
-                                  CALIBRATED[r["kind"]] or method,
+                    label = "greedy" if r["kind"] == "early" else r["kind"]
+                    cells.append((setting, f"{r['filter_layer']} -> {r['extraction_layer']}", label,
                                   r.get("comparisons", {}).get("no_filter"),
                                   r.get("comparisons", {}).get("random_control")))
     if layer_rows:
-        md += ["## Layer pair where the unfiltered descriptor is weak: Nordland SqueezeNet "
-               "fire3/concat -> fire5/concat", "",
-               "| run | row | maps removed | R@1 | delta R@1 vs no filter | p | delta vs random "
-               "control | p |", "|---|---|---|---|---|---|---|---|"]
-        for method, r in layer_rows:
+        md += ["## Other layer pairs", "",
+               "| setting | run | F -> E | row | maps removed | R@1 | delta R@1 vs no filter | p | "
+               "delta vs random control | p |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for setting, method, r in layer_rows:
             comp = r.get("comparisons", {})
             p = lambda x: f"{x['mcnemar']['p_value']:.3f}" if x else "-"  # noqa: E731
-            md.append(f"| {method} | {r['kind']} | {r['maps_removed']} | "
+            pair = f"{r['filter_layer'] or '-'} -> {r['extraction_layer']}"
+            md.append(f"| {setting} | {method} | {pair} | {r['kind']} | {r['maps_removed']} | "
                       f"{100 * r['metrics']['recall_at_1']:.1f} | {fmt_delta(comp.get('no_filter'))}"
                       f" | {p(comp.get('no_filter'))} | {fmt_delta(comp.get('random_control'))} | "
                       f"{p(comp.get('random_control'))} |")

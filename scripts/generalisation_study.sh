@@ -25,12 +25,12 @@ mkdir -p "$out"
 # The cheap soft runs first, then the greedy variants, then the count sweeps.
 default=(gp_night_soft nordland_squeezenet_soft nordland_mobilenetv2_soft gp_day_soft
          gp_night_soft_cosine nordland_squeezenet_soft_cosine nordland_mobilenetv2_soft_cosine
-         gp_day_soft_cosine gp_night_greedy nordland_mobilenetv2_greedy gp_night_cosine gp_night_validated
-         nordland_mobilenetv2_cosine nordland_mobilenetv2_validated
-         nordland_squeezenet_greedy nordland_squeezenet_cosine nordland_squeezenet_validated
-         nordland_mobilenetv2_soft_5 nordland_mobilenetv2_soft_10 nordland_mobilenetv2_soft_25
-         nordland_squeezenet_soft_10 nordland_squeezenet_soft_25
-         gp_day_greedy gp_day_cosine gp_day_validated)
+         gp_day_soft_cosine gp_night_soft_layers nordland_mobilenetv2_soft_layers gp_night_greedy
+         nordland_mobilenetv2_greedy gp_night_cosine gp_night_validated
+         nordland_mobilenetv2_cosine nordland_mobilenetv2_validated nordland_squeezenet_greedy
+         nordland_squeezenet_cosine nordland_squeezenet_validated nordland_mobilenetv2_soft_5
+         nordland_mobilenetv2_soft_10 nordland_mobilenetv2_soft_25 nordland_squeezenet_soft_10
+         nordland_squeezenet_soft_25 gp_day_greedy gp_day_cosine gp_day_validated)
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=("${default[@]}")
 for name in "${names[@]}"; do
