@@ -249,7 +249,7 @@ TEST(TrainSoftFilter, RepeatsBitIdenticallyAndRecordsItsValidation) {
   }
   EXPECT_EQ(a.folds, 3);  // leave-one-set-out
   ASSERT_EQ(a.weights.size(), 24u);
-  // The choice is the validation's best (earliest step, first run on ties).
+  // The choice is the validation's best (the first run, then its earliest step, on ties).
   double best = -INFINITY;
   for (const SoftValidationRun& run : a.validation) {
     for (double g : run.held_out_gain) best = std::max(best, g);

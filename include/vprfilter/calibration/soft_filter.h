@@ -81,7 +81,7 @@ struct SoftTrainingStep {
 struct SoftFilterResult {
   std::vector<float> weights;  // w_c, one per channel of F
   // The validation's choice: the step size, penalty and step with the largest held-out gain (the
-  // earliest step, then the first run, on ties); steps 0 keeps the initial weights.
+  // first run, then its earliest step, on ties); steps 0 keeps the initial weights.
   double step_size = 0, penalty = 0;
   int64_t steps = 0;
   double held_out_gain = 0;
