@@ -231,7 +231,7 @@ void RegisterCalibrate(CLI::App& app) {
                  "SoftFilterOptions::initial_jitter",
                  "--method soft: standard deviation of the seeded noise on the initial logits");
   AddBoundOption(*c, "--soft-seed", f->options.soft.seed, "SoftFilterOptions::seed",
-                 "--method soft: seed of the initial noise and of the folds");
+                 "--method soft: seed of the initial noise, the minibatches and the folds");
   AddBoundOption(*c, "--max-folds", f->options.soft.max_folds, "SoftFilterOptions::max_folds",
                  "--method soft: leave-one-set-out up to this many sets, else this many folds");
   AddBoundOption(*c, "--hard-threshold", f->options.soft.hard_threshold,
