@@ -34,8 +34,8 @@ SETTINGS = {  # setting -> its configs' prefix and a label
     "nordland_mobilenetv2": "Nordland summer -> winter, MobileNetV2",
 }
 METHODS = ["greedy", "cosine", "validated", "soft", "soft_cosine"]
-# The row kinds that are calibrated filters, and the method name each gets in the tables.
-CALIBRATED = {"early": None, "soft": "soft", "soft-hard": "soft-hard"}
+# The row kinds that are calibrated filters.
+CALIBRATED = {"early", "soft", "soft-hard"}
 
 
 def load_config(name):

@@ -168,9 +168,8 @@ void Network::ForwardInto(const Tensor& input, const std::vector<std::string>& o
     if (!z.scales.empty()) {
       if (static_cast<int64_t>(z.scales.size()) != channels) {
         throw Error("ChannelZeroing::scales of layer '" + z.layer +
-                    "' must have one value per "
-                    "channel (" +
-                    std::to_string(channels) + "), got " + std::to_string(z.scales.size()));
+                    "' must have one value per channel (" + std::to_string(channels) + "), got " +
+                    std::to_string(z.scales.size()));
       }
       for (int64_t c = 0; c < channels; ++c) {
         if (!std::isfinite(z.scales[c])) {
